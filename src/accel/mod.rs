@@ -1,0 +1,513 @@
+//! Acceleration structures (obvhs CWBVH) over strand segments and skin triangles, and
+//! the ray queries the render passes use: closest hit and occlusion.
+
+pub mod round_cone;
+pub mod triangle;
+
+use std::time::{Duration, Instant};
+
+use glam::{Vec3, Vec3A};
+use obvhs::{aabb::Aabb, cwbvh::CwBvh, ray::Ray, BvhBuildParams};
+
+use crate::scene::{Fur, TriMesh};
+use round_cone::RoundCone;
+
+/// Strand segments in BVH order, so a leaf's primitive index reads them directly.
+pub struct HairBvh {
+    bvh: CwBvh,
+    cones: Vec<RoundCone>,
+    /// Global segment id (index of its first point in `Fur::points`) per BVH slot.
+    segment_point: Vec<u32>,
+    segment_strand: Vec<u32>,
+    segments: usize,
+    /// Unit tangent per point index (of the segment starting there); degenerate
+    /// segments borrow a neighbour's so a zero vector never reaches shading.
+    tangents: Vec<Vec3>,
+}
+
+pub struct SkinBvh {
+    bvh: CwBvh,
+    tris: Vec<[Vec3; 3]>,
+    tri_ids: Vec<u32>,
+}
+
+/// What the frame needs, built by the plan: either BVH may be absent.
+#[derive(Default)]
+pub struct SceneAccel {
+    pub hair: Option<HairBvh>,
+    pub skin: Option<SkinBvh>,
+    pub hair_build_secs: f64,
+    pub skin_build_secs: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Hit {
+    Strand {
+        t: f32,
+        strand: u32,
+        /// Index in `Fur::points` of the segment's first point.
+        point: u32,
+        /// Fraction along the segment, 0..=1.
+        s: f32,
+    },
+    Skin {
+        t: f32,
+        tri: u32,
+        u: f32,
+        v: f32,
+    },
+}
+
+impl Hit {
+    pub fn t(&self) -> f32 {
+        match *self {
+            Hit::Strand { t, .. } | Hit::Skin { t, .. } => t,
+        }
+    }
+}
+
+/// Geometry at a hit, as shading needs it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SurfaceHit {
+    pub position: Vec3,
+    /// Strands: the radial normal (perpendicular to the tangent); skin: its normal.
+    pub normal: Vec3,
+    /// Strands: unit tangent, root to tip; skin: zero.
+    pub tangent: Vec3,
+    /// Strand id, or u32::MAX on skin.
+    pub strand: u32,
+    /// Strand parameter (normalised arc length), 0 on skin.
+    pub strand_t: f32,
+    /// Strand radius at the hit, 0 on skin.
+    pub radius: f32,
+}
+
+fn build_params() -> BvhBuildParams {
+    // Measured on paper.toml: very fast to slow builds trace within 10% of each
+    // other (closest-hit traversal through dense fur dominates), so build fast.
+    BvhBuildParams::fast_build()
+}
+
+impl HairBvh {
+    pub fn build(fur: &Fur) -> Self {
+        let mut cones = Vec::with_capacity(fur.segment_count());
+        let mut points = Vec::with_capacity(fur.segment_count());
+        let mut strands = Vec::with_capacity(fur.segment_count());
+        let mut tangents = vec![Vec3::ZERO; fur.points.len()];
+        for s in 0..fur.strand_count() {
+            let range = fur.point_range(s);
+            for i in range.start..range.end - 1 {
+                let (a, b) = (fur.points[i], fur.points[i + 1]);
+                cones.push(RoundCone {
+                    a,
+                    b,
+                    ra: fur.radii[i],
+                    rb: fur.radii[i + 1],
+                });
+                points.push(i as u32);
+                strands.push(s as u32);
+            }
+            for (t, w) in tangents[range.start..range.end]
+                .iter_mut()
+                .zip(fur.points[range.clone()].windows(2))
+            {
+                *t = (w[1] - w[0]).try_normalize().unwrap_or(Vec3::ZERO);
+            }
+            fill_degenerate_tangents(
+                &mut tangents[range.start..range.end - 1],
+                fur.root_normals[s],
+            );
+            // The tip point owns no segment; give it the last one's tangent.
+            tangents[range.end - 1] = tangents[range.end.saturating_sub(2).max(range.start)];
+        }
+        let aabbs: Vec<Aabb> = cones
+            .iter()
+            .map(|c| {
+                let (lo, hi) = c.bounds();
+                Aabb::new(lo.into(), hi.into())
+            })
+            .collect();
+        let bvh =
+            obvhs::cwbvh::builder::build_cwbvh(&aabbs, build_params(), &mut Duration::default());
+        let order: Vec<usize> = bvh.primitive_indices.iter().map(|&p| p as usize).collect();
+        Self {
+            cones: order.iter().map(|&i| cones[i]).collect(),
+            segment_point: order.iter().map(|&i| points[i]).collect(),
+            segment_strand: order.iter().map(|&i| strands[i]).collect(),
+            segments: cones.len(),
+            tangents,
+            bvh,
+        }
+    }
+
+    pub fn segment_count(&self) -> usize {
+        self.segments
+    }
+
+    fn closest(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
+        if self.cones.is_empty() {
+            return None;
+        }
+        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
+        let mut best: Option<Hit> = None;
+        let mut hit = obvhs::ray::RayHit::none();
+        self.bvh.ray_traverse(ray, &mut hit, |r, id| {
+            match self.cones[id].intersect(origin, dir, r.tmin, r.tmax) {
+                Some(h) => {
+                    best = Some(Hit::Strand {
+                        t: h.t,
+                        strand: self.segment_strand[id],
+                        point: self.segment_point[id],
+                        s: h.s,
+                    });
+                    h.t
+                }
+                None => f32::INFINITY,
+            }
+        });
+        best
+    }
+
+    fn occluded(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
+        if self.cones.is_empty() {
+            return false;
+        }
+        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
+        !self.bvh.ray_traverse_miss(ray, |r, id| {
+            self.cones[id]
+                .intersect(origin, dir, r.tmin, r.tmax)
+                .map_or(f32::INFINITY, |h| h.t)
+        })
+    }
+}
+
+/// Zero tangents (zero-length segments) take the nearest valid one along the strand;
+/// a strand with no valid segment at all takes its root normal.
+fn fill_degenerate_tangents(tangents: &mut [Vec3], fallback: Vec3) {
+    let Some(first) = tangents.iter().position(|t| *t != Vec3::ZERO) else {
+        tangents.fill(fallback.try_normalize().unwrap_or(Vec3::Y));
+        return;
+    };
+    let mut last = tangents[first];
+    for t in tangents.iter_mut() {
+        if *t == Vec3::ZERO {
+            *t = last;
+        } else {
+            last = *t;
+        }
+    }
+}
+
+impl SkinBvh {
+    pub fn build(mesh: &TriMesh) -> Self {
+        let tris: Vec<obvhs::triangle::Triangle> = (0..mesh.triangle_count())
+            .map(|i| {
+                let [a, b, c] = mesh.triangle(i);
+                obvhs::triangle::Triangle {
+                    v0: a.into(),
+                    v1: b.into(),
+                    v2: c.into(),
+                }
+            })
+            .collect();
+        let bvh = obvhs::cwbvh::builder::build_cwbvh_from_tris(
+            &tris,
+            build_params(),
+            &mut Duration::default(),
+        );
+        let order = &bvh.primitive_indices;
+        Self {
+            tris: order.iter().map(|&i| mesh.triangle(i as usize)).collect(),
+            tri_ids: order.clone(),
+            bvh,
+        }
+    }
+
+    fn closest(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
+        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
+        let mut best = None;
+        let mut hit = obvhs::ray::RayHit::none();
+        self.bvh.ray_traverse(ray, &mut hit, |r, id| {
+            match triangle::intersect(&self.tris[id], origin, dir, r.tmin, r.tmax) {
+                Some(h) => {
+                    best = Some(Hit::Skin {
+                        t: h.t,
+                        tri: self.tri_ids[id],
+                        u: h.u,
+                        v: h.v,
+                    });
+                    h.t
+                }
+                None => f32::INFINITY,
+            }
+        });
+        best
+    }
+
+    fn occluded(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
+        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
+        !self.bvh.ray_traverse_miss(ray, |r, id| {
+            triangle::intersect(&self.tris[id], origin, dir, r.tmin, r.tmax)
+                .map_or(f32::INFINITY, |h| h.t)
+        })
+    }
+}
+
+impl SceneAccel {
+    /// Builds the BVHs that are asked for (and that have something in them).
+    pub fn build(fur: &Fur, skin: Option<&TriMesh>, want_hair: bool, want_skin: bool) -> Self {
+        let mut accel = SceneAccel::default();
+        if want_hair && !fur.is_empty() {
+            let t = Instant::now();
+            accel.hair = Some(HairBvh::build(fur));
+            accel.hair_build_secs = t.elapsed().as_secs_f64();
+        }
+        if let (true, Some(mesh)) = (want_skin, skin) {
+            if mesh.triangle_count() > 0 {
+                let t = Instant::now();
+                accel.skin = Some(SkinBvh::build(mesh));
+                accel.skin_build_secs = t.elapsed().as_secs_f64();
+            }
+        }
+        accel
+    }
+
+    /// Closest hit on skin or hair. Skin is traced first so its distance culls
+    /// every strand behind it.
+    pub fn closest(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
+        let skin = self
+            .skin
+            .as_ref()
+            .and_then(|s| s.closest(origin, dir, tmin, tmax));
+        let limit = skin.map_or(tmax, |h| h.t());
+        let hair = self
+            .hair
+            .as_ref()
+            .and_then(|h| h.closest(origin, dir, tmin, limit));
+        hair.or(skin)
+    }
+
+    /// True if anything (skin or hair) lies on the ray within (tmin, tmax).
+    pub fn occluded(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
+        self.skin
+            .as_ref()
+            .is_some_and(|s| s.occluded(origin, dir, tmin, tmax))
+            || self
+                .hair
+                .as_ref()
+                .is_some_and(|h| h.occluded(origin, dir, tmin, tmax))
+    }
+
+    pub fn skin_occluded(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
+        self.skin
+            .as_ref()
+            .is_some_and(|s| s.occluded(origin, dir, tmin, tmax))
+    }
+
+    pub fn hair_occluded(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
+        self.hair
+            .as_ref()
+            .is_some_and(|h| h.occluded(origin, dir, tmin, tmax))
+    }
+
+    /// Shading geometry of a hit along (origin, dir).
+    pub fn surface(
+        &self,
+        hit: &Hit,
+        origin: Vec3,
+        dir: Vec3,
+        fur: &Fur,
+        skin: Option<&TriMesh>,
+    ) -> SurfaceHit {
+        let position = origin + dir * hit.t();
+        match *hit {
+            Hit::Strand {
+                strand, point, s, ..
+            } => {
+                let i = point as usize;
+                let tangent = self.hair.as_ref().map_or(Vec3::Y, |h| h.tangents[i]);
+                let cone = RoundCone {
+                    a: fur.points[i],
+                    b: fur.points[i + 1],
+                    ra: fur.radii[i],
+                    rb: fur.radii[i + 1],
+                };
+                let n = cone.normal_at(position);
+                let radial = (n - tangent * n.dot(tangent))
+                    .try_normalize()
+                    .unwrap_or_else(|| tangent.any_orthonormal_vector());
+                SurfaceHit {
+                    position,
+                    normal: radial,
+                    tangent,
+                    strand,
+                    strand_t: fur.arc_t[i] + s * (fur.arc_t[i + 1] - fur.arc_t[i]),
+                    radius: fur.radii[i] + s * (fur.radii[i + 1] - fur.radii[i]),
+                }
+            }
+            Hit::Skin { tri, u, v, .. } => {
+                let normal = skin.map_or(Vec3::Y, |m| m.normal_at(tri as usize, u, v));
+                SurfaceHit {
+                    position,
+                    normal,
+                    tangent: Vec3::ZERO,
+                    strand: u32::MAX,
+                    strand_t: 0.0,
+                    radius: 0.0,
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::fur::GrowParams;
+
+    fn straight_fur() -> Fur {
+        // Two parallel strands along +Y, 0.1 apart in x.
+        Fur::from_polylines(vec![
+            (
+                vec![
+                    Vec3::ZERO,
+                    Vec3::new(0.0, 0.5, 0.0),
+                    Vec3::new(0.0, 1.0, 0.0),
+                ],
+                vec![0.02, 0.015, 0.01],
+                Vec3::Y,
+                Vec3::ONE,
+            ),
+            (
+                vec![
+                    Vec3::new(0.1, 0.0, 0.0),
+                    Vec3::new(0.1, 0.5, 0.0),
+                    Vec3::new(0.1, 1.0, 0.0),
+                ],
+                vec![0.02, 0.015, 0.01],
+                Vec3::Y,
+                Vec3::ONE,
+            ),
+        ])
+    }
+
+    #[test]
+    fn bvh_finds_the_strand_a_ray_goes_through_and_misses_beside_it() {
+        let fur = straight_fur();
+        let accel = SceneAccel::build(&fur, None, true, true);
+        let hit = accel
+            .closest(Vec3::new(0.1, 0.75, 2.0), Vec3::NEG_Z, 0.0, f32::INFINITY)
+            .unwrap();
+        let Hit::Strand { strand, s, t, .. } = hit else {
+            panic!("{hit:?}")
+        };
+        assert_eq!(strand, 1);
+        assert!((s - 0.5).abs() < 1e-3);
+        let r = 0.0125f32;
+        assert!((t - (2.0 - r)).abs() < 1e-4, "{t}");
+        let surf = accel.surface(&hit, Vec3::new(0.1, 0.75, 2.0), Vec3::NEG_Z, &fur, None);
+        assert!((surf.strand_t - 0.75).abs() < 1e-3);
+        assert!(surf.normal.dot(Vec3::Z) > 0.999);
+        assert!(surf.tangent.dot(Vec3::Y) > 0.999);
+        assert!(accel
+            .closest(Vec3::new(0.05, 0.75, 2.0), Vec3::NEG_Z, 0.0, f32::INFINITY)
+            .is_none());
+        assert!(accel.occluded(Vec3::new(0.0, 0.2, 2.0), Vec3::NEG_Z, 0.0, f32::INFINITY));
+        assert!(!accel.occluded(Vec3::new(0.0, 0.2, 2.0), Vec3::NEG_Z, 0.0, 1.5));
+    }
+
+    #[test]
+    fn closest_hit_matches_brute_force_over_all_segments() {
+        let skin = TriMesh::sphere(Vec3::ZERO, 1.0, 24);
+        let fur = Fur::grow(
+            &skin,
+            &GrowParams {
+                strands: 3000,
+                segments: 6,
+                length: 0.3,
+                length_variation: 0.2,
+                root_radius: 0.01,
+                tip_radius: 0.002,
+                bend_direction: Vec3::NEG_Y,
+                bend: 0.3,
+                curl_radius: 0.02,
+                curl_turns: 1.0,
+                jitter_rad: 0.1,
+                color_variation: 0.0,
+                seed: 1,
+            },
+        );
+        let accel = SceneAccel::build(&fur, Some(&skin), true, true);
+        let mut rng = crate::rng::Rng::new(3);
+        let mut hits = 0;
+        for _ in 0..500 {
+            let o = Vec3::new(rng.next_f32() * 3.0 - 1.5, rng.next_f32() * 3.0 - 1.5, 4.0);
+            let d =
+                (Vec3::new(rng.next_f32() - 0.5, rng.next_f32() - 0.5, 0.0) * 2.0 - o).normalize();
+            let got = accel.closest(o, d, 0.0, f32::INFINITY);
+            let mut brute: Option<(f32, u32)> = None;
+            for s in 0..fur.strand_count() {
+                let r = fur.point_range(s);
+                for i in r.start..r.end - 1 {
+                    let c = RoundCone {
+                        a: fur.points[i],
+                        b: fur.points[i + 1],
+                        ra: fur.radii[i],
+                        rb: fur.radii[i + 1],
+                    };
+                    if let Some(h) = c.intersect(o, d, 0.0, f32::INFINITY) {
+                        if brute.is_none_or(|b| h.t < b.0) {
+                            brute = Some((h.t, s as u32));
+                        }
+                    }
+                }
+            }
+            for ti in 0..skin.triangle_count() {
+                if let Some(h) = triangle::intersect(&skin.triangle(ti), o, d, 0.0, f32::INFINITY) {
+                    if brute.is_none_or(|b| h.t < b.0) {
+                        brute = Some((h.t, u32::MAX));
+                    }
+                }
+            }
+            match (got, brute) {
+                (Some(g), Some((bt, _))) => {
+                    hits += 1;
+                    assert_eq!(g.t(), bt);
+                }
+                (None, None) => {}
+                other => panic!("{other:?}"),
+            }
+        }
+        assert!(hits > 200);
+    }
+
+    #[test]
+    fn degenerate_segments_get_a_neighbours_tangent() {
+        let fur = Fur::from_polylines(vec![(
+            vec![
+                Vec3::ZERO,
+                Vec3::ZERO,
+                Vec3::new(0.0, 0.0, 1.0),
+                Vec3::new(0.0, 0.0, 1.0),
+            ],
+            vec![0.01; 4],
+            Vec3::Y,
+            Vec3::ONE,
+        )]);
+        let hair = HairBvh::build(&fur);
+        for t in &hair.tangents {
+            assert!(
+                (t.length() - 1.0).abs() < 1e-6 && t.dot(Vec3::Z) > 0.999,
+                "{t}"
+            );
+        }
+        let point = Fur::from_polylines(vec![(
+            vec![Vec3::ONE; 3],
+            vec![0.01; 3],
+            Vec3::X,
+            Vec3::ONE,
+        )]);
+        let hair = HairBvh::build(&point);
+        assert!(hair.tangents.iter().all(|t| *t == Vec3::X));
+    }
+}

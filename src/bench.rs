@@ -1,0 +1,114 @@
+//! `furgather bench`: figures measured on this machine in one run, side by side, so
+//! ratios are meaningful on a shared, noisy machine. Not a test: nothing here asserts.
+
+use std::fmt::Write;
+use std::time::Instant;
+
+use crate::accel::SceneAccel;
+use crate::preset::Preset;
+use crate::render::primary;
+use crate::Error;
+
+fn best_of<T>(repeat: u32, mut f: impl FnMut() -> T) -> (f64, T) {
+    let mut best = f64::INFINITY;
+    let mut last = None;
+    for _ in 0..repeat {
+        let t = Instant::now();
+        let v = f();
+        best = best.min(t.elapsed().as_secs_f64());
+        last = Some(v);
+    }
+    // repeat >= 1, so `last` holds a value; fall back to a second call otherwise.
+    (best, last.unwrap_or_else(f))
+}
+
+pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
+    let mut out = String::new();
+    let threads = rayon::current_num_threads();
+    let skin = preset.skin()?;
+    let (grow_secs, fur) = {
+        let mut err = None;
+        let (secs, fur) = best_of(repeat, || match preset.fur(skin.as_ref()) {
+            Ok(f) => f,
+            Err(e) => {
+                err = Some(e);
+                Default::default()
+            }
+        });
+        if let Some(e) = err {
+            return Err(e.into());
+        }
+        (secs, fur)
+    };
+    let scene = preset.scene()?;
+    let settings = preset.render_settings();
+    let spp = settings.samples_per_pixel;
+    let (w, h) = (scene.camera.width, scene.camera.height);
+    let _ = writeln!(
+        out,
+        "furgather bench: {} ({}x{}, {spp} spp, {threads} threads, best of {repeat})",
+        preset.origin, w, h
+    );
+    let _ = writeln!(
+        out,
+        "  fur generation   {:>9.3} ms   {} strands x {} segments",
+        grow_secs * 1e3,
+        fur.strand_count(),
+        fur.segment_count() / fur.strand_count().max(1)
+    );
+    let (hair_secs, _) = best_of(repeat, || SceneAccel::build(&scene.fur, None, true, false));
+    let _ = writeln!(
+        out,
+        "  hair BVH build   {:>9.3} ms   {} segments",
+        hair_secs * 1e3,
+        scene.fur.segment_count()
+    );
+    if let Some(mesh) = &scene.skin {
+        let (skin_secs, _) = best_of(repeat, || {
+            SceneAccel::build(&scene.fur, Some(mesh), false, true)
+        });
+        let _ = writeln!(
+            out,
+            "  skin BVH build   {:>9.3} ms   {} triangles",
+            skin_secs * 1e3,
+            mesh.triangle_count()
+        );
+    }
+    let accel = SceneAccel::build(&scene.fur, scene.skin.as_ref(), true, true);
+    let rays = (w as u64) * (h as u64) * spp as u64;
+    let (all_secs, frame) = best_of(repeat, || {
+        primary::trace(&scene, &accel, spp, settings.seed)
+    });
+    let hits = frame
+        .fragments
+        .iter()
+        .filter(|f| f.kind != primary::FragmentKind::Background)
+        .count();
+    let _ = writeln!(
+        out,
+        "  primary          {:>9.3} ms   {:.2} M rays/s on {threads} threads ({} rays, {:.1}% hit)",
+        all_secs * 1e3,
+        rays as f64 / all_secs / 1e6,
+        rays,
+        100.0 * hits as f64 / rays as f64
+    );
+    if threads > 1 {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .map_err(|e| Error::Usage(format!("cannot start a 1-thread pool: {e}")))?;
+        let (one_secs, _) = pool.install(|| {
+            best_of(repeat, || {
+                primary::trace(&scene, &accel, spp, settings.seed)
+            })
+        });
+        let _ = writeln!(
+            out,
+            "  primary, 1 thr   {:>9.3} ms   {:.2} M rays/s; {threads}-thread speed-up x{:.2}",
+            one_secs * 1e3,
+            rays as f64 / one_secs / 1e6,
+            one_secs / all_secs
+        );
+    }
+    Ok(out)
+}

@@ -1,0 +1,44 @@
+//! furgather: fur look development after Neulander's "Fast Furry Ray Gathering".
+//!
+//! Pipeline (DESIGN.md): `scene` (what is rendered) → `accel` (BVHs, ray–strand
+//! intersection) → `shading` (models) → `render` (plan, primary pass, outputs, stats).
+//! `app` (the egui viewer, feature `gui`) sits on top and drives the same `Renderer`
+//! as the CLI. Dependencies point one way, down this list.
+
+pub mod accel;
+pub mod bench;
+pub mod io;
+pub mod preset;
+pub mod render;
+pub mod rng;
+pub mod scene;
+pub mod shading;
+
+#[cfg(feature = "gui")]
+pub mod app;
+
+pub use preset::{Preset, PresetError};
+pub use render::{Aov, Image, Plan, RenderSettings, Renderer, Stats};
+pub use scene::{Scene, SceneError};
+pub use shading::Look;
+
+/// Every error a user can meet, one line each.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error(transparent)]
+    Preset(#[from] PresetError),
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error(transparent)]
+    Output(#[from] render::image::OutputError),
+    #[error("{0}")]
+    Usage(String),
+}
+
+/// Loads a preset from a path, or the embedded default when there is none.
+pub fn load_preset(path: Option<&std::path::Path>) -> Result<Preset, Error> {
+    Ok(match path {
+        Some(p) => Preset::load(p)?,
+        None => Preset::embedded_default()?,
+    })
+}

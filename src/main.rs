@@ -1,0 +1,247 @@
+//! The `furgather` command: parses arguments and calls the library. Every failure
+//! ends as one line on stderr and exit code 2; no panic trace reaches a user.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Parser, Subcommand};
+use furgather::{Aov, Error, Preset, Renderer};
+
+#[derive(Parser)]
+#[command(
+    name = "furgather",
+    version,
+    about = "Fur look development: grow, light and render fur"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(clap::Args, Clone)]
+struct SizeArgs {
+    /// Override the preset's image width (keeps the aspect ratio if --height is not given).
+    #[arg(long)]
+    width: Option<u32>,
+    /// Override the preset's image height (keeps the aspect ratio if --width is not given).
+    #[arg(long)]
+    height: Option<u32>,
+    /// Override the preset's samples per pixel.
+    #[arg(long)]
+    spp: Option<u32>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Open the interactive viewer (needs the `gui` feature and a display).
+    View { preset: Option<PathBuf> },
+    /// Render a preset (the embedded default if none) to an image.
+    Render {
+        preset: Option<PathBuf>,
+        /// PNG output.
+        #[arg(short, long, default_value = "render.png")]
+        output: PathBuf,
+        /// What to render: beauty, coverage, depth, tangent or ao.
+        #[arg(long, default_value = "beauty")]
+        aov: String,
+        /// Also write the linear float image as OpenEXR.
+        #[arg(long)]
+        exr: Option<PathBuf>,
+        /// Write plan, timings and ray counts as JSON.
+        #[arg(long)]
+        stats: Option<PathBuf>,
+        /// Override ambient-occlusion rays per sample.
+        #[arg(long)]
+        ao_samples: Option<u32>,
+        #[command(flatten)]
+        size: SizeArgs,
+    },
+    /// Write a preset's strands in Cem Yuksel's .hair format.
+    ExportHair {
+        preset: Option<PathBuf>,
+        #[arg(short, long, default_value = "fur.hair")]
+        output: PathBuf,
+    },
+    /// Print what a preset would build and trace (the plan).
+    Info {
+        preset: Option<PathBuf>,
+        #[command(flatten)]
+        size: SizeArgs,
+    },
+    /// Measure primary visibility, BVH builds and fur generation on this machine.
+    Bench {
+        /// Preset to measure (default: presets/paper.toml).
+        preset: Option<PathBuf>,
+        /// Timed repetitions of each measurement.
+        #[arg(long, default_value_t = 3)]
+        repeat: u32,
+        #[command(flatten)]
+        size: SizeArgs,
+    },
+}
+
+fn apply_size(preset: &mut Preset, size: &SizeArgs) -> Result<(), Error> {
+    let cam = &mut preset.file.camera;
+    let aspect = cam.width as f64 / cam.height as f64;
+    match (size.width, size.height) {
+        (Some(w), Some(h)) => (cam.width, cam.height) = (w, h),
+        (Some(w), None) => {
+            (cam.width, cam.height) = (w, ((w as f64 / aspect).round() as u32).max(1))
+        }
+        (None, Some(h)) => {
+            (cam.width, cam.height) = (((h as f64 * aspect).round() as u32).max(1), h)
+        }
+        (None, None) => {}
+    }
+    if let Some(spp) = size.spp {
+        preset.file.render.samples_per_pixel = spp;
+    }
+    preset.validate()?;
+    Ok(())
+}
+
+fn load_scene(preset: &Preset) -> Result<(furgather::Scene, f64), Error> {
+    let t = Instant::now();
+    let scene = preset.scene()?;
+    Ok((scene, t.elapsed().as_secs_f64()))
+}
+
+fn run(cli: Cli) -> Result<(), Error> {
+    let command = cli.command.unwrap_or(Command::View { preset: None });
+    match command {
+        Command::View { preset } => view(preset),
+        Command::Render {
+            preset,
+            output,
+            aov,
+            exr,
+            stats,
+            ao_samples,
+            size,
+        } => {
+            let aov = Aov::parse(&aov).ok_or_else(|| {
+                Error::Usage(format!(
+                    "--aov {aov}: must be one of beauty, coverage, depth, tangent, ao"
+                ))
+            })?;
+            let mut p = furgather::load_preset(preset.as_deref())?;
+            if let Some(n) = ao_samples {
+                p.file.render.ao_samples = n;
+            }
+            apply_size(&mut p, &size)?;
+            let (scene, scene_secs) = load_scene(&p)?;
+            let mut settings = p.render_settings();
+            settings.aov = aov;
+            let exposure = settings.exposure_stops;
+            let mut renderer = Renderer::new(scene, p.look(), settings);
+            renderer
+                .stats_mut()
+                .timings_secs
+                .insert(0, ("scene".into(), scene_secs));
+            print!("{}", renderer.plan());
+            let (display, srgb) = renderer.display_image();
+            display.save_png(
+                &output,
+                if aov == Aov::Beauty { exposure } else { 0.0 },
+                srgb,
+            )?;
+            if let Some(path) = &exr {
+                renderer.render().save_exr(path)?;
+            }
+            print!("{}", renderer.stats().summary());
+            println!("wrote {}", output.display());
+            if let Some(path) = &exr {
+                println!("wrote {}", path.display());
+            }
+            if let Some(path) = &stats {
+                furgather::io::write_atomically(path, renderer.stats().to_json().as_bytes())
+                    .map_err(|e| Error::Usage(format!("{}: {e}", path.display())))?;
+                println!("wrote {}", path.display());
+            }
+            Ok(())
+        }
+        Command::ExportHair { preset, output } => {
+            let p = furgather::load_preset(preset.as_deref())?;
+            let (scene, secs) = load_scene(&p)?;
+            furgather::scene::hair_file::write(&output, &scene.fur)?;
+            println!(
+                "wrote {} ({} strands, {} points; scene built in {secs:.3} s)",
+                output.display(),
+                scene.fur.strand_count(),
+                scene.fur.points.len()
+            );
+            Ok(())
+        }
+        Command::Info { preset, size } => {
+            let mut p = furgather::load_preset(preset.as_deref())?;
+            apply_size(&mut p, &size)?;
+            let (scene, secs) = load_scene(&p)?;
+            let plan = furgather::Plan::new(&scene, &p.look(), &p.render_settings());
+            print!("{plan}");
+            println!("scene built in {secs:.3} s");
+            Ok(())
+        }
+        Command::Bench {
+            preset,
+            repeat,
+            size,
+        } => {
+            let path = preset.unwrap_or_else(|| PathBuf::from("presets/paper.toml"));
+            let mut p = Preset::load(&path)?;
+            apply_size(&mut p, &size)?;
+            let report = furgather::bench::run(&p, repeat.max(1))?;
+            print!("{report}");
+            Ok(())
+        }
+    }
+}
+
+#[cfg(feature = "gui")]
+fn view(preset: Option<PathBuf>) -> Result<(), Error> {
+    let p = furgather::load_preset(preset.as_deref())?;
+    furgather::app::run(p).map_err(Error::Usage)
+}
+
+#[cfg(not(feature = "gui"))]
+fn view(_preset: Option<PathBuf>) -> Result<(), Error> {
+    Err(Error::Usage(
+        "this build has no viewer (built without the `gui` feature); use `furgather render PRESET -o out.png`".into(),
+    ))
+}
+
+fn main() -> ExitCode {
+    // A bug must still end as one line, not a backtrace.
+    std::panic::set_hook(Box::new(|info| {
+        let msg = info
+            .payload()
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| info.payload().downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown".into());
+        let at = info
+            .location()
+            .map(|l| format!(" at {}:{}", l.file(), l.line()))
+            .unwrap_or_default();
+        eprintln!("furgather: internal error: {}{at}", msg.replace('\n', " "));
+    }));
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            };
+        }
+    };
+    match std::panic::catch_unwind(|| run(cli)) {
+        Ok(Ok(())) => ExitCode::SUCCESS,
+        Ok(Err(e)) => {
+            eprintln!("furgather: {}", e.to_string().replace('\n', " "));
+            ExitCode::from(2)
+        }
+        Err(_) => ExitCode::from(101),
+    }
+}

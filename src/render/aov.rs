@@ -1,0 +1,204 @@
+//! Outputs computed from the primary fragments: the preview beauty image and the
+//! geometry AOVs (coverage, depth, tangent, ambient occlusion).
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use super::image::Image;
+use super::primary::{FragmentKind, PrimaryFrame};
+use crate::accel::SceneAccel;
+use crate::rng::Rng;
+use crate::scene::Scene;
+use crate::shading::{preview, Look};
+
+/// Fraction of each pixel's weight that hit hair or skin.
+pub fn coverage(frame: &PrimaryFrame) -> Image {
+    per_pixel(frame, |frags| {
+        let c: f32 = frags
+            .iter()
+            .filter(|f| f.kind != FragmentKind::Background)
+            .map(|f| f.weight)
+            .sum();
+        Vec3::splat(c)
+    })
+}
+
+/// Nearest hit distance in the pixel (0 where nothing was hit).
+pub fn depth(frame: &PrimaryFrame) -> Image {
+    per_pixel(frame, |frags| {
+        let d = frags
+            .iter()
+            .filter(|f| f.kind != FragmentKind::Background)
+            .map(|f| f.distance)
+            .fold(f32::INFINITY, f32::min);
+        Vec3::splat(if d.is_finite() { d } else { 0.0 })
+    })
+}
+
+/// Weighted mean strand tangent over the pixel's strand fragments (zero elsewhere).
+pub fn tangent(frame: &PrimaryFrame) -> Image {
+    per_pixel(frame, |frags| {
+        frags
+            .iter()
+            .filter(|f| f.kind == FragmentKind::Strand)
+            .map(|f| f.surface.tangent * f.weight)
+            .sum()
+    })
+}
+
+/// Depth as a picture: near white, far dark, background black.
+pub fn depth_for_display(depth: &Image) -> Image {
+    let (mut lo, mut hi) = (f32::INFINITY, 0.0f32);
+    for p in &depth.pixels {
+        if p.x > 0.0 {
+            lo = lo.min(p.x);
+            hi = hi.max(p.x);
+        }
+    }
+    let span = (hi - lo).max(1e-6);
+    let mut out = depth.clone();
+    for p in &mut out.pixels {
+        *p = if p.x > 0.0 {
+            Vec3::splat(1.0 - 0.8 * (p.x - lo) / span)
+        } else {
+            Vec3::ZERO
+        };
+    }
+    out
+}
+
+/// Tangent as a picture: 0.5 + 0.5·T.
+pub fn tangent_for_display(tangent: &Image) -> Image {
+    let mut out = tangent.clone();
+    for p in &mut out.pixels {
+        *p = Vec3::splat(0.5) + 0.5 * *p;
+    }
+    out
+}
+
+/// Cosine-weighted unoccluded fraction of the hemisphere about the shading normal
+/// at each fragment (radial normal on strands, skin normal on skin), traced against
+/// hair and skin to infinity; background counts as 1. Returns the image and the
+/// number of rays traced.
+pub fn ambient_occlusion(
+    scene: &Scene,
+    accel: &SceneAccel,
+    frame: &PrimaryFrame,
+    rays_per_sample: u32,
+    seed: u64,
+) -> (Image, u64) {
+    let extent = scene.extent();
+    let rays_per_sample = rays_per_sample.max(1);
+    let results: Vec<(Vec3, u64)> = (0..frame.pixel_count())
+        .into_par_iter()
+        .map(|i| {
+            let mut rng = Rng::for_item(seed, i as u64, 0xa0, 0);
+            let mut value = 0.0f32;
+            let mut rays = 0u64;
+            for f in frame.pixel(i) {
+                if f.kind == FragmentKind::Background {
+                    value += f.weight;
+                    continue;
+                }
+                let n = f.surface.normal;
+                let origin = offset_origin(f.surface.position, n, f.surface.radius, extent);
+                let mut open = 0u32;
+                for _ in 0..rays_per_sample {
+                    let d = cosine_hemisphere(n, rng.next_f32(), rng.next_f32());
+                    if !accel.occluded(origin, d, 0.0, f32::INFINITY) {
+                        open += 1;
+                    }
+                }
+                rays += rays_per_sample as u64;
+                value += f.weight * open as f32 / rays_per_sample as f32;
+            }
+            (Vec3::splat(value), rays)
+        })
+        .collect();
+    let rays = results.iter().map(|r| r.1).sum();
+    let mut img = Image::new(frame.width, frame.height);
+    for (p, r) in img.pixels.iter_mut().zip(results) {
+        *p = r.0;
+    }
+    (img, rays)
+}
+
+/// Moves a ray origin off the surface along its normal: by 1% of the strand radius
+/// on hair (a neighbour strand closer than that is touching), by 1e-5 of the scene on
+/// skin, and always by more than the position's own rounding error.
+pub fn offset_origin(p: Vec3, n: Vec3, radius: f32, extent: f32) -> Vec3 {
+    let scale = if radius > 0.0 {
+        0.01 * radius
+    } else {
+        1e-5 * extent
+    };
+    let rounding = 16.0 * f32::EPSILON * p.abs().max_element();
+    p + n * (scale + rounding)
+}
+
+/// Direction about unit `n` with density cos θ / π.
+pub fn cosine_hemisphere(n: Vec3, u1: f32, u2: f32) -> Vec3 {
+    let r = u1.sqrt();
+    let phi = std::f32::consts::TAU * u2;
+    let z = (1.0 - u1).max(0.0).sqrt();
+    let (a, b) = n.any_orthonormal_pair();
+    (a * (r * phi.cos()) + b * (r * phi.sin()) + n * z).normalize()
+}
+
+/// The preview beauty image: each fragment shaded and weighted.
+pub fn preview_beauty(scene: &Scene, look: &Look, frame: &PrimaryFrame) -> Image {
+    let ambient = scene.environment.mean_radiance();
+    let lights = &scene.lights;
+    per_pixel(frame, |frags| {
+        frags
+            .iter()
+            .map(|f| {
+                let c = match f.kind {
+                    FragmentKind::Background => scene.environment.radiance(f.view_dir),
+                    FragmentKind::Skin => preview::skin(look, f.surface.normal, lights, ambient),
+                    FragmentKind::Strand => {
+                        let tint = scene.fur.colors[f.surface.strand as usize];
+                        preview::hair(look, tint, f.surface.tangent, -f.view_dir, lights, ambient)
+                    }
+                };
+                c * f.weight
+            })
+            .sum()
+    })
+}
+
+fn per_pixel(
+    frame: &PrimaryFrame,
+    f: impl Fn(&[super::primary::Fragment]) -> Vec3 + Sync,
+) -> Image {
+    let pixels: Vec<Vec3> = (0..frame.pixel_count())
+        .into_par_iter()
+        .map(|i| f(frame.pixel(i)))
+        .collect();
+    Image {
+        width: frame.width,
+        height: frame.height,
+        pixels,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cosine_hemisphere_has_mean_cosine_two_thirds() {
+        // E[cos θ] under cos θ/π is 2/3; Var = 1/2 − 4/9 = 1/18. 5 standard errors.
+        let n = Vec3::new(0.3, -0.4, 0.866).normalize();
+        let mut rng = Rng::new(2);
+        let count = 100_000;
+        let mut sum = 0.0f64;
+        for _ in 0..count {
+            let d = cosine_hemisphere(n, rng.next_f32(), rng.next_f32());
+            assert!((d.length() - 1.0).abs() < 1e-5 && d.dot(n) >= -1e-6);
+            sum += d.dot(n) as f64;
+        }
+        let se = (1.0 / 18.0 / count as f64).sqrt();
+        assert!((sum / count as f64 - 2.0 / 3.0).abs() < 5.0 * se);
+    }
+}

@@ -1,0 +1,129 @@
+//! Linear float images, tone mapping to 8-bit sRGB, and PNG/EXR files written
+//! atomically.
+
+use std::path::Path;
+
+use glam::Vec3;
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Image {
+    pub width: u32,
+    pub height: u32,
+    /// Linear RGB, row-major, row 0 at the top.
+    pub pixels: Vec<Vec3>,
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {message}")]
+pub struct OutputError {
+    pub path: String,
+    pub message: String,
+}
+
+/// sRGB transfer function of a linear value in [0, 1].
+pub fn srgb_encode(x: f32) -> f32 {
+    let x = x.clamp(0.0, 1.0);
+    if x <= 0.003_130_8 {
+        12.92 * x
+    } else {
+        1.055 * x.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+impl Image {
+    pub fn new(width: u32, height: u32) -> Self {
+        Self {
+            width,
+            height,
+            pixels: vec![Vec3::ZERO; (width * height) as usize],
+        }
+    }
+
+    /// 8-bit sRGB after scaling by 2^exposure (non-finite values show as magenta so
+    /// they can never hide in a picture).
+    pub fn to_srgb8(&self, exposure_stops: f32, encode: bool) -> Vec<u8> {
+        let scale = exposure_stops.exp2();
+        let mut out = Vec::with_capacity(self.pixels.len() * 3);
+        for p in &self.pixels {
+            let c = if p.is_finite() {
+                *p * scale
+            } else {
+                Vec3::new(1.0, 0.0, 1.0)
+            };
+            for v in c.to_array() {
+                let e = if encode {
+                    srgb_encode(v)
+                } else {
+                    v.clamp(0.0, 1.0)
+                };
+                out.push((e * 255.0 + 0.5) as u8);
+            }
+        }
+        out
+    }
+
+    pub fn save_png(
+        &self,
+        path: &Path,
+        exposure_stops: f32,
+        encode_srgb: bool,
+    ) -> Result<(), OutputError> {
+        let buf = image::RgbImage::from_raw(
+            self.width,
+            self.height,
+            self.to_srgb8(exposure_stops, encode_srgb),
+        )
+        .ok_or_else(|| err(path, "image size does not match its pixels".into()))?;
+        let mut bytes = std::io::Cursor::new(Vec::new());
+        buf.write_to(&mut bytes, image::ImageFormat::Png)
+            .map_err(|e| err(path, e.to_string()))?;
+        crate::io::write_atomically(path, bytes.get_ref()).map_err(|e| err(path, e.to_string()))
+    }
+
+    pub fn save_exr(&self, path: &Path) -> Result<(), OutputError> {
+        let raw: Vec<f32> = self.pixels.iter().flat_map(|p| p.to_array()).collect();
+        let buf = image::Rgb32FImage::from_raw(self.width, self.height, raw)
+            .ok_or_else(|| err(path, "image size does not match its pixels".into()))?;
+        let mut bytes = std::io::Cursor::new(Vec::new());
+        buf.write_to(&mut bytes, image::ImageFormat::OpenExr)
+            .map_err(|e| err(path, e.to_string()))?;
+        crate::io::write_atomically(path, bytes.get_ref()).map_err(|e| err(path, e.to_string()))
+    }
+
+    pub fn mean(&self) -> Vec3 {
+        let sum: glam::DVec3 = self.pixels.iter().map(|p| p.as_dvec3()).sum();
+        (sum / self.pixels.len().max(1) as f64).as_vec3()
+    }
+}
+
+fn err(path: &Path, message: String) -> OutputError {
+    OutputError {
+        path: path.display().to_string(),
+        message,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exr_round_trip_keeps_linear_floats() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("x.exr");
+        let mut img = Image::new(3, 2);
+        img.pixels[0] = Vec3::new(0.25, 7.5, 1234.0);
+        img.pixels[5] = Vec3::new(1e-4, 0.0, 2.0);
+        img.save_exr(&path).unwrap();
+        let back = image::open(&path).unwrap().into_rgb32f();
+        assert_eq!(back.get_pixel(0, 0).0, [0.25, 7.5, 1234.0]);
+        assert_eq!(back.get_pixel(2, 1).0, [1e-4, 0.0, 2.0]);
+    }
+
+    #[test]
+    fn srgb_encoding_hits_its_anchor_points() {
+        assert_eq!(srgb_encode(0.0), 0.0);
+        assert!((srgb_encode(1.0) - 1.0).abs() < 1e-6);
+        assert!((srgb_encode(0.18) - 0.4614).abs() < 1e-3);
+    }
+}

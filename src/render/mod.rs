@@ -1,0 +1,201 @@
+//! The frame pipeline (DESIGN.md): plan, primary pass, shading/outputs, stats. The
+//! CLI and the viewer drive the same `Renderer`.
+
+pub mod aov;
+pub mod image;
+pub mod plan;
+pub mod primary;
+pub mod stats;
+
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::accel::SceneAccel;
+use crate::scene::Scene;
+use crate::shading::Look;
+pub use image::Image;
+pub use plan::Plan;
+pub use primary::PrimaryFrame;
+pub use stats::Stats;
+
+/// Which picture a render produces.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Aov {
+    #[default]
+    Beauty,
+    Coverage,
+    Depth,
+    Tangent,
+    Ao,
+}
+
+impl Aov {
+    pub const ALL: [Aov; 5] = [
+        Aov::Beauty,
+        Aov::Coverage,
+        Aov::Depth,
+        Aov::Tangent,
+        Aov::Ao,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Aov::Beauty => "beauty",
+            Aov::Coverage => "coverage",
+            Aov::Depth => "depth",
+            Aov::Tangent => "tangent",
+            Aov::Ao => "ao",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Aov> {
+        Aov::ALL.into_iter().find(|a| a.name() == s)
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderSettings {
+    pub samples_per_pixel: u32,
+    pub ao_samples: u32,
+    pub seed: u64,
+    pub exposure_stops: f32,
+    pub aov: Aov,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        Self {
+            samples_per_pixel: 4,
+            ao_samples: 8,
+            seed: 1,
+            exposure_stops: 0.0,
+            aov: Aov::Beauty,
+        }
+    }
+}
+
+pub struct Renderer {
+    pub scene: Scene,
+    pub look: Look,
+    pub settings: RenderSettings,
+    accel: SceneAccel,
+    primary: Option<PrimaryFrame>,
+    image: Option<Image>,
+    stats: Stats,
+}
+
+impl Renderer {
+    /// Plans the frame and builds only the structures it needs.
+    pub fn new(scene: Scene, look: Look, settings: RenderSettings) -> Self {
+        let plan = Plan::new(&scene, &look, &settings);
+        let accel = SceneAccel::build(
+            &scene.fur,
+            scene.skin.as_ref(),
+            plan.hair_bvh,
+            plan.skin_bvh,
+        );
+        let mut stats = Stats {
+            plan,
+            timings_secs: Vec::new(),
+            rays: Default::default(),
+        };
+        if accel.hair.is_some() {
+            stats.time("hair bvh", accel.hair_build_secs);
+        }
+        if accel.skin.is_some() {
+            stats.time("skin bvh", accel.skin_build_secs);
+        }
+        Self {
+            scene,
+            look,
+            settings,
+            accel,
+            primary: None,
+            image: None,
+            stats,
+        }
+    }
+
+    pub fn plan(&self) -> &Plan {
+        &self.stats.plan
+    }
+
+    pub fn stats(&self) -> &Stats {
+        &self.stats
+    }
+
+    pub fn stats_mut(&mut self) -> &mut Stats {
+        &mut self.stats
+    }
+
+    pub fn accel(&self) -> &SceneAccel {
+        &self.accel
+    }
+
+    /// Runs the primary pass if it has not run for this camera and resolution.
+    pub fn primary(&mut self) -> &PrimaryFrame {
+        let (scene, accel, settings, stats) =
+            (&self.scene, &self.accel, &self.settings, &mut self.stats);
+        self.primary.get_or_insert_with(|| {
+            let t = Instant::now();
+            let frame = primary::trace(scene, accel, settings.samples_per_pixel, settings.seed);
+            stats.rays.primary += frame.fragments.len() as u64;
+            stats.time("primary", t.elapsed().as_secs_f64());
+            frame
+        })
+    }
+
+    /// Renders the frame's output (the plan's AOV) and returns it, linear.
+    pub fn render(&mut self) -> &Image {
+        self.primary();
+        let Renderer {
+            scene,
+            look,
+            settings,
+            accel,
+            primary,
+            image,
+            stats,
+        } = self;
+        image.get_or_insert_with(|| {
+            let Some(frame) = primary.as_ref() else {
+                return Image::new(scene.camera.width, scene.camera.height);
+            };
+            let t = Instant::now();
+            let (img, stage) = match settings.aov {
+                Aov::Beauty => (aov::preview_beauty(scene, look, frame), "shade"),
+                Aov::Coverage => (aov::coverage(frame), "coverage"),
+                Aov::Depth => (aov::depth(frame), "depth"),
+                Aov::Tangent => (aov::tangent(frame), "tangent"),
+                Aov::Ao => {
+                    let (img, rays) = aov::ambient_occlusion(
+                        scene,
+                        accel,
+                        frame,
+                        settings.ao_samples,
+                        settings.seed,
+                    );
+                    stats.rays.ao += rays;
+                    (img, "ao")
+                }
+            };
+            stats.time(stage, t.elapsed().as_secs_f64());
+            img
+        })
+    }
+
+    /// The output as it should look in a PNG: tone-mapped beauty, or the AOV mapped
+    /// to [0, 1] for display. Returns the image and whether it is sRGB-encoded.
+    pub fn display_image(&mut self) -> (Image, bool) {
+        let aov = self.settings.aov;
+        let img = self.render().clone();
+        match aov {
+            Aov::Beauty => (img, true),
+            Aov::Depth => (aov::depth_for_display(&img), false),
+            Aov::Tangent => (aov::tangent_for_display(&img), false),
+            Aov::Coverage | Aov::Ao => (img, false),
+        }
+    }
+}

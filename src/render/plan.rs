@@ -1,0 +1,108 @@
+//! The frame plan (DESIGN.md step 1): from the scene, look and settings, decide which
+//! structures and passes this frame needs, so nothing else is built or traced. It is
+//! printed by the CLI and written into the stats, so tests assert on it.
+
+use serde::Serialize;
+
+use super::{Aov, RenderSettings};
+use crate::scene::Scene;
+use crate::shading::Look;
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Plan {
+    pub width: u32,
+    pub height: u32,
+    pub samples_per_pixel: u32,
+    pub strands: usize,
+    pub segments: usize,
+    pub skin_triangles: usize,
+    /// BVH over strand segments: only when there is fur.
+    pub hair_bvh: bool,
+    /// BVH over skin triangles: only when there is skin.
+    pub skin_bvh: bool,
+    /// BVH over emissive objects: none exist yet, so never.
+    pub object_bvh: bool,
+    pub environment: String,
+    /// Environment texture lookups happen only for a map or sky.
+    pub env_lookups: bool,
+    pub aov: Aov,
+    /// Ambient-occlusion rays per primary sample (0 unless the ao output is asked for).
+    pub ao_rays_per_sample: u32,
+    /// Kajiya-Kay specular evaluated only when k_s > 0.
+    pub specular: bool,
+    pub lights: usize,
+}
+
+impl Plan {
+    pub fn new(scene: &Scene, look: &Look, settings: &RenderSettings) -> Self {
+        let skin_triangles = scene.skin.as_ref().map_or(0, |m| m.triangle_count());
+        Plan {
+            width: scene.camera.width,
+            height: scene.camera.height,
+            samples_per_pixel: settings.samples_per_pixel,
+            strands: scene.fur.strand_count(),
+            segments: scene.fur.segment_count(),
+            skin_triangles,
+            hair_bvh: !scene.fur.is_empty(),
+            skin_bvh: skin_triangles > 0,
+            object_bvh: false,
+            environment: scene.environment.describe(),
+            env_lookups: !scene.environment.is_constant(),
+            aov: settings.aov,
+            ao_rays_per_sample: if settings.aov == Aov::Ao {
+                settings.ao_samples
+            } else {
+                0
+            },
+            specular: look.specular > 0.0 && settings.aov == Aov::Beauty,
+            lights: scene.lights.len(),
+        }
+    }
+}
+
+impl std::fmt::Display for Plan {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let yes_no = |b: bool| if b { "build" } else { "skip" };
+        writeln!(f, "plan:")?;
+        writeln!(
+            f,
+            "  image        {}x{}, {} samples/pixel",
+            self.width, self.height, self.samples_per_pixel
+        )?;
+        writeln!(
+            f,
+            "  hair BVH     {} ({} strands, {} segments)",
+            yes_no(self.hair_bvh),
+            self.strands,
+            self.segments
+        )?;
+        writeln!(
+            f,
+            "  skin BVH     {} ({} triangles)",
+            yes_no(self.skin_bvh),
+            self.skin_triangles
+        )?;
+        writeln!(
+            f,
+            "  object BVH   {} (no emissive objects)",
+            yes_no(self.object_bvh)
+        )?;
+        writeln!(f, "  environment  {}", self.environment)?;
+        writeln!(f, "  output       {}", self.aov.name())?;
+        match self.aov {
+            Aov::Ao => writeln!(
+                f,
+                "  ao rays      {} per sample, against hair and skin",
+                self.ao_rays_per_sample
+            )?,
+            Aov::Beauty => writeln!(
+                f,
+                "  shading      preview: Kajiya-Kay hair, Lambert skin, {} distant light(s){}",
+                self.lights,
+                if self.specular { "" } else { ", no specular" }
+            )?,
+            _ => writeln!(f, "  shading      none (geometry output)")?,
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,52 @@
+//! What a render did: the plan, time per stage and rays by kind. Written as JSON by
+//! `--stats`, read by tests and later by the report.
+
+use serde::Serialize;
+
+use super::plan::Plan;
+
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct RayCounts {
+    pub primary: u64,
+    pub ao: u64,
+}
+
+impl RayCounts {
+    pub fn total(&self) -> u64 {
+        self.primary + self.ao
+    }
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Stats {
+    pub plan: Plan,
+    /// (stage, seconds), in the order the stages ran.
+    pub timings_secs: Vec<(String, f64)>,
+    pub rays: RayCounts,
+}
+
+impl Stats {
+    pub fn time(&mut self, stage: &str, secs: f64) {
+        self.timings_secs.push((stage.to_string(), secs));
+    }
+
+    pub fn secs(&self, stage: &str) -> Option<f64> {
+        self.timings_secs
+            .iter()
+            .find(|(s, _)| s == stage)
+            .map(|(_, t)| *t)
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
+    }
+
+    pub fn summary(&self) -> String {
+        let mut s = String::from("timings:\n");
+        for (stage, t) in &self.timings_secs {
+            s += &format!("  {stage:<12} {:>9.3} s\n", t);
+        }
+        s += &format!("rays: {} primary, {} ao\n", self.rays.primary, self.rays.ao);
+        s
+    }
+}

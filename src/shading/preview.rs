@@ -1,0 +1,38 @@
+//! The preview shading of the foundation: Kajiya-Kay hair and Lambert skin under the
+//! scene's distant lights, plus the environment's mean radiance as an ambient term.
+//! No rays: it shows geometry and tangents quickly. Gathering replaces it.
+
+use glam::Vec3;
+
+use super::{kajiya_kay, Look};
+use crate::scene::DirectionalLight;
+
+/// Hair radiance toward `eye` (unit, toward the eye) at tangent `t`.
+pub fn hair(
+    look: &Look,
+    tint: Vec3,
+    t: Vec3,
+    eye: Vec3,
+    lights: &[DirectionalLight],
+    ambient: Vec3,
+) -> Vec3 {
+    let kd = look.hair_color * tint;
+    let mut diffuse = ambient;
+    let mut spec = Vec3::ZERO;
+    for l in lights {
+        diffuse += l.radiance * kajiya_kay::diffuse(t, l.direction);
+        if look.specular > 0.0 {
+            spec += l.radiance * kajiya_kay::specular(t, l.direction, eye, look.specular_exponent);
+        }
+    }
+    kd * diffuse + look.specular * spec
+}
+
+/// Lambert skin with normal `n`.
+pub fn skin(look: &Look, n: Vec3, lights: &[DirectionalLight], ambient: Vec3) -> Vec3 {
+    let mut e = ambient;
+    for l in lights {
+        e += l.radiance * n.dot(l.direction).max(0.0);
+    }
+    look.skin_color * e
+}

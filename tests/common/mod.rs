@@ -1,0 +1,49 @@
+#![allow(dead_code)]
+//! Helpers shared by the integration tests.
+
+use std::path::{Path, PathBuf};
+
+use furgather::{Aov, Image, Preset, Renderer};
+
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn preset(name: &str) -> Preset {
+    Preset::load(&root().join("presets").join(name)).unwrap()
+}
+
+/// Shrinks a preset's image (keeping its aspect) and sample count for quick tests.
+pub fn shrink(p: &mut Preset, width: u32, spp: u32) {
+    let c = &mut p.file.camera;
+    let h = ((width as f64) * c.height as f64 / c.width as f64)
+        .round()
+        .max(1.0) as u32;
+    c.width = width;
+    c.height = h;
+    p.file.render.samples_per_pixel = spp;
+    p.validate().unwrap();
+}
+
+pub fn render(p: &Preset, aov: Aov) -> (Image, furgather::Stats) {
+    let scene = p.scene().unwrap();
+    let mut settings = p.render_settings();
+    settings.aov = aov;
+    let mut r = Renderer::new(scene, p.look(), settings);
+    let img = r.render().clone();
+    (img, r.stats().clone())
+}
+
+pub fn preset_files() -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(root().join("presets"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    v.sort();
+    v
+}
+
+pub fn exists(p: &Path) -> bool {
+    p.exists()
+}

@@ -1,0 +1,100 @@
+//! Whole-render properties: analytic coverage, determinism, the plan.
+
+mod common;
+
+use furgather::{Aov, Preset, Renderer};
+
+fn furless_sphere(width: u32, spp: u32) -> Preset {
+    Preset::from_toml(
+        &format!(
+            "[skin]\nshape = \"sphere\"\nradius = 1.0\nrings = 512\n[fur]\nstrands = 0\n\
+             [camera]\nposition = [0, 0, 5]\ntarget = [0, 0, 0]\nfov_deg = 40\nwidth = {width}\nheight = {width}\n\
+             [render]\nsamples_per_pixel = {spp}\n"
+        ),
+        "furless.toml",
+        None,
+    )
+    .unwrap()
+}
+
+#[test]
+fn coverage_of_a_furless_sphere_matches_the_analytic_disc() {
+    let p = furless_sphere(256, 16);
+    let (cov, stats) = common::render(&p, Aov::Coverage);
+    assert!(!stats.plan.hair_bvh, "no fur, so no hair BVH");
+    let measured: f64 = cov.pixels.iter().map(|c| c.x as f64).sum();
+    // The silhouette of a sphere of radius R seen from distance D on the axis is a
+    // circle of angular radius asin(R/D): on the image plane, radius f·tan(asin(R/D)).
+    let (r, d) = (1.0f64, 5.0f64);
+    let focal_px = 128.0 / (20.0f64.to_radians()).tan();
+    let radius_px = focal_px * (r / (d * d - r * r).sqrt());
+    let exact = std::f64::consts::PI * radius_px * radius_px;
+    let rel = (measured / exact - 1.0).abs();
+    assert!(
+        rel < 0.005,
+        "coverage {measured:.1} px² vs disc {exact:.1} px² ({:.3}%)",
+        rel * 100.0
+    );
+}
+
+#[test]
+fn render_is_bit_identical_for_any_thread_count() {
+    let mut p = common::preset("default.toml");
+    common::shrink(&mut p, 64, 4);
+    p.file.render.ao_samples = 2;
+    let run = |threads: usize, aov: Aov| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| common::render(&p, aov).0)
+    };
+    for aov in [Aov::Beauty, Aov::Ao] {
+        let a = run(1, aov);
+        let b = run(3, aov);
+        assert!(a
+            .pixels
+            .iter()
+            .zip(&b.pixels)
+            .all(|(x, y)| x.to_array().map(f32::to_bits) == y.to_array().map(f32::to_bits)));
+    }
+}
+
+#[test]
+fn plan_builds_only_what_the_scene_needs() {
+    // No skin: no skin BVH, and no fur can grow.
+    let p = Preset::from_toml(
+        "[skin]\nshape = \"none\"\n[environment]\nkind = \"constant\"\n",
+        "x.toml",
+        None,
+    )
+    .unwrap();
+    let scene = p.scene().unwrap();
+    let r = Renderer::new(scene, p.look(), p.render_settings());
+    let plan = r.plan();
+    assert!(!plan.skin_bvh && !plan.hair_bvh && !plan.object_bvh);
+    assert!(!plan.env_lookups, "constant environment needs no lookups");
+    assert!(r.accel().skin.is_none() && r.accel().hair.is_none());
+    // Fur on a sphere under a map: both BVHs and lookups; k_s = 0 drops specular.
+    let mut p = common::preset("default.toml");
+    common::shrink(&mut p, 32, 1);
+    p.file.look.specular = 0.0;
+    let r = Renderer::new(p.scene().unwrap(), p.look(), p.render_settings());
+    let plan = r.plan();
+    assert!(plan.skin_bvh && plan.hair_bvh && plan.env_lookups && !plan.specular);
+    assert_eq!(
+        plan.ao_rays_per_sample, 0,
+        "no ao rays unless the ao output is asked for"
+    );
+    let text = plan.to_string();
+    assert!(text.contains("object BVH   skip"), "{text}");
+}
+
+#[test]
+fn beauty_render_traces_no_ao_rays() {
+    let mut p = common::preset("default.toml");
+    common::shrink(&mut p, 32, 2);
+    let (_, stats) = common::render(&p, Aov::Beauty);
+    assert_eq!(stats.rays.ao, 0);
+    assert!(stats.secs("primary").is_some() && stats.secs("hair bvh").is_some());
+}
