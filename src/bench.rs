@@ -75,6 +75,7 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
         );
     }
     let accel = SceneAccel::build(&scene.fur, scene.skin.as_ref(), true, true);
+    let settings_for_gather = settings.clone();
     let rays = (w as u64) * (h as u64) * spp as u64;
     let (all_secs, frame) = best_of(repeat, || {
         primary::trace(&scene, &accel, spp, settings.seed)
@@ -108,6 +109,80 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
             one_secs * 1e3,
             rays as f64 / one_secs / 1e6,
             one_secs / all_secs
+        );
+    }
+    // Gather: one progressive pass over the primary fragments, as the preset sets it.
+    let mut renderer = crate::render::Renderer::new(scene, preset.look(), settings_for_gather);
+    renderer.primary();
+    let t = Instant::now();
+    renderer.run_pass();
+    let gather_secs = t.elapsed().as_secs_f64();
+    let g = renderer.stats().rays.gather();
+    let _ = writeln!(
+        out,
+        "  gather pass      {:>9.3} ms   {:.2} M gather rays/s ({} rays: {} diffuse, {} specular, {} skin; occlusion {})",
+        gather_secs * 1e3,
+        g as f64 / gather_secs / 1e6,
+        g,
+        renderer.stats().rays.diffuse,
+        renderer.stats().rays.specular,
+        renderer.stats().rays.skin,
+        renderer.plan().occlusion
+    );
+    Ok(out)
+}
+
+/// rRMSE of each ξ1 sampler at equal ray count (the preset's passes and rays) against
+/// a reference of 16× the passes with the same sampler family averaged, over the
+/// pixels the object covers.
+pub fn samplers(preset: &Preset) -> Result<String, Error> {
+    use crate::render::{metrics, Aov, Renderer};
+    use crate::shading::sampling::{Sampler, TALK_RAISE};
+    let scene = preset.scene()?;
+    let base = preset.render_settings();
+    let mut out = String::new();
+    let render = |sampler: Sampler, passes: u32, seed: u64| {
+        let mut s = base.clone();
+        s.sampler = sampler;
+        s.passes = passes;
+        s.seed = seed;
+        let mut r = Renderer::new(scene.clone(), preset.look(), s);
+        let img = r.render().clone();
+        (img, r.stats().rays.gather())
+    };
+    let mut cov_settings = base.clone();
+    cov_settings.aov = Aov::Coverage;
+    let coverage = Renderer::new(scene.clone(), preset.look(), cov_settings)
+        .render()
+        .clone();
+    let mask = |i: usize| coverage.pixels[i].x > 0.999;
+    // The reference: the semicircle sampler at 16× the passes (every sampler is
+    // unbiased, so any would do; its own noise is reported below).
+    let ref_passes = base.passes * 16;
+    let (reference, _) = render(Sampler::Semicircle, ref_passes, base.seed ^ 0x5eed);
+    let (reference2, _) = render(Sampler::Semicircle, ref_passes, base.seed ^ 0xbeef);
+    let _ = writeln!(
+        out,
+        "samplers at equal rays ({} passes x {} diffuse + {} specular rays per hair hit), rRMSE over covered pixels:",
+        base.passes, base.diffuse_rays, base.specular_rays
+    );
+    let _ = writeln!(
+        out,
+        "  reference: semicircle, {ref_passes} passes; two independent references differ by {:.4}",
+        metrics::relative_rmse(&reference2, &reference, mask)
+    );
+    for sampler in [
+        Sampler::Uniform,
+        Sampler::RaisedTriangle { raise: TALK_RAISE },
+        Sampler::Semicircle,
+    ] {
+        let (img, rays) = render(sampler, base.passes, base.seed);
+        let _ = writeln!(
+            out,
+            "  {:<32} rRMSE {:.4}   ({} gather rays)",
+            sampler.name(),
+            metrics::relative_rmse(&img, &reference, mask),
+            rays
         );
     }
     Ok(out)

@@ -30,6 +30,9 @@ struct SizeArgs {
     /// Override the preset's samples per pixel.
     #[arg(long)]
     spp: Option<u32>,
+    /// Override the preset's number of progressive gather passes.
+    #[arg(long)]
+    passes: Option<u32>,
 }
 
 #[derive(Subcommand)]
@@ -76,6 +79,10 @@ enum Command {
         /// Timed repetitions of each measurement.
         #[arg(long, default_value_t = 3)]
         repeat: u32,
+        /// Also compare the ξ1 samplers' rRMSE at equal ray count on this preset
+        /// (e.g. presets/default.toml) against a many-pass reference.
+        #[arg(long)]
+        samplers: bool,
         #[command(flatten)]
         size: SizeArgs,
     },
@@ -96,6 +103,9 @@ fn apply_size(preset: &mut Preset, size: &SizeArgs) -> Result<(), Error> {
     }
     if let Some(spp) = size.spp {
         preset.file.render.samples_per_pixel = spp;
+    }
+    if let Some(passes) = size.passes {
+        preset.file.render.passes = passes;
     }
     preset.validate()?;
     Ok(())
@@ -185,6 +195,7 @@ fn run(cli: Cli) -> Result<(), Error> {
         Command::Bench {
             preset,
             repeat,
+            samplers,
             size,
         } => {
             let path = preset.unwrap_or_else(|| PathBuf::from("presets/paper.toml"));
@@ -192,6 +203,9 @@ fn run(cli: Cli) -> Result<(), Error> {
             apply_size(&mut p, &size)?;
             let report = furgather::bench::run(&p, repeat.max(1))?;
             print!("{report}");
+            if samplers {
+                print!("{}", furgather::bench::samplers(&p)?);
+            }
             Ok(())
         }
     }

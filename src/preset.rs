@@ -12,8 +12,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::render::RenderSettings;
 use crate::scene::env::{EnvKind, EnvMap, Sky};
-use crate::scene::{DirectionalLight, Environment, Fur, GrowParams, Scene, SceneError, TriMesh};
-use crate::shading::Look;
+use crate::scene::{
+    DirectionalLight, Emitter, Environment, Fur, GrowParams, Scene, SceneError, TriMesh,
+};
+use crate::shading::sampling::Sampler;
+use crate::shading::{Look, Model, Occlusion};
 
 pub const DEFAULT_PRESET_TOML: &str = include_str!("../presets/default.toml");
 const DEFAULT_PRESET_NAME: &str = "<embedded default preset>";
@@ -186,6 +189,13 @@ pub struct LookSection {
     pub specular: f32,
     pub specular_exponent: f32,
     pub skin_color: [f32; 3],
+    /// β_d and β_s, degrees.
+    pub blur_diffuse_deg: f32,
+    pub blur_specular_deg: f32,
+    /// "none" or "skin".
+    pub occlusion: String,
+    /// "cone-shell" (area-lit gathering) or "kajiya-kay" (point-lit reference).
+    pub model: String,
 }
 
 impl Default for LookSection {
@@ -196,14 +206,54 @@ impl Default for LookSection {
             specular: l.specular,
             specular_exponent: l.specular_exponent,
             skin_color: l.skin_color.to_array(),
+            blur_diffuse_deg: l.blur_diffuse_rad.to_degrees(),
+            blur_specular_deg: l.blur_specular_rad.to_degrees(),
+            occlusion: l.occlusion.name().into(),
+            model: l.model.name().into(),
         }
     }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EmissiveSection {
+    /// "quad" (center, normal, width, height) or "mesh" (mesh, scale, center).
+    pub shape: String,
+    pub radiance: [f32; 3],
+    #[serde(default)]
+    pub center: [f32; 3],
+    #[serde(default = "default_up")]
+    pub normal: [f32; 3],
+    #[serde(default = "one")]
+    pub width: f32,
+    #[serde(default = "one")]
+    pub height: f32,
+    #[serde(default)]
+    pub mesh: Option<String>,
+    #[serde(default = "one")]
+    pub scale: f32,
+}
+
+fn default_up() -> [f32; 3] {
+    [0.0, 1.0, 0.0]
+}
+
+fn one() -> f32 {
+    1.0
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RenderSection {
     pub samples_per_pixel: u32,
+    pub passes: u32,
+    pub diffuse_rays: u32,
+    pub specular_rays: u32,
+    pub skin_rays: u32,
+    /// "uniform", "raised-triangle" or "semicircle".
+    pub sampler: String,
+    /// The raised triangle's end density a ∈ (0, 1]; the talk's is 8/9.
+    pub raise: f32,
     pub ao_samples: u32,
     pub seed: u64,
     pub exposure_stops: f32,
@@ -214,6 +264,12 @@ impl Default for RenderSection {
         let r = RenderSettings::default();
         Self {
             samples_per_pixel: r.samples_per_pixel,
+            passes: r.passes,
+            diffuse_rays: r.diffuse_rays,
+            specular_rays: r.specular_rays,
+            skin_rays: r.skin_rays,
+            sampler: "raised-triangle".into(),
+            raise: crate::shading::sampling::TALK_RAISE,
             ao_samples: r.ao_samples,
             seed: r.seed,
             exposure_stops: r.exposure_stops,
@@ -230,6 +286,7 @@ pub struct PresetFile {
     pub camera: CameraSection,
     pub environment: EnvironmentSection,
     pub lights: Vec<LightSection>,
+    pub emissive: Vec<EmissiveSection>,
     pub look: LookSection,
     pub render: RenderSection,
 }
@@ -533,6 +590,10 @@ impl Preset {
             specular: l.specular,
             specular_exponent: l.specular_exponent,
             skin_color: l.skin_color.into(),
+            blur_diffuse_rad: l.blur_diffuse_deg.to_radians(),
+            blur_specular_rad: l.blur_specular_deg.to_radians(),
+            occlusion: Occlusion::parse(&l.occlusion).unwrap_or_default(),
+            model: Model::parse(&l.model).unwrap_or_default(),
         }
     }
 
@@ -540,6 +601,15 @@ impl Preset {
         let r = &self.file.render;
         RenderSettings {
             samples_per_pixel: r.samples_per_pixel,
+            passes: r.passes,
+            diffuse_rays: r.diffuse_rays,
+            specular_rays: r.specular_rays,
+            skin_rays: r.skin_rays,
+            sampler: match r.sampler.as_str() {
+                "uniform" => Sampler::Uniform,
+                "semicircle" => Sampler::Semicircle,
+                _ => Sampler::RaisedTriangle { raise: r.raise },
+            },
             ao_samples: r.ao_samples,
             seed: r.seed,
             exposure_stops: r.exposure_stops,
@@ -661,9 +731,30 @@ impl Preset {
     pub fn scene(&self) -> Result<Scene, PresetError> {
         let skin = self.skin()?;
         let fur = self.fur(skin.as_ref())?;
+        let mut emitters = Vec::new();
+        for e in &self.file.emissive {
+            let center = Vec3::from(e.center);
+            let radiance = Vec3::from(e.radiance);
+            emitters.push(match e.shape.as_str() {
+                "mesh" => {
+                    let rel = e.mesh.as_deref().unwrap_or_default();
+                    let world_from_file = glam::Affine3A::from_scale_rotation_translation(
+                        Vec3::splat(e.scale),
+                        glam::Quat::IDENTITY,
+                        center,
+                    );
+                    Emitter {
+                        mesh: TriMesh::load_gltf(&self.resolve(rel), world_from_file)?,
+                        radiance,
+                    }
+                }
+                _ => Emitter::quad(center, Vec3::from(e.normal), e.width, e.height, radiance),
+            });
+        }
         Ok(Scene {
             fur,
             skin,
+            emitters,
             environment: self.environment()?,
             lights: self
                 .file

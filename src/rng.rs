@@ -76,9 +76,59 @@ impl Rng {
     }
 }
 
+/// n stratified points in [0,1)²: a jittered √n×√n grid when n is square, otherwise
+/// Latin-hypercube (n-rooks) samples; both stratify each axis.
+pub fn stratified_2d(n: u32, rng: &mut Rng, out: &mut Vec<(f32, f32)>) {
+    out.clear();
+    let k = (n as f64).sqrt().round() as u32;
+    if k * k == n {
+        for j in 0..k {
+            for i in 0..k {
+                out.push((
+                    (i as f32 + rng.next_f32()) / k as f32,
+                    (j as f32 + rng.next_f32()) / k as f32,
+                ));
+            }
+        }
+    } else {
+        for i in 0..n {
+            out.push(((i as f32 + rng.next_f32()) / n as f32, 0.0));
+        }
+        // Shuffle the y strata (Fisher–Yates) so x and y are decorrelated.
+        let mut ys: Vec<u32> = (0..n).collect();
+        for i in (1..n as usize).rev() {
+            let j = rng.below(i as u32 + 1) as usize;
+            ys.swap(i, j);
+        }
+        for (o, y) in out.iter_mut().zip(ys) {
+            o.1 = (y as f32 + rng.next_f32()) / n as f32;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stratified_points_cover_each_axis() {
+        let mut rng = Rng::new(1);
+        let mut out = Vec::new();
+        for n in [1u32, 2, 3, 4, 5, 9, 16, 7] {
+            stratified_2d(n, &mut rng, &mut out);
+            assert_eq!(out.len(), n as usize);
+            // One sample in each of n strata along x when n is not square; one per
+            // column of the grid when it is.
+            let k = (n as f64).sqrt().round() as u32;
+            let strata = if k * k == n { k } else { n };
+            let mut seen = vec![0u32; strata as usize];
+            for &(x, y) in &out {
+                assert!((0.0..1.0).contains(&x) && (0.0..1.0).contains(&y));
+                seen[(x * strata as f32) as usize] += 1;
+            }
+            assert!(seen.iter().all(|&c| c == n / strata), "n {n}: {seen:?}");
+        }
+    }
 
     #[test]
     fn f32_stays_below_one_and_has_uniform_mean() {

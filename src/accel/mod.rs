@@ -31,11 +31,71 @@ pub struct SkinBvh {
     tri_ids: Vec<u32>,
 }
 
-/// What the frame needs, built by the plan: either BVH may be absent.
+/// Emissive triangles of every emitter, with the emitter each belongs to.
+pub struct ObjectBvh {
+    bvh: CwBvh,
+    tris: Vec<[Vec3; 3]>,
+    emitter: Vec<u32>,
+}
+
+impl ObjectBvh {
+    pub fn build(emitters: &[crate::scene::Emitter]) -> Option<Self> {
+        let mut tris = Vec::new();
+        let mut owner = Vec::new();
+        for (e, em) in emitters.iter().enumerate() {
+            for i in 0..em.mesh.triangle_count() {
+                tris.push(em.mesh.triangle(i));
+                owner.push(e as u32);
+            }
+        }
+        if tris.is_empty() {
+            return None;
+        }
+        let prims: Vec<obvhs::triangle::Triangle> = tris
+            .iter()
+            .map(|t| obvhs::triangle::Triangle {
+                v0: t[0].into(),
+                v1: t[1].into(),
+                v2: t[2].into(),
+            })
+            .collect();
+        let bvh = obvhs::cwbvh::builder::build_cwbvh_from_tris(
+            &prims,
+            build_params(),
+            &mut Duration::default(),
+        );
+        let order = &bvh.primitive_indices;
+        Some(Self {
+            tris: order.iter().map(|&i| tris[i as usize]).collect(),
+            emitter: order.iter().map(|&i| owner[i as usize]).collect(),
+            bvh,
+        })
+    }
+
+    /// Nearest emitter hit: (distance, emitter index).
+    pub fn closest(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<(f32, u32)> {
+        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
+        let mut best = None;
+        let mut hit = obvhs::ray::RayHit::none();
+        self.bvh.ray_traverse(ray, &mut hit, |r, id| {
+            match triangle::intersect(&self.tris[id], origin, dir, r.tmin, r.tmax) {
+                Some(h) => {
+                    best = Some((h.t, self.emitter[id]));
+                    h.t
+                }
+                None => f32::INFINITY,
+            }
+        });
+        best
+    }
+}
+
+/// What the frame needs, built by the plan: any BVH may be absent.
 #[derive(Default)]
 pub struct SceneAccel {
     pub hair: Option<HairBvh>,
     pub skin: Option<SkinBvh>,
+    pub objects: Option<ObjectBvh>,
     pub hair_build_secs: f64,
     pub skin_build_secs: f64,
 }

@@ -9,7 +9,7 @@ use super::primary::{FragmentKind, PrimaryFrame};
 use crate::accel::SceneAccel;
 use crate::rng::Rng;
 use crate::scene::Scene;
-use crate::shading::{preview, Look};
+use crate::shading::{point_lit, Look};
 
 /// Fraction of each pixel's weight that hit hair or skin.
 pub fn coverage(frame: &PrimaryFrame) -> Image {
@@ -145,9 +145,9 @@ pub fn cosine_hemisphere(n: Vec3, u1: f32, u2: f32) -> Vec3 {
     (a * (r * phi.cos()) + b * (r * phi.sin()) + n * z).normalize()
 }
 
-/// The preview beauty image: each fragment shaded and weighted.
-pub fn preview_beauty(scene: &Scene, look: &Look, frame: &PrimaryFrame) -> Image {
-    let ambient = scene.environment.mean_radiance();
+/// The point-lit beauty image (Kajiya-Kay hair, Lambert skin under the distant
+/// lights, plus `ambient`): each fragment shaded and weighted.
+pub fn point_lit_beauty(scene: &Scene, look: &Look, frame: &PrimaryFrame, ambient: Vec3) -> Image {
     let lights = &scene.lights;
     per_pixel(frame, |frags| {
         frags
@@ -155,10 +155,10 @@ pub fn preview_beauty(scene: &Scene, look: &Look, frame: &PrimaryFrame) -> Image
             .map(|f| {
                 let c = match f.kind {
                     FragmentKind::Background => scene.environment.radiance(f.view_dir),
-                    FragmentKind::Skin => preview::skin(look, f.surface.normal, lights, ambient),
+                    FragmentKind::Skin => point_lit::skin(look, f.surface.normal, lights, ambient),
                     FragmentKind::Strand => {
                         let tint = scene.fur.colors[f.surface.strand as usize];
-                        preview::hair(look, tint, f.surface.tangent, -f.view_dir, lights, ambient)
+                        point_lit::hair(look, tint, f.surface.tangent, -f.view_dir, lights, ambient)
                     }
                 };
                 c * f.weight

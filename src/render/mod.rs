@@ -2,7 +2,9 @@
 //! CLI and the viewer drive the same `Renderer`.
 
 pub mod aov;
+pub mod gather;
 pub mod image;
+pub mod metrics;
 pub mod plan;
 pub mod primary;
 pub mod stats;
@@ -13,6 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::accel::SceneAccel;
 use crate::scene::Scene;
+use crate::shading::sampling::Sampler;
 use crate::shading::Look;
 pub use image::Image;
 pub use plan::Plan;
@@ -58,6 +61,12 @@ impl Aov {
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderSettings {
     pub samples_per_pixel: u32,
+    /// Progressive passes a render runs; each adds the rays below to every hit.
+    pub passes: u32,
+    pub diffuse_rays: u32,
+    pub specular_rays: u32,
+    pub skin_rays: u32,
+    pub sampler: Sampler,
     pub ao_samples: u32,
     pub seed: u64,
     pub exposure_stops: f32,
@@ -68,6 +77,13 @@ impl Default for RenderSettings {
     fn default() -> Self {
         Self {
             samples_per_pixel: 4,
+            passes: 4,
+            diffuse_rays: 4,
+            specular_rays: 4,
+            skin_rays: 4,
+            sampler: Sampler::RaisedTriangle {
+                raise: crate::shading::sampling::TALK_RAISE,
+            },
             ao_samples: 8,
             seed: 1,
             exposure_stops: 0.0,
@@ -82,6 +98,8 @@ pub struct Renderer {
     pub settings: RenderSettings,
     accel: SceneAccel,
     primary: Option<PrimaryFrame>,
+    sums: Vec<gather::FragmentSums>,
+    passes_done: u32,
     image: Option<Image>,
     stats: Stats,
 }
@@ -90,17 +108,23 @@ impl Renderer {
     /// Plans the frame and builds only the structures it needs.
     pub fn new(scene: Scene, look: Look, settings: RenderSettings) -> Self {
         let plan = Plan::new(&scene, &look, &settings);
-        let accel = SceneAccel::build(
+        let mut accel = SceneAccel::build(
             &scene.fur,
             scene.skin.as_ref(),
             plan.hair_bvh,
             plan.skin_bvh,
         );
         let mut stats = Stats {
-            plan,
             timings_secs: Vec::new(),
             rays: Default::default(),
+            passes: 0,
+            plan,
         };
+        if stats.plan.object_bvh {
+            let t = Instant::now();
+            accel.objects = crate::accel::ObjectBvh::build(&scene.emitters);
+            stats.time("object bvh", t.elapsed().as_secs_f64());
+        }
         if accel.hair.is_some() {
             stats.time("hair bvh", accel.hair_build_secs);
         }
@@ -113,6 +137,8 @@ impl Renderer {
             settings,
             accel,
             primary: None,
+            sums: Vec::new(),
+            passes_done: 0,
             image: None,
             stats,
         }
@@ -147,8 +173,13 @@ impl Renderer {
         })
     }
 
-    /// Renders the frame's output (the plan's AOV) and returns it, linear.
-    pub fn render(&mut self) -> &Image {
+    pub fn passes_done(&self) -> u32 {
+        self.passes_done
+    }
+
+    /// Adds one progressive gather pass (cone-shell beauty only; other outputs are
+    /// complete after the primary pass).
+    pub fn run_pass(&mut self) {
         self.primary();
         let Renderer {
             scene,
@@ -156,8 +187,54 @@ impl Renderer {
             settings,
             accel,
             primary,
+            sums,
+            passes_done,
             image,
             stats,
+        } = self;
+        let Some(frame) = primary.as_ref() else {
+            return;
+        };
+        if stats.plan.aov == Aov::Beauty
+            && stats.plan.model == crate::shading::Model::ConeShell.name()
+        {
+            if sums.len() != frame.fragments.len() {
+                *sums = vec![gather::FragmentSums::default(); frame.fragments.len()];
+            }
+            let t = Instant::now();
+            let rays = gather::run_pass(scene, look, settings, accel, frame, sums, *passes_done);
+            stats.rays.diffuse += rays.diffuse;
+            stats.rays.specular += rays.specular;
+            stats.rays.skin += rays.skin;
+            stats.time("gather", t.elapsed().as_secs_f64());
+        }
+        *passes_done += 1;
+        stats.passes = *passes_done;
+        *image = None;
+    }
+
+    /// Renders the frame's output (the plan's AOV) and returns it, linear: runs the
+    /// planned passes that have not run yet, then resolves.
+    pub fn render(&mut self) -> &Image {
+        while self.passes_done < self.stats.plan.passes {
+            self.run_pass();
+        }
+        self.resolve()
+    }
+
+    /// The image from the passes run so far.
+    pub fn resolve(&mut self) -> &Image {
+        self.primary();
+        let Renderer {
+            scene,
+            look,
+            settings,
+            accel,
+            primary,
+            sums,
+            image,
+            stats,
+            ..
         } = self;
         image.get_or_insert_with(|| {
             let Some(frame) = primary.as_ref() else {
@@ -165,7 +242,18 @@ impl Renderer {
             };
             let t = Instant::now();
             let (img, stage) = match settings.aov {
-                Aov::Beauty => (aov::preview_beauty(scene, look, frame), "shade"),
+                Aov::Beauty => match look.model {
+                    crate::shading::Model::ConeShell => {
+                        if sums.len() != frame.fragments.len() {
+                            *sums = vec![gather::FragmentSums::default(); frame.fragments.len()];
+                        }
+                        (gather::resolve(scene, look, frame, sums), "resolve")
+                    }
+                    crate::shading::Model::KajiyaKay => (
+                        aov::point_lit_beauty(scene, look, frame, glam::Vec3::ZERO),
+                        "shade",
+                    ),
+                },
                 Aov::Coverage => (aov::coverage(frame), "coverage"),
                 Aov::Depth => (aov::depth(frame), "depth"),
                 Aov::Tangent => (aov::tangent(frame), "tangent"),

@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use super::{Aov, RenderSettings};
 use crate::scene::Scene;
-use crate::shading::Look;
+use crate::shading::{Look, Model, Occlusion};
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Plan {
@@ -28,14 +28,32 @@ pub struct Plan {
     pub aov: Aov,
     /// Ambient-occlusion rays per primary sample (0 unless the ao output is asked for).
     pub ao_rays_per_sample: u32,
-    /// Kajiya-Kay specular evaluated only when k_s > 0.
+    /// Specular evaluated (rays gathered, or Kajiya-Kay evaluated) only when k_s > 0.
     pub specular: bool,
     pub lights: usize,
+    pub emitters: usize,
+    pub model: String,
+    pub occlusion: String,
+    pub sampler: String,
+    pub passes: u32,
+    /// Gather rays per hit and pass: 0 where the plan leaves a lobe out.
+    pub diffuse_rays: u32,
+    pub specular_rays: u32,
+    pub skin_rays: u32,
+    /// Skin-occlusion traversal of gather rays: only in skin mode with skin present.
+    pub skin_occlusion_rays: bool,
 }
 
 impl Plan {
     pub fn new(scene: &Scene, look: &Look, settings: &RenderSettings) -> Self {
         let skin_triangles = scene.skin.as_ref().map_or(0, |m| m.triangle_count());
+        let gathering = settings.aov == Aov::Beauty && look.model == Model::ConeShell;
+        let specular = look.specular > 0.0 && settings.aov == Aov::Beauty;
+        let emitters = scene
+            .emitters
+            .iter()
+            .filter(|e| e.mesh.triangle_count() > 0)
+            .count();
         Plan {
             width: scene.camera.width,
             height: scene.camera.height,
@@ -45,7 +63,7 @@ impl Plan {
             skin_triangles,
             hair_bvh: !scene.fur.is_empty(),
             skin_bvh: skin_triangles > 0,
-            object_bvh: false,
+            object_bvh: gathering && emitters > 0,
             environment: scene.environment.describe(),
             env_lookups: !scene.environment.is_constant(),
             aov: settings.aov,
@@ -54,8 +72,27 @@ impl Plan {
             } else {
                 0
             },
-            specular: look.specular > 0.0 && settings.aov == Aov::Beauty,
+            specular,
             lights: scene.lights.len(),
+            emitters,
+            model: look.model.name().into(),
+            occlusion: look.occlusion.name().into(),
+            sampler: settings.sampler.name(),
+            passes: if gathering { settings.passes } else { 1 },
+            diffuse_rays: if gathering { settings.diffuse_rays } else { 0 },
+            specular_rays: if gathering && specular {
+                settings.specular_rays
+            } else {
+                0
+            },
+            skin_rays: if gathering && skin_triangles > 0 {
+                settings.skin_rays
+            } else {
+                0
+            },
+            skin_occlusion_rays: gathering
+                && skin_triangles > 0
+                && look.occlusion == Occlusion::Skin,
         }
     }
 }
@@ -95,12 +132,28 @@ impl std::fmt::Display for Plan {
                 "  ao rays      {} per sample, against hair and skin",
                 self.ao_rays_per_sample
             )?,
-            Aov::Beauty => writeln!(
+            Aov::Beauty if self.model == "kajiya-kay" => writeln!(
                 f,
-                "  shading      preview: Kajiya-Kay hair, Lambert skin, {} distant light(s){}",
+                "  shading      point-lit Kajiya-Kay hair, Lambert skin, {} distant light(s){}",
                 self.lights,
                 if self.specular { "" } else { ", no specular" }
             )?,
+            Aov::Beauty => {
+                writeln!(
+                    f,
+                    "  shading      cone-shell gathering, {} sampler, occlusion {}",
+                    self.sampler, self.occlusion
+                )?;
+                writeln!(
+                    f,
+                    "  gather       {} passes x ({} diffuse + {} specular per hair hit, {} per skin hit){}",
+                    self.passes,
+                    self.diffuse_rays,
+                    self.specular_rays,
+                    self.skin_rays,
+                    if self.skin_occlusion_rays { ", traced against skin" } else { ", no occlusion rays" }
+                )?;
+            }
             _ => writeln!(f, "  shading      none (geometry output)")?,
         }
         Ok(())

@@ -48,36 +48,6 @@ impl PrimaryFrame {
     }
 }
 
-/// Sub-pixel offsets in [0,1)²: a jittered √n×√n grid when n is square, otherwise
-/// Latin-hypercube (n-rooks) samples; both stratify each axis.
-pub fn subpixel_offsets(n: u32, rng: &mut Rng, out: &mut Vec<(f32, f32)>) {
-    out.clear();
-    let k = (n as f64).sqrt().round() as u32;
-    if k * k == n {
-        for j in 0..k {
-            for i in 0..k {
-                out.push((
-                    (i as f32 + rng.next_f32()) / k as f32,
-                    (j as f32 + rng.next_f32()) / k as f32,
-                ));
-            }
-        }
-    } else {
-        for i in 0..n {
-            out.push(((i as f32 + rng.next_f32()) / n as f32, 0.0));
-        }
-        // Shuffle the y strata (Fisher–Yates) so x and y are decorrelated.
-        let mut ys: Vec<u32> = (0..n).collect();
-        for i in (1..n as usize).rev() {
-            let j = rng.below(i as u32 + 1) as usize;
-            ys.swap(i, j);
-        }
-        for (o, y) in out.iter_mut().zip(ys) {
-            o.1 = (y as f32 + rng.next_f32()) / n as f32;
-        }
-    }
-}
-
 /// Traces `spp` stratified camera rays per pixel. Rows run in parallel; each pixel
 /// draws from its own stream, so the result is the same for any thread count.
 pub fn trace(scene: &Scene, accel: &SceneAccel, spp: u32, seed: u64) -> PrimaryFrame {
@@ -93,7 +63,7 @@ pub fn trace(scene: &Scene, accel: &SceneAccel, spp: u32, seed: u64) -> PrimaryF
             for x in 0..w {
                 let pixel = (y * w + x) as u64;
                 let mut rng = Rng::for_item(seed, pixel, 0x9121_u64, 0);
-                subpixel_offsets(spp, &mut rng, &mut offsets);
+                crate::rng::stratified_2d(spp, &mut rng, &mut offsets);
                 for &(ox, oy) in &offsets {
                     let dir = rays.direction(x as f32 + ox, y as f32 + oy);
                     let frag = match accel.closest(rays.origin, dir, 0.0, f32::INFINITY) {
@@ -137,30 +107,5 @@ pub fn trace(scene: &Scene, accel: &SceneAccel, spp: u32, seed: u64) -> PrimaryF
         height: h,
         first: (0..=(w * h)).map(|i| i * spp).collect(),
         fragments,
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn offsets_stratify_each_axis() {
-        let mut rng = Rng::new(1);
-        let mut out = Vec::new();
-        for n in [1u32, 2, 3, 4, 5, 9, 16, 7] {
-            subpixel_offsets(n, &mut rng, &mut out);
-            assert_eq!(out.len(), n as usize);
-            // One sample in each of n strata along x when n is not square; one per
-            // column of the grid when it is.
-            let k = (n as f64).sqrt().round() as u32;
-            let strata = if k * k == n { k } else { n };
-            let mut seen = vec![0u32; strata as usize];
-            for &(x, y) in &out {
-                assert!((0.0..1.0).contains(&x) && (0.0..1.0).contains(&y));
-                seen[(x * strata as f32) as usize] += 1;
-            }
-            assert!(seen.iter().all(|&c| c == n / strata), "n {n}: {seen:?}");
-        }
     }
 }

@@ -9,11 +9,20 @@ use super::plan::Plan;
 pub struct RayCounts {
     pub primary: u64,
     pub ao: u64,
+    /// Cone-shell gather rays of the hair's diffuse and specular lobes.
+    pub diffuse: u64,
+    pub specular: u64,
+    /// Cosine-weighted gather rays of skin shading.
+    pub skin: u64,
 }
 
 impl RayCounts {
+    pub fn gather(&self) -> u64 {
+        self.diffuse + self.specular + self.skin
+    }
+
     pub fn total(&self) -> u64 {
-        self.primary + self.ao
+        self.primary + self.ao + self.gather()
     }
 }
 
@@ -23,11 +32,16 @@ pub struct Stats {
     /// (stage, seconds), in the order the stages ran.
     pub timings_secs: Vec<(String, f64)>,
     pub rays: RayCounts,
+    pub passes: u32,
 }
 
 impl Stats {
+    /// Adds `secs` to a stage (passes that repeat accumulate into one entry).
     pub fn time(&mut self, stage: &str, secs: f64) {
-        self.timings_secs.push((stage.to_string(), secs));
+        match self.timings_secs.iter_mut().find(|(s, _)| s == stage) {
+            Some((_, t)) => *t += secs,
+            None => self.timings_secs.push((stage.to_string(), secs)),
+        }
     }
 
     pub fn secs(&self, stage: &str) -> Option<f64> {
@@ -46,7 +60,11 @@ impl Stats {
         for (stage, t) in &self.timings_secs {
             s += &format!("  {stage:<12} {:>9.3} s\n", t);
         }
-        s += &format!("rays: {} primary, {} ao\n", self.rays.primary, self.rays.ao);
+        let r = &self.rays;
+        s += &format!(
+            "rays: {} primary, {} ao, {} diffuse, {} specular, {} skin ({} passes)\n",
+            r.primary, r.ao, r.diffuse, r.specular, r.skin, self.passes
+        );
         s
     }
 }

@@ -31,9 +31,41 @@ pub struct DirectionalLight {
     pub radiance: Vec3,
 }
 
+/// An emissive object: triangles that gather rays see with a constant radiance
+/// (both faces). Camera rays do not see them: they light the fur, not the frame.
+#[derive(Clone, Debug)]
+pub struct Emitter {
+    pub mesh: TriMesh,
+    pub radiance: Vec3,
+}
+
+impl Emitter {
+    /// A rectangle centred at `center` facing `normal`, `width` × `height`.
+    pub fn quad(center: Vec3, normal: Vec3, width: f32, height: f32, radiance: Vec3) -> Self {
+        let n = normal.try_normalize().unwrap_or(Vec3::Y);
+        let (u, v) = n.any_orthonormal_pair();
+        let (hu, hv) = (u * 0.5 * width, v * 0.5 * height);
+        let positions = vec![
+            center - hu - hv,
+            center + hu - hv,
+            center + hu + hv,
+            center - hu + hv,
+        ];
+        Self {
+            mesh: TriMesh {
+                normals: vec![n; 4],
+                positions,
+                indices: vec![[0, 1, 2], [0, 2, 3]],
+            },
+            radiance,
+        }
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct Scene {
     pub skin: Option<TriMesh>,
+    pub emitters: Vec<Emitter>,
     pub fur: Fur,
     pub environment: Environment,
     pub lights: Vec<DirectionalLight>,

@@ -1,6 +1,7 @@
-//! The preview shading of the foundation: Kajiya-Kay hair and Lambert skin under the
-//! scene's distant lights, plus the environment's mean radiance as an ambient term.
-//! No rays: it shows geometry and tangents quickly. Gathering replaces it.
+//! Point-lit shading: Kajiya-Kay hair and Lambert skin under the scene's distant
+//! lights, plus an optional ambient term. No rays. This is the reference of the
+//! talk's comparison (with no ambient) and a quick preview (with the environment's
+//! mean radiance as ambient).
 
 use glam::Vec3;
 
