@@ -133,8 +133,8 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
 }
 
 /// rRMSE of each ξ1 sampler at equal ray count (the preset's passes and rays) against
-/// a reference of 16× the passes with the same sampler family averaged, over the
-/// pixels the object covers.
+/// a reference of 16× the passes, over the pixels the object covers. Primary
+/// visibility is the same in every image; only the gather rays are redrawn.
 pub fn samplers(preset: &Preset) -> Result<String, Error> {
     use crate::render::{metrics, Aov, Renderer};
     use crate::shading::sampling::{Sampler, TALK_RAISE};
@@ -145,7 +145,7 @@ pub fn samplers(preset: &Preset) -> Result<String, Error> {
         let mut s = base.clone();
         s.sampler = sampler;
         s.passes = passes;
-        s.seed = seed;
+        s.gather_seed = seed;
         let mut r = Renderer::new(scene.clone(), preset.look(), s);
         let img = r.render().clone();
         (img, r.stats().rays.gather())
@@ -159,8 +159,8 @@ pub fn samplers(preset: &Preset) -> Result<String, Error> {
     // The reference: the semicircle sampler at 16× the passes (every sampler is
     // unbiased, so any would do; its own noise is reported below).
     let ref_passes = base.passes * 16;
-    let (reference, _) = render(Sampler::Semicircle, ref_passes, base.seed ^ 0x5eed);
-    let (reference2, _) = render(Sampler::Semicircle, ref_passes, base.seed ^ 0xbeef);
+    let (reference, _) = render(Sampler::Semicircle, ref_passes, base.gather_seed ^ 0x5eed);
+    let (reference2, _) = render(Sampler::Semicircle, ref_passes, base.gather_seed ^ 0xbeef);
     let _ = writeln!(
         out,
         "samplers at equal rays ({} passes x {} diffuse + {} specular rays per hair hit), rRMSE over covered pixels:",
@@ -176,7 +176,7 @@ pub fn samplers(preset: &Preset) -> Result<String, Error> {
         Sampler::RaisedTriangle { raise: TALK_RAISE },
         Sampler::Semicircle,
     ] {
-        let (img, rays) = render(sampler, base.passes, base.seed);
+        let (img, rays) = render(sampler, base.passes, base.gather_seed);
         let _ = writeln!(
             out,
             "  {:<32} rRMSE {:.4}   ({} gather rays)",

@@ -612,6 +612,7 @@ impl Preset {
             },
             ao_samples: r.ao_samples,
             seed: r.seed,
+            gather_seed: r.seed,
             exposure_stops: r.exposure_stops,
             ..RenderSettings::default()
         }

@@ -114,7 +114,7 @@ pub fn run_pass(
         .into_par_iter()
         .enumerate()
         .map(|(i, pixel_sums)| {
-            let mut rng = Rng::for_item(settings.seed, i as u64, 0x6a7e, pass as u64);
+            let mut rng = Rng::for_item(settings.gather_seed, i as u64, 0x6a7e, pass as u64);
             let mut scratch = Vec::new();
             let mut rays = GatherRays::default();
             for (f, s) in frame.pixel(i).iter().zip(pixel_sums.iter_mut()) {

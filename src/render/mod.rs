@@ -68,7 +68,11 @@ pub struct RenderSettings {
     pub skin_rays: u32,
     pub sampler: Sampler,
     pub ao_samples: u32,
+    /// Seed of the primary pass (sub-pixel positions) and ambient occlusion.
     pub seed: u64,
+    /// Seed of the gather rays, apart from `seed` so a study can redraw the shading
+    /// noise over the same primary visibility.
+    pub gather_seed: u64,
     pub exposure_stops: f32,
     pub aov: Aov,
 }
@@ -86,6 +90,7 @@ impl Default for RenderSettings {
             },
             ao_samples: 8,
             seed: 1,
+            gather_seed: 1,
             exposure_stops: 0.0,
             aov: Aov::Beauty,
         }
