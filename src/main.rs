@@ -60,6 +60,18 @@ enum Command {
         #[command(flatten)]
         size: SizeArgs,
     },
+    /// Render a preset once per shading model and write them side by side (the talk's
+    /// point-lit Kajiya-Kay against area-lit cone-shell gathering).
+    Compare {
+        preset: Option<PathBuf>,
+        /// Comma-separated models, in pane order: kajiya-kay, cone-shell.
+        #[arg(long, default_value = "kajiya-kay,cone-shell")]
+        models: String,
+        #[arg(short, long, default_value = "compare.png")]
+        output: PathBuf,
+        #[command(flatten)]
+        size: SizeArgs,
+    },
     /// Write a preset's strands in Cem Yuksel's .hair format.
     ExportHair {
         preset: Option<PathBuf>,
@@ -169,6 +181,62 @@ fn run(cli: Cli) -> Result<(), Error> {
                     .map_err(|e| Error::Usage(format!("{}: {e}", path.display())))?;
                 println!("wrote {}", path.display());
             }
+            Ok(())
+        }
+        Command::Compare {
+            preset,
+            models,
+            output,
+            size,
+        } => {
+            let mut p = furgather::load_preset(preset.as_deref())?;
+            apply_size(&mut p, &size)?;
+            let models: Vec<furgather::shading::Model> = models
+                .split(',')
+                .map(|m| {
+                    furgather::shading::Model::parse(m.trim()).ok_or_else(|| {
+                        Error::Usage(format!("--models {m}: must be kajiya-kay or cone-shell"))
+                    })
+                })
+                .collect::<Result<_, _>>()?;
+            let (scene, _) = load_scene(&p)?;
+            let exposure = p.render_settings().exposure_stops;
+            let p_exp = p.file.look.specular_exponent;
+            println!(
+                "Kajiya-Kay p = {p_exp} matches a specular blur of {:.2}° (cos β = 2·2^(−1/p) − 1); this look's β_s is {:.2}°",
+                furgather::shading::cone_shell::blur_rad_for_exponent(p_exp).to_degrees(),
+                p.file.look.blur_specular_deg
+            );
+            println!("{:<12} {:>10} {:>14}", "model", "wall s", "gather rays");
+            let mut panes = Vec::new();
+            for model in &models {
+                let mut look = p.look();
+                look.model = *model;
+                let t = Instant::now();
+                let mut r = Renderer::new(scene.clone(), look, p.render_settings());
+                let mut img = r.render().clone();
+                println!(
+                    "{:<12} {:>10.3} {:>14}",
+                    model.name(),
+                    t.elapsed().as_secs_f64(),
+                    r.stats().rays.gather()
+                );
+                let scale = exposure.exp2();
+                for c in &mut img.pixels {
+                    *c *= scale;
+                }
+                panes.push(img);
+            }
+            furgather::render::sheet::side_by_side(&panes, 4).save_png(&output, 0.0, true)?;
+            println!(
+                "wrote {} (panes left to right: {})",
+                output.display(),
+                models
+                    .iter()
+                    .map(|m| m.name())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
             Ok(())
         }
         Command::ExportHair { preset, output } => {

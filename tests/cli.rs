@@ -193,3 +193,38 @@ fn a_failed_write_keeps_the_old_file() {
     one_line_failure(&out, "fur.segments");
     assert_eq!(std::fs::read(&png).unwrap(), b"old");
 }
+
+#[test]
+fn compare_writes_one_pane_per_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let sheet = dir.path().join("sheet.png");
+    let out = furgather()
+        .args([
+            "compare",
+            "presets/kajiya_kay.toml",
+            "--width",
+            "40",
+            "--spp",
+            "1",
+            "--passes",
+            "1",
+            "-o",
+        ])
+        .arg(&sheet)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let img = image::open(&sheet).unwrap();
+    assert_eq!(img.width(), 2 * 40 + 4, "two panes and a gutter");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("9.53°"), "prints the p ↔ β match: {stdout}");
+    let out = furgather()
+        .args(["compare", "--models", "phong"])
+        .output()
+        .unwrap();
+    one_line_failure(&out, "--models phong");
+}

@@ -7,6 +7,7 @@ pub mod image;
 pub mod metrics;
 pub mod plan;
 pub mod primary;
+pub mod sheet;
 pub mod stats;
 
 use std::time::Instant;
