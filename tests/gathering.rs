@@ -119,3 +119,29 @@ fn kajiya_kay_model_gathers_no_rays() {
     assert_eq!(stats.rays.gather(), 0);
     assert!(img.pixels.iter().all(|c| c.is_finite()));
 }
+
+#[test]
+fn emissive_mesh_from_gltf_lights_fur() {
+    let p = Preset::from_toml(
+        "[skin]\nrings = 32\n[fur]\nstrands = 2000\n[camera]\nposition = [0, 0, 4.6]\nwidth = 32\nheight = 24\n\
+         [environment]\nkind = \"constant\"\ncolor = [0, 0, 0]\n\
+         [[emissive]]\nshape = \"mesh\"\nmesh = \"../assets/suzanne.glb\"\ncenter = [0, 3, 0]\nradiance = [4, 4, 4]\n\
+         [render]\npasses = 1\n",
+        "mesh-lit.toml",
+        Some(common::root().join("presets")),
+    )
+    .unwrap();
+    let scene = p.scene().unwrap();
+    assert_eq!(scene.emitters[0].mesh.triangle_count(), 14842);
+    let (img, stats) = common::render(&p, Aov::Beauty);
+    assert!(stats.plan.object_bvh);
+    // Black environment: without the emitter every pixel is exactly 0, so any light
+    // seen is the mesh's.
+    let mut dark = p.clone();
+    dark.file.emissive.clear();
+    assert_eq!(
+        common::render(&dark, Aov::Beauty).0.mean(),
+        glam::Vec3::ZERO
+    );
+    assert!(img.mean().x > 1e-3, "mean {}", img.mean());
+}

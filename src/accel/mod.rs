@@ -25,29 +25,18 @@ pub struct HairBvh {
     tangents: Vec<Vec3>,
 }
 
-pub struct SkinBvh {
+pub struct SkinBvh(TriBvh);
+
+/// Triangles in BVH order, each with an id (its index in a mesh, or its emitter).
+pub struct TriBvh {
     bvh: CwBvh,
     tris: Vec<[Vec3; 3]>,
-    tri_ids: Vec<u32>,
+    ids: Vec<u32>,
 }
 
-/// Emissive triangles of every emitter, with the emitter each belongs to.
-pub struct ObjectBvh {
-    bvh: CwBvh,
-    tris: Vec<[Vec3; 3]>,
-    emitter: Vec<u32>,
-}
-
-impl ObjectBvh {
-    pub fn build(emitters: &[crate::scene::Emitter]) -> Option<Self> {
-        let mut tris = Vec::new();
-        let mut owner = Vec::new();
-        for (e, em) in emitters.iter().enumerate() {
-            for i in 0..em.mesh.triangle_count() {
-                tris.push(em.mesh.triangle(i));
-                owner.push(e as u32);
-            }
-        }
+impl TriBvh {
+    /// None when there are no triangles.
+    pub fn build(tris: &[[Vec3; 3]], ids: &[u32]) -> Option<Self> {
         if tris.is_empty() {
             return None;
         }
@@ -67,26 +56,64 @@ impl ObjectBvh {
         let order = &bvh.primitive_indices;
         Some(Self {
             tris: order.iter().map(|&i| tris[i as usize]).collect(),
-            emitter: order.iter().map(|&i| owner[i as usize]).collect(),
+            ids: order.iter().map(|&i| ids[i as usize]).collect(),
             bvh,
         })
     }
 
-    /// Nearest emitter hit: (distance, emitter index).
-    pub fn closest(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<(f32, u32)> {
+    /// Nearest hit and its triangle's id.
+    pub fn closest(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        tmin: f32,
+        tmax: f32,
+    ) -> Option<(triangle::TriHit, u32)> {
         let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
         let mut best = None;
         let mut hit = obvhs::ray::RayHit::none();
         self.bvh.ray_traverse(ray, &mut hit, |r, id| {
             match triangle::intersect(&self.tris[id], origin, dir, r.tmin, r.tmax) {
                 Some(h) => {
-                    best = Some((h.t, self.emitter[id]));
+                    best = Some((h, self.ids[id]));
                     h.t
                 }
                 None => f32::INFINITY,
             }
         });
         best
+    }
+
+    pub fn occluded(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
+        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
+        !self.bvh.ray_traverse_miss(ray, |r, id| {
+            triangle::intersect(&self.tris[id], origin, dir, r.tmin, r.tmax)
+                .map_or(f32::INFINITY, |h| h.t)
+        })
+    }
+}
+
+/// Emissive triangles of every emitter; a triangle's id is its emitter.
+pub struct ObjectBvh(TriBvh);
+
+impl ObjectBvh {
+    pub fn build(emitters: &[crate::scene::Emitter]) -> Option<Self> {
+        let mut tris = Vec::new();
+        let mut owner = Vec::new();
+        for (e, em) in emitters.iter().enumerate() {
+            for i in 0..em.mesh.triangle_count() {
+                tris.push(em.mesh.triangle(i));
+                owner.push(e as u32);
+            }
+        }
+        TriBvh::build(&tris, &owner).map(Self)
+    }
+
+    /// Nearest emitter hit: (distance, emitter index).
+    pub fn closest(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<(f32, u32)> {
+        self.0
+            .closest(origin, dir, tmin, tmax)
+            .map(|(h, e)| (h.t, e))
     }
 }
 
@@ -259,57 +286,28 @@ fn fill_degenerate_tangents(tangents: &mut [Vec3], fallback: Vec3) {
 }
 
 impl SkinBvh {
-    pub fn build(mesh: &TriMesh) -> Self {
-        let tris: Vec<obvhs::triangle::Triangle> = (0..mesh.triangle_count())
-            .map(|i| {
-                let [a, b, c] = mesh.triangle(i);
-                obvhs::triangle::Triangle {
-                    v0: a.into(),
-                    v1: b.into(),
-                    v2: c.into(),
-                }
-            })
+    /// None for a mesh without triangles.
+    pub fn build(mesh: &TriMesh) -> Option<Self> {
+        let tris: Vec<[Vec3; 3]> = (0..mesh.triangle_count())
+            .map(|i| mesh.triangle(i))
             .collect();
-        let bvh = obvhs::cwbvh::builder::build_cwbvh_from_tris(
-            &tris,
-            build_params(),
-            &mut Duration::default(),
-        );
-        let order = &bvh.primitive_indices;
-        Self {
-            tris: order.iter().map(|&i| mesh.triangle(i as usize)).collect(),
-            tri_ids: order.clone(),
-            bvh,
-        }
+        let ids: Vec<u32> = (0..tris.len() as u32).collect();
+        TriBvh::build(&tris, &ids).map(Self)
     }
 
     fn closest(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
-        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
-        let mut best = None;
-        let mut hit = obvhs::ray::RayHit::none();
-        self.bvh.ray_traverse(ray, &mut hit, |r, id| {
-            match triangle::intersect(&self.tris[id], origin, dir, r.tmin, r.tmax) {
-                Some(h) => {
-                    best = Some(Hit::Skin {
-                        t: h.t,
-                        tri: self.tri_ids[id],
-                        u: h.u,
-                        v: h.v,
-                    });
-                    h.t
-                }
-                None => f32::INFINITY,
-            }
-        });
-        best
+        self.0
+            .closest(origin, dir, tmin, tmax)
+            .map(|(h, tri)| Hit::Skin {
+                t: h.t,
+                tri,
+                u: h.u,
+                v: h.v,
+            })
     }
 
     fn occluded(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
-        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
-        !self.bvh.ray_traverse_miss(ray, |r, id| {
-            triangle::intersect(&self.tris[id], origin, dir, r.tmin, r.tmax)
-                .map_or(f32::INFINITY, |h| h.t)
-        })
+        self.0.occluded(origin, dir, tmin, tmax)
     }
 }
 
@@ -325,7 +323,7 @@ impl SceneAccel {
         if let (true, Some(mesh)) = (want_skin, skin) {
             if mesh.triangle_count() > 0 {
                 let t = Instant::now();
-                accel.skin = Some(SkinBvh::build(mesh));
+                accel.skin = SkinBvh::build(mesh);
                 accel.skin_build_secs = t.elapsed().as_secs_f64();
             }
         }

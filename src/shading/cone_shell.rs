@@ -183,15 +183,9 @@ pub fn blur_rad_for_exponent(p: f32) -> f32 {
 mod tests {
     use super::*;
     use crate::rng::Rng;
+    use crate::shading::sampling::tests::random_unit;
     use crate::shading::sampling::tests::{chi2, chi2_quantile, z_upper};
     use crate::shading::sampling::TALK_RAISE;
-
-    fn random_unit(rng: &mut Rng) -> Vec3 {
-        let z = 2.0 * rng.next_f32() - 1.0;
-        let r = (1.0 - z * z).max(0.0).sqrt();
-        let p = std::f32::consts::TAU * rng.next_f32();
-        Vec3::new(r * p.cos(), r * p.sin(), z)
-    }
 
     fn samplers() -> [Sampler; 3] {
         [

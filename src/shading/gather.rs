@@ -67,14 +67,8 @@ pub fn gather_lobe(
 mod tests {
     use super::*;
     use crate::shading::cone_shell::Lobe;
+    use crate::shading::sampling::tests::random_unit;
     use crate::shading::sampling::TALK_RAISE;
-
-    fn random_unit(rng: &mut Rng) -> Vec3 {
-        let z = 2.0 * rng.next_f32() - 1.0;
-        let r = (1.0 - z * z).max(0.0).sqrt();
-        let p = std::f32::consts::TAU * rng.next_f32();
-        Vec3::new(r * p.cos(), r * p.sin(), z)
-    }
 
     const SAMPLERS: [Sampler; 4] = [
         Sampler::Uniform,

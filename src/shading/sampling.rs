@@ -126,6 +126,14 @@ pub(crate) mod tests {
     use super::*;
     use crate::rng::Rng;
 
+    /// Uniform direction on the unit sphere.
+    pub fn random_unit(rng: &mut Rng) -> glam::Vec3 {
+        let z = 2.0 * rng.next_f32() - 1.0;
+        let r = (1.0 - z * z).max(0.0).sqrt();
+        let p = std::f32::consts::TAU * rng.next_f32();
+        glam::Vec3::new(r * p.cos(), r * p.sin(), z)
+    }
+
     /// Upper quantile of χ² with k degrees of freedom at tail probability p (Wilson–
     /// Hilferty, accurate to a few percent for k ≥ 10, which is all we use).
     pub fn chi2_quantile(k: f64, z_for_p: f64) -> f64 {
