@@ -30,6 +30,10 @@ fn coverage_of_a_furless_sphere_matches_the_analytic_disc() {
     let radius_px = focal_px * (r / (d * d - r * r).sqrt());
     let exact = std::f64::consts::PI * radius_px * radius_px;
     let rel = (measured / exact - 1.0).abs();
+    eprintln!(
+        "furless sphere: coverage {measured:.1} px² vs disc {exact:.1} px² ({:.4}%)",
+        rel * 100.0
+    );
     assert!(
         rel < 0.005,
         "coverage {measured:.1} px² vs disc {exact:.1} px² ({:.3}%)",
