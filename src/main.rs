@@ -67,8 +67,26 @@ enum Command {
         /// Comma-separated models, in pane order: kajiya-kay, cone-shell.
         #[arg(long, default_value = "kajiya-kay,cone-shell")]
         models: String,
+        /// Comma-separated occlusion modes instead (none, skin, volumetric, combined,
+        /// true-hair), cone-shell gathering over one shared primary pass; rRMSE is
+        /// reported against true-hair when it is among them.
+        #[arg(long)]
+        modes: Option<String>,
         #[arg(short, long, default_value = "compare.png")]
         output: PathBuf,
+        #[command(flatten)]
+        size: SizeArgs,
+    },
+    /// Find the density exponent ρ that brings combined occlusion closest (rRMSE) to
+    /// true-hair occlusion for this fur, printing the error curve.
+    FitRho {
+        preset: Option<PathBuf>,
+        /// Largest ρ tried (the scan is geometric from ρ_max/256, plus ρ = 0).
+        #[arg(long, default_value_t = 32.0)]
+        rho_max: f32,
+        /// Number of ρ values scanned.
+        #[arg(long, default_value_t = 13)]
+        steps: u32,
         #[command(flatten)]
         size: SizeArgs,
     },
@@ -185,7 +203,19 @@ fn run(cli: Cli) -> Result<(), Error> {
         }
         Command::Compare {
             preset,
+            models: _,
+            modes: Some(modes),
+            output,
+            size,
+        } => {
+            let mut p = furgather::load_preset(preset.as_deref())?;
+            apply_size(&mut p, &size)?;
+            compare_modes(&p, &modes, &output)
+        }
+        Command::Compare {
+            preset,
             models,
+            modes: None,
             output,
             size,
         } => {
@@ -239,6 +269,43 @@ fn run(cli: Cli) -> Result<(), Error> {
             );
             Ok(())
         }
+        Command::FitRho {
+            preset,
+            rho_max,
+            steps,
+            size,
+        } => {
+            let mut p = furgather::load_preset(preset.as_deref())?;
+            apply_size(&mut p, &size)?;
+            if !(rho_max.is_finite() && rho_max > 0.0) || !(2..=200).contains(&steps) {
+                return Err(Error::Usage(format!(
+                    "--rho-max {rho_max} --steps {steps}: need a finite ρ_max > 0 and 2..=200 steps"
+                )));
+            }
+            let fit = furgather::render::fit::fit_rho(
+                &p.scene()?,
+                &p.look(),
+                &p.render_settings(),
+                rho_max,
+                steps,
+            );
+            println!("{:>10} {:>10}", "rho", "rRMSE");
+            for (rho, err) in &fit.curve {
+                println!(
+                    "{rho:>10.4} {err:>10.4}{}",
+                    if *rho == fit.best_rho {
+                        "  <- best"
+                    } else {
+                        ""
+                    }
+                );
+            }
+            println!(
+                "best rho = {:.4} (rRMSE {:.4} of combined against true-hair; the preset's rho {} gives {:.4})",
+                fit.best_rho, fit.best_error, p.file.look.density_rho, fit.preset_error
+            );
+            Ok(())
+        }
         Command::ExportHair { preset, output } => {
             let p = furgather::load_preset(preset.as_deref())?;
             let (scene, secs) = load_scene(&p)?;
@@ -277,6 +344,95 @@ fn run(cli: Cli) -> Result<(), Error> {
             Ok(())
         }
     }
+}
+
+/// One pane per occlusion mode, all from one primary pass, with a table of wall
+/// time, gather rays and rRMSE against true-hair.
+fn compare_modes(p: &Preset, modes: &str, output: &std::path::Path) -> Result<(), Error> {
+    use furgather::shading::Occlusion;
+    let modes: Vec<Occlusion> = modes
+        .split(',')
+        .map(|m| {
+            Occlusion::parse(m.trim()).ok_or_else(|| {
+                Error::Usage(format!(
+                    "--modes {m}: must be none, skin, volumetric, combined or true-hair"
+                ))
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    let (scene, _) = load_scene(p)?;
+    let mut look = p.look();
+    look.model = furgather::shading::Model::ConeShell;
+    let mut renderer = Renderer::new(scene, look.clone(), p.render_settings());
+    let t = Instant::now();
+    renderer.primary();
+    println!(
+        "shared: BVHs and primary pass in {:.3} s (built once for every mode)",
+        t.elapsed().as_secs_f64()
+    );
+    let mut results = Vec::new();
+    for mode in &modes {
+        let mut l = look.clone();
+        l.occlusion = *mode;
+        renderer.set_look(l);
+        let before = renderer.stats().rays.gather();
+        let t = Instant::now();
+        let img = renderer.render().clone();
+        results.push((
+            *mode,
+            t.elapsed().as_secs_f64(),
+            renderer.stats().rays.gather() - before,
+            img,
+        ));
+    }
+    let mut cov_settings = p.render_settings();
+    cov_settings.aov = Aov::Coverage;
+    let reference = results
+        .iter()
+        .find(|r| r.0 == Occlusion::TrueHair)
+        .map(|r| r.3.clone());
+    let coverage = {
+        let mut r = Renderer::new(p.scene()?, p.look(), cov_settings);
+        r.render().clone()
+    };
+    println!(
+        "{:<12} {:>9} {:>13} {:>12} {:>10}",
+        "mode", "wall s", "gather rays", "ns/ray", "rRMSE"
+    );
+    for (mode, secs, rays, img) in &results {
+        let err = reference.as_ref().map(|r| {
+            furgather::render::metrics::relative_rmse(img, r, |i| coverage.pixels[i].x > 0.999)
+        });
+        println!(
+            "{:<12} {:>9.3} {:>13} {:>12.1} {:>10}",
+            mode.name(),
+            secs,
+            rays,
+            secs * 1e9 / (*rays).max(1) as f64,
+            err.map_or("-".to_string(), |e| format!("{e:.4}"))
+        );
+    }
+    let exposure = p.render_settings().exposure_stops.exp2();
+    let panes: Vec<furgather::Image> = results
+        .into_iter()
+        .map(|(_, _, _, mut img)| {
+            for c in &mut img.pixels {
+                *c *= exposure;
+            }
+            img
+        })
+        .collect();
+    furgather::render::sheet::side_by_side(&panes, 4).save_png(output, 0.0, true)?;
+    println!(
+        "wrote {} (panes left to right: {})",
+        output.display(),
+        modes
+            .iter()
+            .map(|m| m.name())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    Ok(())
 }
 
 #[cfg(feature = "gui")]

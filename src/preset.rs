@@ -192,8 +192,10 @@ pub struct LookSection {
     /// β_d and β_s, degrees.
     pub blur_diffuse_deg: f32,
     pub blur_specular_deg: f32,
-    /// "none" or "skin".
+    /// "none", "skin", "volumetric", "combined" or "true-hair".
     pub occlusion: String,
+    /// ρ: apparent fur density of the volumetric model (≥ 0).
+    pub density_rho: f32,
     /// "cone-shell" (area-lit gathering) or "kajiya-kay" (point-lit reference).
     pub model: String,
 }
@@ -209,6 +211,7 @@ impl Default for LookSection {
             blur_diffuse_deg: l.blur_diffuse_rad.to_degrees(),
             blur_specular_deg: l.blur_specular_rad.to_degrees(),
             occlusion: l.occlusion.name().into(),
+            density_rho: l.density_rho,
             model: l.model.name().into(),
         }
     }
@@ -534,8 +537,64 @@ impl Preset {
         self.check_range("look.specular", l.specular, 0.0, 1.0)?;
         self.check_range("look.specular_exponent", l.specular_exponent, 1.0, 1e5)?;
         self.check_vec("look.skin_color", l.skin_color, 0.0, 1.0)?;
+        self.check_range("look.blur_diffuse_deg", l.blur_diffuse_deg, 0.0, 90.0)?;
+        self.check_range("look.blur_specular_deg", l.blur_specular_deg, 0.0, 90.0)?;
+        self.check_range("look.density_rho", l.density_rho, 0.0, f32::MAX)?;
+        if Occlusion::parse(&l.occlusion).is_none() {
+            return Err(self.invalid(
+                "look.occlusion",
+                format!("{:?}", l.occlusion),
+                "must be one of none, skin, volumetric, combined, true-hair",
+            ));
+        }
+        if Model::parse(&l.model).is_none() {
+            return Err(self.invalid(
+                "look.model",
+                format!("{:?}", l.model),
+                "must be one of cone-shell, kajiya-kay",
+            ));
+        }
+        for (i, e) in f.emissive.iter().enumerate() {
+            let key = |k: &str| format!("emissive[{i}].{k}");
+            match e.shape.as_str() {
+                "quad" => {}
+                "mesh" if e.mesh.is_some() => {}
+                "mesh" => {
+                    return Err(self.invalid(
+                        &key("mesh"),
+                        "(missing)",
+                        "shape = \"mesh\" needs a mesh file",
+                    ))
+                }
+                other => {
+                    return Err(self.invalid(
+                        &key("shape"),
+                        format!("{other:?}"),
+                        "must be one of quad, mesh",
+                    ))
+                }
+            }
+            self.check_vec(&key("radiance"), e.radiance, 0.0, 1e9)?;
+            self.check_vec(&key("center"), e.center, -BIG, BIG)?;
+            self.check_direction(&key("normal"), e.normal)?;
+            self.check_range(&key("width"), e.width, 1e-9, BIG)?;
+            self.check_range(&key("height"), e.height, 1e-9, BIG)?;
+            self.check_range(&key("scale"), e.scale, 1e-9, BIG)?;
+        }
 
         let r = &f.render;
+        self.check_int("render.passes", r.passes as u64, 1, 1 << 20)?;
+        self.check_int("render.diffuse_rays", r.diffuse_rays as u64, 0, 4096)?;
+        self.check_int("render.specular_rays", r.specular_rays as u64, 0, 4096)?;
+        self.check_int("render.skin_rays", r.skin_rays as u64, 0, 4096)?;
+        if !["uniform", "raised-triangle", "semicircle"].contains(&r.sampler.as_str()) {
+            return Err(self.invalid(
+                "render.sampler",
+                format!("{:?}", r.sampler),
+                "must be one of uniform, raised-triangle, semicircle",
+            ));
+        }
+        self.check_range("render.raise", r.raise, 1e-3, 1.0)?;
         self.check_int(
             "render.samples_per_pixel",
             r.samples_per_pixel as u64,
@@ -593,6 +652,7 @@ impl Preset {
             blur_diffuse_rad: l.blur_diffuse_deg.to_radians(),
             blur_specular_rad: l.blur_specular_deg.to_radians(),
             occlusion: Occlusion::parse(&l.occlusion).unwrap_or_default(),
+            density_rho: l.density_rho,
             model: Model::parse(&l.model).unwrap_or_default(),
         }
     }
@@ -854,6 +914,48 @@ mod tests {
         ] {
             let e = parse(text).unwrap_err().to_string();
             assert!(e.contains(key) && e.contains("finite"), "{e}");
+        }
+    }
+
+    #[test]
+    fn look_and_render_keys_of_gathering_are_validated() {
+        for (key, text) in [
+            (
+                "look.occlusion",
+                "[fur]\nstrands = 10\n[look]\nocclusion = \"fog\"\n",
+            ),
+            (
+                "look.model",
+                "[fur]\nstrands = 10\n[look]\nmodel = \"phong\"\n",
+            ),
+            (
+                "look.blur_specular_deg",
+                "[fur]\nstrands = 10\n[look]\nblur_specular_deg = 91\n",
+            ),
+            (
+                "look.blur_diffuse_deg",
+                "[fur]\nstrands = 10\n[look]\nblur_diffuse_deg = -1\n",
+            ),
+            (
+                "render.sampler",
+                "[fur]\nstrands = 10\n[render]\nsampler = \"sobol\"\n",
+            ),
+            ("render.raise", "[fur]\nstrands = 10\n[render]\nraise = 0\n"),
+            (
+                "render.passes",
+                "[fur]\nstrands = 10\n[render]\npasses = 0\n",
+            ),
+            (
+                "emissive[0].shape",
+                "[fur]\nstrands = 10\n[[emissive]]\nshape = \"disc\"\nradiance = [1, 1, 1]\n",
+            ),
+            (
+                "emissive[0].radiance",
+                "[fur]\nstrands = 10\n[[emissive]]\nshape = \"quad\"\nradiance = [1, nan, 1]\n",
+            ),
+        ] {
+            let e = parse(text).unwrap_err().to_string();
+            assert!(e.contains(key), "{key}: {e}");
         }
     }
 

@@ -93,7 +93,7 @@ fn emissive_quad_lights_fur_in_a_black_environment() {
         "[skin]\nrings = 32\n[fur]\nstrands = 3000\n[camera]\nposition = [0, 0, 4.6]\nwidth = 40\nheight = 30\n\
          [environment]\nkind = \"constant\"\ncolor = [0, 0, 0]\n\
          [[emissive]]\nshape = \"quad\"\ncenter = [0, 3, 2]\nnormal = [0, -1, -0.6]\nwidth = 2\nheight = 2\nradiance = [5, 5, 5]\n\
-         [render]\npasses = 1\n",
+         [look]\nocclusion = \"none\"\n[render]\npasses = 1\n",
         "lit.toml",
         None,
     )
@@ -126,7 +126,7 @@ fn emissive_mesh_from_gltf_lights_fur() {
         "[skin]\nrings = 32\n[fur]\nstrands = 2000\n[camera]\nposition = [0, 0, 4.6]\nwidth = 32\nheight = 24\n\
          [environment]\nkind = \"constant\"\ncolor = [0, 0, 0]\n\
          [[emissive]]\nshape = \"mesh\"\nmesh = \"../assets/suzanne.glb\"\ncenter = [0, 3, 0]\nradiance = [4, 4, 4]\n\
-         [render]\npasses = 1\n",
+         [look]\nocclusion = \"none\"\n[render]\npasses = 1\n",
         "mesh-lit.toml",
         Some(common::root().join("presets")),
     )

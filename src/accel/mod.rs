@@ -540,6 +540,36 @@ mod tests {
     }
 
     #[test]
+    fn rays_leaving_a_strand_are_not_occluded_by_it_but_are_by_a_neighbour() {
+        let fur = straight_fur();
+        let accel = SceneAccel::build(&fur, None, true, false);
+        let mut rng = crate::rng::Rng::new(12);
+        let o = Vec3::new(0.05, 0.5, 2.0);
+        let hit = accel
+            .closest(Vec3::new(0.0, 0.5, 2.0), Vec3::NEG_Z, 0.0, f32::INFINITY)
+            .unwrap();
+        let surf = accel.surface(&hit, Vec3::new(0.0, 0.5, 2.0), Vec3::NEG_Z, &fur, None);
+        let origin =
+            crate::render::aov::offset_origin(surf.position, surf.normal, surf.radius, 1.0);
+        let mut blocked = 0;
+        for _ in 0..5000 {
+            let d =
+                crate::render::aov::cosine_hemisphere(surf.normal, rng.next_f32(), rng.next_f32());
+            // Strand 0's own surface never stops it; strand 1 (0.1 away along +x) may.
+            if accel.hair_occluded(origin, d, 0.0, f32::INFINITY) {
+                blocked += 1;
+                let h = accel.closest(origin, d, 0.0, f32::INFINITY).unwrap();
+                assert!(matches!(h, Hit::Strand { strand: 1, .. }), "{h:?}");
+            }
+        }
+        let _ = o;
+        // Toward +x the neighbour fills a real solid angle, so some rays are blocked.
+        let toward = (Vec3::new(0.1, 0.5, 0.0) - origin).normalize();
+        assert!(accel.hair_occluded(origin, toward, 0.0, f32::INFINITY));
+        assert!(blocked < 5000);
+    }
+
+    #[test]
     fn degenerate_segments_get_a_neighbours_tangent() {
         let fur = Fur::from_polylines(vec![(
             vec![

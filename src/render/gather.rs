@@ -14,7 +14,7 @@ use crate::rng::Rng;
 use crate::scene::Scene;
 use crate::shading::cone_shell::{ConeShell, Lobe};
 use crate::shading::gather::{gather_lobe, LobeSum};
-use crate::shading::{Look, Occlusion};
+use crate::shading::{occlusion, Look, Occlusion};
 
 /// Running sums of one fragment: diffuse (or skin irradiance) and specular.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -43,28 +43,45 @@ struct Lighting<'a> {
     scene: &'a Scene,
     accel: &'a SceneAccel,
     occlusion: Occlusion,
+    rho: f32,
+}
+
+/// Where a gather ray starts in the fur coat: height h_O and occlusion normal N_O.
+#[derive(Clone, Copy)]
+struct CoatPoint {
+    height: f32,
+    normal: Vec3,
 }
 
 impl Lighting<'_> {
     #[inline]
-    fn incident(&self, origin: Vec3, dir: Vec3) -> Vec3 {
+    fn incident(&self, origin: Vec3, dir: Vec3, coat: CoatPoint) -> Vec3 {
         let emitted = self
             .accel
             .objects
             .as_ref()
             .and_then(|o| o.closest(origin, dir, 0.0, f32::INFINITY));
         let tmax = emitted.map_or(f32::INFINITY, |e| e.0);
-        let visible = match self.occlusion {
-            Occlusion::None => true,
-            Occlusion::Skin => !self.accel.skin_occluded(origin, dir, 0.0, tmax),
-        };
-        if !visible {
+        let occ = self.occlusion;
+        if occ.traces_skin() && self.accel.skin_occluded(origin, dir, 0.0, tmax) {
             return Vec3::ZERO;
         }
-        match emitted {
+        if occ.traces_hair() && self.accel.hair_occluded(origin, dir, 0.0, tmax) {
+            return Vec3::ZERO;
+        }
+        let v = if occ.volumetric() {
+            occlusion::visibility(self.rho, coat.height, coat.normal, dir)
+        } else {
+            1.0
+        };
+        if v == 0.0 {
+            return Vec3::ZERO;
+        }
+        let l = match emitted {
             Some((_, e)) => self.scene.emitters[e as usize].radiance,
             None => self.scene.environment.radiance(dir),
-        }
+        };
+        l * v
     }
 }
 
@@ -99,6 +116,7 @@ pub fn run_pass(
         scene,
         accel,
         occlusion: look.occlusion,
+        rho: look.density_rho,
     };
     let extent = scene.extent();
     let n_d = settings.diffuse_rays;
@@ -164,7 +182,11 @@ fn shade_fragment(
         FragmentKind::Strand => {
             let t = f.surface.tangent;
             let eye = -f.view_dir;
-            let incident = |d: Vec3| lighting.incident(origin, d);
+            let coat = CoatPoint {
+                height: f.surface.strand_t,
+                normal: lighting.scene.fur.root_normals[f.surface.strand as usize],
+            };
+            let incident = |d: Vec3| lighting.incident(origin, d, coat);
             if n_d > 0 {
                 let shell = ConeShell::new(Lobe::Diffuse, t, eye, look.blur_diffuse_rad);
                 gather_lobe(&shell, sampler, n_d, rng, scratch, incident, &mut s.diffuse);
@@ -187,10 +209,15 @@ fn shade_fragment(
         FragmentKind::Skin => {
             // Lambert: cosine-weighted directions make every ray's weight equal.
             let n = f.surface.normal;
+            // Skin lies at the bottom of the coat: h_O = 0 over its own normal.
+            let coat = CoatPoint {
+                height: 0.0,
+                normal: n,
+            };
             crate::rng::stratified_2d(n_skin, rng, scratch);
             for &(u1, u2) in scratch.iter() {
                 let d = super::aov::cosine_hemisphere(n, u1, u2);
-                s.diffuse.add(1.0, lighting.incident(origin, d));
+                s.diffuse.add(1.0, lighting.incident(origin, d, coat));
             }
             rays.skin += n_skin as u64;
         }

@@ -2,6 +2,7 @@
 //! CLI and the viewer drive the same `Renderer`.
 
 pub mod aov;
+pub mod fit;
 pub mod gather;
 pub mod image;
 pub mod metrics;
@@ -177,6 +178,18 @@ impl Renderer {
             stats.time("primary", t.elapsed().as_secs_f64());
             frame
         })
+    }
+
+    /// Changes the look, keeping geometry, BVHs and primary visibility. The gather
+    /// sums restart (finer invalidation by parameter comes with the cache).
+    pub fn set_look(&mut self, look: Look) {
+        let plan = Plan::new(&self.scene, &look, &self.settings);
+        self.look = look;
+        self.stats.plan = plan;
+        self.sums.clear();
+        self.passes_done = 0;
+        self.stats.passes = 0;
+        self.image = None;
     }
 
     pub fn passes_done(&self) -> u32 {

@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use super::{Aov, RenderSettings};
 use crate::scene::Scene;
-use crate::shading::{Look, Model, Occlusion};
+use crate::shading::{Look, Model};
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Plan {
@@ -40,8 +40,12 @@ pub struct Plan {
     pub diffuse_rays: u32,
     pub specular_rays: u32,
     pub skin_rays: u32,
-    /// Skin-occlusion traversal of gather rays: only in skin mode with skin present.
+    /// Skin-occlusion traversal of gather rays: only in skin, combined and true-hair
+    /// modes with skin present.
     pub skin_occlusion_rays: bool,
+    /// Hair-occlusion traversal of gather rays: only for a true-hair image.
+    pub hair_occlusion_rays: bool,
+    pub density_rho: f32,
 }
 
 impl Plan {
@@ -90,9 +94,9 @@ impl Plan {
             } else {
                 0
             },
-            skin_occlusion_rays: gathering
-                && skin_triangles > 0
-                && look.occlusion == Occlusion::Skin,
+            skin_occlusion_rays: gathering && skin_triangles > 0 && look.occlusion.traces_skin(),
+            hair_occlusion_rays: gathering && !scene.fur.is_empty() && look.occlusion.traces_hair(),
+            density_rho: look.density_rho,
         }
     }
 }
@@ -151,7 +155,12 @@ impl std::fmt::Display for Plan {
                     self.diffuse_rays,
                     self.specular_rays,
                     self.skin_rays,
-                    if self.skin_occlusion_rays { ", traced against skin" } else { ", no occlusion rays" }
+                    match (self.skin_occlusion_rays, self.hair_occlusion_rays) {
+                        (true, true) => ", traced against skin and every strand",
+                        (true, false) => ", traced against skin",
+                        (false, true) => ", traced against every strand",
+                        (false, false) => ", no occlusion rays",
+                    }
                 )?;
             }
             _ => writeln!(f, "  shading      none (geometry output)")?,

@@ -4,34 +4,67 @@
 pub mod cone_shell;
 pub mod gather;
 pub mod kajiya_kay;
+pub mod occlusion;
 pub mod point_lit;
 pub mod sampling;
 
 use glam::Vec3;
 
-/// How gather rays are occluded (MODEL.md §4). Volumetric, combined and true-hair
-/// modes come with the occlusion model; each adds a factor to the visibility V.
+/// How gather rays are occluded (MODEL.md §4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Occlusion {
     /// V = 1.
     None,
     /// V = 0 if the ray hits skin geometry, else 1 (ray traced).
-    #[default]
     Skin,
+    /// V = exp(−ρ d): the volume model, no rays traced.
+    Volumetric,
+    /// Skin × volumetric: the talk's production mode.
+    #[default]
+    Combined,
+    /// Ray traced against every strand and the skin: the reference.
+    TrueHair,
 }
 
 impl Occlusion {
+    pub const ALL: [Occlusion; 5] = [
+        Occlusion::None,
+        Occlusion::Skin,
+        Occlusion::Volumetric,
+        Occlusion::Combined,
+        Occlusion::TrueHair,
+    ];
+
     pub fn name(self) -> &'static str {
         match self {
             Occlusion::None => "none",
             Occlusion::Skin => "skin",
+            Occlusion::Volumetric => "volumetric",
+            Occlusion::Combined => "combined",
+            Occlusion::TrueHair => "true-hair",
         }
     }
 
     pub fn parse(s: &str) -> Option<Self> {
-        [Occlusion::None, Occlusion::Skin]
-            .into_iter()
-            .find(|o| o.name() == s)
+        Occlusion::ALL.into_iter().find(|o| o.name() == s)
+    }
+
+    /// Gather rays are traced against skin.
+    pub fn traces_skin(self) -> bool {
+        matches!(
+            self,
+            Occlusion::Skin | Occlusion::Combined | Occlusion::TrueHair
+        )
+    }
+
+    /// Gather rays are traced against every strand.
+    pub fn traces_hair(self) -> bool {
+        self == Occlusion::TrueHair
+    }
+
+    /// The volume model attenuates gather rays.
+    pub fn volumetric(self) -> bool {
+        matches!(self, Occlusion::Volumetric | Occlusion::Combined)
     }
 }
 
@@ -76,6 +109,8 @@ pub struct Look {
     pub blur_diffuse_rad: f32,
     pub blur_specular_rad: f32,
     pub occlusion: Occlusion,
+    /// ρ, the volumetric density exponent (≥ 0).
+    pub density_rho: f32,
     pub model: Model,
 }
 
@@ -84,7 +119,8 @@ impl Default for Look {
         Self {
             blur_diffuse_rad: std::f32::consts::FRAC_PI_2,
             blur_specular_rad: 12f32.to_radians(),
-            occlusion: Occlusion::Skin,
+            occlusion: Occlusion::Combined,
+            density_rho: 2.0,
             model: Model::ConeShell,
             hair_color: Vec3::new(0.55, 0.38, 0.22),
             specular: 0.12,
