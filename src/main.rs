@@ -255,6 +255,11 @@ fn run(cli: Cli) -> Result<(), Error> {
                 for c in &mut img.pixels {
                     *c *= scale;
                 }
+                furgather::render::sheet::label(
+                    &mut img,
+                    model.name(),
+                    (p.file.camera.height / 180).max(1),
+                );
                 panes.push(img);
             }
             furgather::render::sheet::side_by_side(&panes, 4).save_png(&output, 0.0, true)?;
@@ -277,7 +282,7 @@ fn run(cli: Cli) -> Result<(), Error> {
         } => {
             let mut p = furgather::load_preset(preset.as_deref())?;
             apply_size(&mut p, &size)?;
-            if !(rho_max.is_finite() && rho_max > 0.0) || !(2..=200).contains(&steps) {
+            if !(rho_max.is_finite() && rho_max > 0.0 && (2..=200).contains(&steps)) {
                 return Err(Error::Usage(format!(
                     "--rho-max {rho_max} --steps {steps}: need a finite ρ_max > 0 and 2..=200 steps"
                 )));
@@ -413,12 +418,32 @@ fn compare_modes(p: &Preset, modes: &str, output: &std::path::Path) -> Result<()
         );
     }
     let exposure = p.render_settings().exposure_stops.exp2();
+    let mut table = String::from(
+        "| mode | wall s | gather rays | ns/ray | rRMSE vs true-hair |\n|---|---|---|---|---|\n",
+    );
+    for (mode, secs, rays, img) in &results {
+        let err = reference.as_ref().map(|r| {
+            furgather::render::metrics::relative_rmse(img, r, |i| coverage.pixels[i].x > 0.999)
+        });
+        table += &format!(
+            "| {} | {secs:.3} | {rays} | {:.1} | {} |\n",
+            mode.name(),
+            secs * 1e9 / (*rays).max(1) as f64,
+            err.map_or("-".to_string(), |e| format!("{e:.4}"))
+        );
+    }
+    let table_path = output.with_extension("md");
+    furgather::io::write_atomically(&table_path, table.as_bytes())
+        .map_err(|e| Error::Usage(format!("{}: {e}", table_path.display())))?;
+    println!("wrote {}", table_path.display());
+    let scale = (p.file.camera.height / 180).max(1);
     let panes: Vec<furgather::Image> = results
         .into_iter()
-        .map(|(_, _, _, mut img)| {
+        .map(|(mode, _, _, mut img)| {
             for c in &mut img.pixels {
                 *c *= exposure;
             }
+            furgather::render::sheet::label(&mut img, mode.name(), scale);
             img
         })
         .collect();

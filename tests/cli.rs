@@ -228,3 +228,53 @@ fn compare_writes_one_pane_per_model() {
         .unwrap();
     one_line_failure(&out, "--models phong");
 }
+
+#[test]
+fn compare_modes_writes_a_sheet_and_a_table_and_fit_rho_prints_a_curve() {
+    let dir = tempfile::tempdir().unwrap();
+    let sheet = dir.path().join("modes.png");
+    let out = furgather()
+        .args([
+            "compare",
+            "--modes",
+            "skin,combined,true-hair",
+            "--width",
+            "32",
+            "--spp",
+            "1",
+            "--passes",
+            "1",
+            "-o",
+        ])
+        .arg(&sheet)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(image::open(&sheet).unwrap().width(), 3 * 32 + 2 * 4);
+    let table = std::fs::read_to_string(sheet.with_extension("md")).unwrap();
+    assert!(
+        table.contains("| combined |") && table.contains("| true-hair |"),
+        "{table}"
+    );
+    let out = furgather()
+        .args([
+            "fit-rho", "--width", "24", "--spp", "1", "--passes", "1", "--steps", "4",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("best rho"));
+    let out = furgather()
+        .args(["compare", "--modes", "fog"])
+        .output()
+        .unwrap();
+    one_line_failure(&out, "--modes fog");
+}
