@@ -136,7 +136,7 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
 /// a reference of 16× the passes, over the pixels the object covers. Primary
 /// visibility is the same in every image; only the gather rays are redrawn.
 pub fn samplers(preset: &Preset) -> Result<String, Error> {
-    use crate::render::{metrics, Aov, Renderer};
+    use crate::render::{metrics, Renderer};
     use crate::shading::sampling::{Sampler, TALK_RAISE};
     let scene = preset.scene()?;
     let base = preset.render_settings();
@@ -150,11 +150,7 @@ pub fn samplers(preset: &Preset) -> Result<String, Error> {
         let img = r.render().clone();
         (img, r.stats().rays.gather())
     };
-    let mut cov_settings = base.clone();
-    cov_settings.aov = Aov::Coverage;
-    let coverage = Renderer::new(scene.clone(), preset.look(), cov_settings)
-        .render()
-        .clone();
+    let coverage = Renderer::new(scene.clone(), preset.look(), base.clone()).coverage();
     let mask = |i: usize| coverage.pixels[i].x > 0.999;
     // The reference: the semicircle sampler at 16× the passes (every sampler is
     // unbiased, so any would do; its own noise is reported below).

@@ -390,16 +390,11 @@ fn compare_modes(p: &Preset, modes: &str, output: &std::path::Path) -> Result<()
             img,
         ));
     }
-    let mut cov_settings = p.render_settings();
-    cov_settings.aov = Aov::Coverage;
     let reference = results
         .iter()
         .find(|r| r.0 == Occlusion::TrueHair)
         .map(|r| r.3.clone());
-    let coverage = {
-        let mut r = Renderer::new(p.scene()?, p.look(), cov_settings);
-        r.render().clone()
-    };
+    let coverage = renderer.coverage();
     println!(
         "{:<12} {:>9} {:>13} {:>12} {:>10}",
         "mode", "wall s", "gather rays", "ns/ray", "rRMSE"

@@ -2,7 +2,7 @@
 //! reference once, then combined occlusion for a scan of ρ over the same primary
 //! pass and gather seeds, and keep the ρ of least rRMSE over covered pixels.
 
-use super::{metrics, Aov, Image, RenderSettings, Renderer};
+use super::{metrics, Image, RenderSettings, Renderer};
 use crate::scene::Scene;
 use crate::shading::{Look, Model, Occlusion};
 
@@ -24,13 +24,9 @@ pub fn fit_rho(
 ) -> RhoFit {
     let mut look = look.clone();
     look.model = Model::ConeShell;
-    let mut cov_settings = settings.clone();
-    cov_settings.aov = Aov::Coverage;
-    let coverage = Renderer::new(scene.clone(), look.clone(), cov_settings)
-        .render()
-        .clone();
-    let mask = |i: usize| coverage.pixels[i].x > 0.999;
     let mut renderer = Renderer::new(scene.clone(), look.clone(), settings.clone());
+    let coverage = renderer.coverage();
+    let mask = |i: usize| coverage.pixels[i].x > 0.999;
     let mut render_with = |occlusion: Occlusion, rho: f32| -> Image {
         let mut l = look.clone();
         l.occlusion = occlusion;

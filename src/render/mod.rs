@@ -192,6 +192,12 @@ impl Renderer {
         self.image = None;
     }
 
+    /// Coverage of every pixel, from this renderer's own primary pass (no new
+    /// rays): the mask studies use to score only the pixels the object covers.
+    pub fn coverage(&mut self) -> Image {
+        aov::coverage(self.primary())
+    }
+
     pub fn passes_done(&self) -> u32 {
         self.passes_done
     }
