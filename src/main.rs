@@ -230,7 +230,6 @@ fn run(cli: Cli) -> Result<(), Error> {
                 })
                 .collect::<Result<_, _>>()?;
             let (scene, _) = load_scene(&p)?;
-            let exposure = p.render_settings().exposure_stops;
             let p_exp = p.file.look.specular_exponent;
             println!(
                 "Kajiya-Kay p = {p_exp} matches a specular blur of {:.2}° (cos β = 2·2^(−1/p) − 1); this look's β_s is {:.2}°",
@@ -244,34 +243,16 @@ fn run(cli: Cli) -> Result<(), Error> {
                 look.model = *model;
                 let t = Instant::now();
                 let mut r = Renderer::new(scene.clone(), look, p.render_settings());
-                let mut img = r.render().clone();
+                let img = r.render().clone();
                 println!(
                     "{:<12} {:>10.3} {:>14}",
                     model.name(),
                     t.elapsed().as_secs_f64(),
                     r.stats().rays.gather()
                 );
-                let scale = exposure.exp2();
-                for c in &mut img.pixels {
-                    *c *= scale;
-                }
-                furgather::render::sheet::label(
-                    &mut img,
-                    model.name(),
-                    (p.file.camera.height / 180).max(1),
-                );
-                panes.push(img);
+                panes.push((model.name(), img));
             }
-            furgather::render::sheet::side_by_side(&panes, 4).save_png(&output, 0.0, true)?;
-            println!(
-                "wrote {} (panes left to right: {})",
-                output.display(),
-                models
-                    .iter()
-                    .map(|m| m.name())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            );
+            write_labelled_sheet(panes, &p, &output)?;
             Ok(())
         }
         Command::FitRho {
@@ -399,58 +380,62 @@ fn compare_modes(p: &Preset, modes: &str, output: &std::path::Path) -> Result<()
         "{:<12} {:>9} {:>13} {:>12} {:>10}",
         "mode", "wall s", "gather rays", "ns/ray", "rRMSE"
     );
-    for (mode, secs, rays, img) in &results {
-        let err = reference.as_ref().map(|r| {
-            furgather::render::metrics::relative_rmse(img, r, |i| coverage.pixels[i].x > 0.999)
-        });
-        println!(
-            "{:<12} {:>9.3} {:>13} {:>12.1} {:>10}",
-            mode.name(),
-            secs,
-            rays,
-            secs * 1e9 / (*rays).max(1) as f64,
-            err.map_or("-".to_string(), |e| format!("{e:.4}"))
-        );
-    }
-    let exposure = p.render_settings().exposure_stops.exp2();
     let mut table = String::from(
         "| mode | wall s | gather rays | ns/ray | rRMSE vs true-hair |\n|---|---|---|---|---|\n",
     );
     for (mode, secs, rays, img) in &results {
-        let err = reference.as_ref().map(|r| {
-            furgather::render::metrics::relative_rmse(img, r, |i| coverage.pixels[i].x > 0.999)
-        });
+        let err = reference
+            .as_ref()
+            .map(|r| {
+                furgather::render::metrics::relative_rmse(img, r, |i| coverage.pixels[i].x > 0.999)
+            })
+            .map_or("-".to_string(), |e| format!("{e:.4}"));
+        let ns_per_ray = secs * 1e9 / (*rays).max(1) as f64;
+        println!(
+            "{:<12} {secs:>9.3} {rays:>13} {ns_per_ray:>12.1} {err:>10}",
+            mode.name()
+        );
         table += &format!(
-            "| {} | {secs:.3} | {rays} | {:.1} | {} |\n",
-            mode.name(),
-            secs * 1e9 / (*rays).max(1) as f64,
-            err.map_or("-".to_string(), |e| format!("{e:.4}"))
+            "| {} | {secs:.3} | {rays} | {ns_per_ray:.1} | {err} |\n",
+            mode.name()
         );
     }
     let table_path = output.with_extension("md");
     furgather::io::write_atomically(&table_path, table.as_bytes())
         .map_err(|e| Error::Usage(format!("{}: {e}", table_path.display())))?;
     println!("wrote {}", table_path.display());
-    let scale = (p.file.camera.height / 180).max(1);
-    let panes: Vec<furgather::Image> = results
+    let panes = results
         .into_iter()
-        .map(|(mode, _, _, mut img)| {
+        .map(|(mode, _, _, img)| (mode.name(), img))
+        .collect();
+    write_labelled_sheet(panes, p, output)?;
+    Ok(())
+}
+
+/// Exposes each pane as the preset asks, labels it, and writes them side by side.
+fn write_labelled_sheet(
+    panes: Vec<(&str, furgather::Image)>,
+    p: &Preset,
+    output: &std::path::Path,
+) -> Result<(), Error> {
+    let exposure = p.render_settings().exposure_stops.exp2();
+    let label_scale = (p.file.camera.height / 180).max(1);
+    let names: Vec<&str> = panes.iter().map(|(n, _)| *n).collect();
+    let images: Vec<furgather::Image> = panes
+        .into_iter()
+        .map(|(name, mut img)| {
             for c in &mut img.pixels {
                 *c *= exposure;
             }
-            furgather::render::sheet::label(&mut img, mode.name(), scale);
+            furgather::render::sheet::label(&mut img, name, label_scale);
             img
         })
         .collect();
-    furgather::render::sheet::side_by_side(&panes, 4).save_png(output, 0.0, true)?;
+    furgather::render::sheet::side_by_side(&images, 4).save_png(output, 0.0, true)?;
     println!(
         "wrote {} (panes left to right: {})",
         output.display(),
-        modes
-            .iter()
-            .map(|m| m.name())
-            .collect::<Vec<_>>()
-            .join(", ")
+        names.join(", ")
     );
     Ok(())
 }
