@@ -7,6 +7,7 @@
 
 pub mod accel;
 pub mod bench;
+pub mod cache;
 pub mod io;
 pub mod preset;
 pub mod render;

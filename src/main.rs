@@ -35,6 +35,26 @@ struct SizeArgs {
     passes: Option<u32>,
 }
 
+#[derive(clap::Args, Clone)]
+struct CacheArgs {
+    /// Reflection cache on or off (overrides the preset's cache.enabled).
+    #[arg(long, value_parser = ["on", "off"])]
+    cache: Option<String>,
+    /// Nested lattices on, or off: nodes placed per frame from the current count
+    /// (shows the popping the lattices remove).
+    #[arg(long, value_parser = ["on", "off"])]
+    lattice: Option<String>,
+}
+
+fn apply_cache(preset: &mut Preset, args: &CacheArgs) {
+    if let Some(c) = &args.cache {
+        preset.file.cache.enabled = c == "on";
+    }
+    if let Some(l) = &args.lattice {
+        preset.file.cache.lattice = l == "on";
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Open the interactive viewer (needs the `gui` feature and a display).
@@ -58,6 +78,20 @@ enum Command {
         #[arg(long)]
         ao_samples: Option<u32>,
         #[command(flatten)]
+        cache: CacheArgs,
+        /// Render an animation of this many frames: OUTPUT becomes a numbered
+        /// sequence (render_0000.png, …) and a flicker figure is printed.
+        #[arg(long, default_value_t = 1)]
+        frames: u32,
+        /// Orbit the camera about the target's vertical axis by this many degrees
+        /// over the animation.
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+        orbit: f32,
+        /// Dolly: scale the camera's distance to the target by this factor by the
+        /// last frame (e.g. 0.8 moves 20% closer), changing every strand's pixel length.
+        #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+        dolly: f32,
+        #[command(flatten)]
         size: SizeArgs,
     },
     /// Render a preset once per shading model and write them side by side (the talk's
@@ -72,6 +106,13 @@ enum Command {
         /// reported against true-hair when it is among them.
         #[arg(long)]
         modes: Option<String>,
+        /// Instead: cache off against cache on at the preset's passes, both scored
+        /// against a converged cache-off reference, with gather rays and wall time.
+        #[arg(long)]
+        cache: bool,
+        /// Passes of the cache study's reference (two independent halves).
+        #[arg(long, default_value_t = 64)]
+        reference_passes: u32,
         #[arg(short, long, default_value = "compare.png")]
         output: PathBuf,
         #[command(flatten)]
@@ -158,6 +199,10 @@ fn run(cli: Cli) -> Result<(), Error> {
             exr,
             stats,
             ao_samples,
+            cache,
+            frames,
+            orbit,
+            dolly,
             size,
         } => {
             let aov = Aov::parse(&aov).ok_or_else(|| {
@@ -170,17 +215,37 @@ fn run(cli: Cli) -> Result<(), Error> {
                 p.file.render.ao_samples = n;
             }
             apply_size(&mut p, &size)?;
+            apply_cache(&mut p, &cache);
+            let dolly_ok = dolly.is_finite() && dolly > 0.0;
+            if !(1..=10_000).contains(&frames) || !orbit.is_finite() || !dolly_ok {
+                return Err(Error::Usage(format!(
+                    "--frames {frames} --orbit {orbit} --dolly {dolly}: need 1..=10000 frames, a finite orbit and a dolly factor > 0"
+                )));
+            }
             let (scene, scene_secs) = load_scene(&p)?;
             let mut settings = p.render_settings();
             settings.aov = aov;
+            if frames > 1 {
+                let renderer = Renderer::new(scene, p.look(), settings);
+                return render_animation(
+                    renderer,
+                    furgather::render::animation::CameraMove {
+                        frames,
+                        orbit_deg: orbit,
+                        dolly,
+                    },
+                    &output,
+                    aov == Aov::Beauty,
+                );
+            }
             let exposure = settings.exposure_stops;
             let mut renderer = Renderer::new(scene, p.look(), settings);
             renderer
                 .stats_mut()
                 .timings_secs
                 .insert(0, ("scene".into(), scene_secs));
-            print!("{}", renderer.plan());
             let (display, srgb) = renderer.display_image();
+            print!("{}", renderer.plan());
             display.save_png(
                 &output,
                 if aov == Aov::Beauty { exposure } else { 0.0 },
@@ -203,10 +268,23 @@ fn run(cli: Cli) -> Result<(), Error> {
         }
         Command::Compare {
             preset,
+            cache: true,
+            reference_passes,
+            output,
+            size,
+            ..
+        } => {
+            let mut p = furgather::load_preset(preset.as_deref())?;
+            apply_size(&mut p, &size)?;
+            compare_cache(&p, reference_passes, &output)
+        }
+        Command::Compare {
+            preset,
             models: _,
             modes: Some(modes),
             output,
             size,
+            ..
         } => {
             let mut p = furgather::load_preset(preset.as_deref())?;
             apply_size(&mut p, &size)?;
@@ -218,6 +296,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             modes: None,
             output,
             size,
+            ..
         } => {
             let mut p = furgather::load_preset(preset.as_deref())?;
             apply_size(&mut p, &size)?;
@@ -330,6 +409,117 @@ fn run(cli: Cli) -> Result<(), Error> {
             Ok(())
         }
     }
+}
+
+/// Writes an animation as a numbered PNG sequence and prints each frame's flicker.
+fn render_animation(
+    mut renderer: Renderer,
+    mv: furgather::render::animation::CameraMove,
+    output: &std::path::Path,
+    beauty: bool,
+) -> Result<(), Error> {
+    let exposure = if beauty {
+        renderer.settings.exposure_stops
+    } else {
+        0.0
+    };
+    let stem = output.with_extension("");
+    let t = Instant::now();
+    println!(
+        "{:>6} {:>9} {:>12} {:>14} {:>12} {:>10}",
+        "frame", "wall s", "gather rays", "flicker |dY|", "relative", "raw |dY|"
+    );
+    let mut last = (Instant::now(), 0u64);
+    let figures =
+        furgather::render::animation::animate(&mut renderer, mv, |k, image, flicker, stats| {
+            let path = std::path::PathBuf::from(format!("{}_{k:04}.png", stem.display()));
+            image.save_png(&path, exposure, beauty)?;
+            let secs = last.0.elapsed().as_secs_f64();
+            let rays = stats.rays.gather() - last.1;
+            last = (Instant::now(), stats.rays.gather());
+            match flicker {
+                Some(f) => println!(
+                    "{k:>6} {secs:>9.3} {rays:>12} {:>14.6} {:>12.5} {:>10.6}",
+                    f.shading_abs, f.shading_rel, f.raw_abs
+                ),
+                None => println!("{k:>6} {secs:>9.3} {rays:>12}"),
+            }
+            Ok::<(), Error>(())
+        })?;
+    let mean = furgather::render::animation::mean_flicker(&figures);
+    print!("{}", renderer.plan());
+    println!(
+        "flicker over {} frame pairs (cache {}): shading |dY| {:.6} (relative {:.5}) on {} px of cached fur at fixed visibility; raw consecutive frames |dY| {:.6}",
+        figures.len(),
+        renderer.plan().cache_mode,
+        mean.shading_abs,
+        mean.shading_rel,
+        mean.pixels,
+        mean.raw_abs
+    );
+    println!(
+        "wrote {}_0000.png … {}_{:04}.png in {:.1} s",
+        stem.display(),
+        stem.display(),
+        mv.frames - 1,
+        t.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// Cache off against cache on at equal passes, against a converged reference.
+fn compare_cache(p: &Preset, reference_passes: u32, output: &std::path::Path) -> Result<(), Error> {
+    if !(2..=1 << 16).contains(&reference_passes) {
+        return Err(Error::Usage(format!(
+            "--reference-passes {reference_passes}: need 2..=65536"
+        )));
+    }
+    let (scene, _) = load_scene(p)?;
+    let study = furgather::render::cache_study::cache_study(
+        &scene,
+        &p.look(),
+        &p.render_settings(),
+        reference_passes,
+    );
+    println!(
+        "reference: cache off, {} passes; two independent halves differ by rRMSE {:.4}",
+        study.reference_passes, study.reference_noise
+    );
+    println!(
+        "{:<10} {:>7} {:>9} {:>13} {:>9}",
+        "config", "passes", "wall s", "gather rays", "rRMSE"
+    );
+    let mut table = String::from("| config | passes | wall s | gather rays | rRMSE vs converged cache-off |\n|---|---|---|---|---|\n");
+    for r in &study.rows {
+        println!(
+            "{:<10} {:>7} {:>9.3} {:>13} {:>9.4}",
+            r.label, r.passes, r.wall_secs, r.gather_rays, r.rrmse
+        );
+        table += &format!(
+            "| {} | {} | {:.3} | {} | {:.4} |\n",
+            r.label, r.passes, r.wall_secs, r.gather_rays, r.rrmse
+        );
+    }
+    if let [off, on] = &study.rows[..] {
+        let line = format!(
+            "cache on: {:.2}x fewer gather rays, {:.2}x faster gathering, rRMSE {:+.4} against cache off",
+            off.gather_rays as f64 / on.gather_rays.max(1) as f64,
+            off.wall_secs / on.wall_secs.max(1e-9),
+            on.rrmse - off.rrmse
+        );
+        println!("{line}");
+        table += &format!("\n{line}\n");
+    }
+    let table_path = output.with_extension("md");
+    furgather::io::write_atomically(&table_path, table.as_bytes())
+        .map_err(|e| Error::Usage(format!("{}: {e}", table_path.display())))?;
+    println!("wrote {}", table_path.display());
+    let panes = study
+        .images
+        .iter()
+        .map(|(n, img)| (n.as_str(), img.clone()))
+        .collect();
+    write_labelled_sheet(panes, p, output)
 }
 
 /// One pane per occlusion mode, all from one primary pass, with a table of wall

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+use crate::cache::CacheSettings;
 use crate::render::RenderSettings;
 use crate::scene::env::{EnvKind, EnvMap, Sky};
 use crate::scene::{
@@ -280,6 +281,33 @@ impl Default for RenderSection {
     }
 }
 
+/// The reflection cache (MODEL.md §5): densities in cache samples per pixel of a
+/// strand's projected length.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CacheSection {
+    pub enabled: bool,
+    pub diffuse_density: f32,
+    pub specular_density: f32,
+    /// Strands shorter than this on screen (pixels) are shaded at every hit.
+    pub min_pixel_length: f32,
+    /// Fixed nested lattices; false places nodes per frame (to show the popping).
+    pub lattice: bool,
+}
+
+impl Default for CacheSection {
+    fn default() -> Self {
+        let c = CacheSettings::default();
+        Self {
+            enabled: c.enabled,
+            diffuse_density: c.diffuse_density,
+            specular_density: c.specular_density,
+            min_pixel_length: c.min_pixel_length,
+            lattice: c.lattice,
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct PresetFile {
@@ -291,6 +319,7 @@ pub struct PresetFile {
     pub lights: Vec<LightSection>,
     pub emissive: Vec<EmissiveSection>,
     pub look: LookSection,
+    pub cache: CacheSection,
     pub render: RenderSection,
 }
 
@@ -582,6 +611,11 @@ impl Preset {
             self.check_range(&key("scale"), e.scale, 1e-9, BIG)?;
         }
 
+        let k = &f.cache;
+        self.check_range("cache.diffuse_density", k.diffuse_density, 0.0, 1e6)?;
+        self.check_range("cache.specular_density", k.specular_density, 0.0, 1e6)?;
+        self.check_range("cache.min_pixel_length", k.min_pixel_length, 0.0, 1e6)?;
+
         let r = &f.render;
         self.check_int("render.passes", r.passes as u64, 1, 1 << 20)?;
         self.check_int("render.diffuse_rays", r.diffuse_rays as u64, 0, 4096)?;
@@ -674,6 +708,13 @@ impl Preset {
             seed: r.seed,
             gather_seed: r.seed,
             exposure_stops: r.exposure_stops,
+            cache: CacheSettings {
+                enabled: self.file.cache.enabled,
+                diffuse_density: self.file.cache.diffuse_density,
+                specular_density: self.file.cache.specular_density,
+                min_pixel_length: self.file.cache.min_pixel_length,
+                lattice: self.file.cache.lattice,
+            },
             ..RenderSettings::default()
         }
     }

@@ -278,3 +278,37 @@ fn compare_modes_writes_a_sheet_and_a_table_and_fit_rho_prints_a_curve() {
         .unwrap();
     one_line_failure(&out, "--modes fog");
 }
+
+#[test]
+fn animation_writes_a_numbered_sequence_and_a_flicker_figure() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("anim.png");
+    let o = furgather()
+        .args(["render", "--frames", "3", "--orbit", "2", "--dolly", "0.95"])
+        .args(["--width", "64", "--passes", "1", "-o"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("flicker over 2 frame pairs"), "{stdout}");
+    for k in 0..3 {
+        assert!(dir.path().join(format!("anim_{k:04}.png")).exists());
+    }
+    for (flag, value, expect) in [
+        ("--frames", "0", "--frames 0"),
+        ("--dolly", "-1", "--dolly -1"),
+    ] {
+        let o = furgather()
+            .args(["render", flag, value, "--width", "32", "-o"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        one_line_failure(&o, expect);
+    }
+    let o = furgather()
+        .args(["render", "--lattice", "maybe"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}

@@ -1,7 +1,11 @@
 //! Gather passes (DESIGN.md step 4): each pass adds N_d diffuse and N_s specular
-//! cone-shell rays to every hair fragment and N skin rays (cosine-weighted) to every
-//! skin fragment, refining running sums. The image after k passes is the estimate
-//! with k× the rays. Resolve (step 5) turns the sums into pixels.
+//! cone-shell rays to every active cache node and to every hair hit whose strand is
+//! not cached for that lobe, and N skin rays (cosine-weighted) to every skin hit,
+//! refining running sums. Every shading point counts its own passes, so a point that
+//! a look change reset (or a cancelled pass skipped) catches up while the rest wait.
+//! Resolve (step 5) turns the sums into pixels.
+
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -10,6 +14,7 @@ use super::image::Image;
 use super::primary::{Fragment, FragmentKind, PrimaryFrame};
 use super::RenderSettings;
 use crate::accel::SceneAccel;
+use crate::cache::{CacheLayout, CacheLobe};
 use crate::rng::Rng;
 use crate::scene::Scene;
 use crate::shading::cone_shell::{ConeShell, Lobe};
@@ -23,11 +28,26 @@ pub struct FragmentSums {
     pub specular: LobeSum,
 }
 
+impl FragmentSums {
+    pub fn lobe_mut(&mut self, lobe: CacheLobe) -> &mut LobeSum {
+        match lobe {
+            CacheLobe::Diffuse => &mut self.diffuse,
+            CacheLobe::Specular => &mut self.specular,
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct GatherRays {
     pub diffuse: u64,
     pub specular: u64,
     pub skin: u64,
+}
+
+impl GatherRays {
+    pub fn total(&self) -> u64 {
+        self.diffuse + self.specular + self.skin
+    }
 }
 
 impl std::ops::AddAssign for GatherRays {
@@ -100,133 +120,332 @@ fn per_pixel_slices<'a>(
     out
 }
 
-/// Adds one pass of gather rays to `sums` (one entry per fragment). Each pixel draws
-/// from a stream keyed by (seed, pixel, pass): bit-identical for any thread count.
-#[allow(clippy::too_many_arguments)]
+/// What one pass did: rays by kind, and how far behind the goal the shading points
+/// still are (a cancelled pass, or points reset by a look change, catch up first).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PassOutcome {
+    pub rays: GatherRays,
+    /// Active shading points (hit lobes and cache nodes) still below the goal.
+    pub behind: u64,
+    /// Fewest passes of any active shading point (u32::MAX when there is none).
+    pub min_passes: u32,
+    /// Cache nodes gathered in this pass, by lobe.
+    pub nodes: [u64; 2],
+}
+
+impl PassOutcome {
+    fn merge(mut self, o: Self) -> Self {
+        self.rays += o.rays;
+        self.behind += o.behind;
+        self.min_passes = self.min_passes.min(o.min_passes);
+        self.nodes[0] += o.nodes[0];
+        self.nodes[1] += o.nodes[1];
+        self
+    }
+
+    fn empty() -> Self {
+        Self {
+            rays: GatherRays::default(),
+            behind: 0,
+            min_passes: u32::MAX,
+            nodes: [0; 2],
+        }
+    }
+
+    /// Books one active shading point after the pass.
+    fn count(&mut self, passes: u32, goal: u32) {
+        self.min_passes = self.min_passes.min(passes);
+        if passes < goal {
+            self.behind += 1;
+        }
+    }
+}
+
+/// The inputs of a pass that every shading point shares.
+pub struct PassContext<'a> {
+    pub scene: &'a Scene,
+    pub look: &'a Look,
+    pub settings: &'a RenderSettings,
+    pub accel: &'a SceneAccel,
+    /// Every active shading point below this many passes gets one more.
+    pub goal: u32,
+    /// Checked between work items: a set flag ends the pass early, leaving every
+    /// point either untouched or one pass further (the sums stay consistent).
+    pub cancel: Option<&'a AtomicBool>,
+}
+
+impl PassContext<'_> {
+    fn cancelled(&self) -> bool {
+        self.cancel.is_some_and(|c| c.load(Ordering::Relaxed))
+    }
+
+    fn specular_rays(&self) -> u32 {
+        if self.look.specular > 0.0 {
+            self.settings.specular_rays
+        } else {
+            0
+        }
+    }
+
+    fn lighting(&self) -> Lighting<'_> {
+        Lighting {
+            scene: self.scene,
+            accel: self.accel,
+            occlusion: self.look.occlusion,
+            rho: self.look.density_rho,
+        }
+    }
+}
+
+/// Random stream of one shading point's pass: keyed by what the point is, never by
+/// thread or order, so renders are bit-identical for any thread count and a cache
+/// node keeps its stream from frame to frame.
+fn point_rng(seed: u64, item: u64, tag: u64, pass: u32) -> Rng {
+    Rng::for_item(seed, item, tag, pass as u64)
+}
+
+const TAG_HIT_DIFFUSE: u64 = 0x6a7e_0001;
+const TAG_HIT_SPECULAR: u64 = 0x6a7e_0002;
+const TAG_SKIN: u64 = 0x6a7e_0003;
+const TAG_NODE: [u64; 2] = [0x0006_a7e1 << 44, 0x0006_a7e2 << 44];
+
+/// Adds one pass of gather rays to every active shading point below the goal: the
+/// lobes of hits whose strand is not cached for that lobe, skin hits, and every
+/// cache node.
 pub fn run_pass(
-    scene: &Scene,
-    look: &Look,
-    settings: &RenderSettings,
-    accel: &SceneAccel,
+    ctx: &PassContext,
     frame: &PrimaryFrame,
+    layout: &mut CacheLayout,
     sums: &mut [FragmentSums],
-    pass: u32,
-) -> GatherRays {
-    let lighting = Lighting {
-        scene,
-        accel,
-        occlusion: look.occlusion,
-        rho: look.density_rho,
-    };
-    let extent = scene.extent();
-    let n_d = settings.diffuse_rays;
-    let n_s = if look.specular > 0.0 {
-        settings.specular_rays
-    } else {
-        0
-    };
-    let n_skin = settings.skin_rays;
-    let sampler = settings.sampler;
+) -> PassOutcome {
+    let hits = run_hits(ctx, frame, layout, sums);
+    let nodes = run_nodes(ctx, layout);
+    hits.merge(nodes)
+}
+
+fn run_hits(
+    ctx: &PassContext,
+    frame: &PrimaryFrame,
+    layout: &CacheLayout,
+    sums: &mut [FragmentSums],
+) -> PassOutcome {
+    let lighting = ctx.lighting();
+    let extent = ctx.scene.extent();
+    let rays = (
+        ctx.settings.diffuse_rays,
+        ctx.specular_rays(),
+        ctx.settings.skin_rays,
+    );
     let slices = per_pixel_slices(frame, sums);
     slices
         .into_par_iter()
         .enumerate()
         .map(|(i, pixel_sums)| {
-            let mut rng = Rng::for_item(settings.gather_seed, i as u64, 0x6a7e, pass as u64);
+            let mut out = PassOutcome::empty();
+            let cancelled = ctx.cancelled();
             let mut scratch = Vec::new();
-            let mut rays = GatherRays::default();
-            for (f, s) in frame.pixel(i).iter().zip(pixel_sums.iter_mut()) {
-                shade_fragment(
+            let base = frame.first[i] as u64;
+            for (k, (f, s)) in frame.pixel(i).iter().zip(pixel_sums.iter_mut()).enumerate() {
+                let item = base + k as u64;
+                let point = HitPoint {
                     f,
-                    s,
-                    &lighting,
-                    look,
-                    &sampler,
-                    (n_d, n_s, n_skin),
+                    lighting: &lighting,
                     extent,
-                    &mut rng,
-                    &mut scratch,
-                    &mut rays,
-                );
+                };
+                match f.kind {
+                    FragmentKind::Background => {}
+                    FragmentKind::Strand => {
+                        let strand = f.surface.strand;
+                        let lobes = [
+                            (Lobe::Diffuse, CacheLobe::Diffuse, rays.0, TAG_HIT_DIFFUSE),
+                            (
+                                Lobe::Specular,
+                                CacheLobe::Specular,
+                                rays.1,
+                                TAG_HIT_SPECULAR,
+                            ),
+                        ];
+                        for (lobe, cache_lobe, n, tag) in lobes {
+                            if n == 0 || layout.is_cached(strand, cache_lobe) {
+                                continue;
+                            }
+                            let sum = match lobe {
+                                Lobe::Diffuse => &mut s.diffuse,
+                                Lobe::Specular => &mut s.specular,
+                            };
+                            if sum.passes < ctx.goal && !cancelled {
+                                let mut rng =
+                                    point_rng(ctx.settings.gather_seed, item, tag, sum.passes);
+                                point.gather_strand(ctx, lobe, n, sum, &mut rng, &mut scratch);
+                                match lobe {
+                                    Lobe::Diffuse => out.rays.diffuse += n as u64,
+                                    Lobe::Specular => out.rays.specular += n as u64,
+                                }
+                            }
+                            out.count(sum.passes, ctx.goal);
+                        }
+                    }
+                    FragmentKind::Skin => {
+                        if rays.2 == 0 {
+                            continue;
+                        }
+                        let sum = &mut s.diffuse;
+                        if sum.passes < ctx.goal && !cancelled {
+                            let mut rng =
+                                point_rng(ctx.settings.gather_seed, item, TAG_SKIN, sum.passes);
+                            point.gather_skin(rays.2, sum, &mut rng, &mut scratch);
+                            out.rays.skin += rays.2 as u64;
+                        }
+                        out.count(sum.passes, ctx.goal);
+                    }
+                }
             }
-            rays
+            out
         })
-        .reduce(GatherRays::default, |mut a, b| {
-            a += b;
-            a
-        })
+        .reduce(PassOutcome::empty, PassOutcome::merge)
 }
 
-#[allow(clippy::too_many_arguments)]
-#[inline]
-fn shade_fragment(
-    f: &Fragment,
-    s: &mut FragmentSums,
-    lighting: &Lighting,
-    look: &Look,
-    sampler: &crate::shading::sampling::Sampler,
-    (n_d, n_s, n_skin): (u32, u32, u32),
+fn run_nodes(ctx: &PassContext, layout: &mut CacheLayout) -> PassOutcome {
+    let lighting = ctx.lighting();
+    let extent = ctx.scene.extent();
+    let mut total = PassOutcome::empty();
+    for cache_lobe in CacheLobe::BOTH {
+        let (lobe, n, blur) = match cache_lobe {
+            CacheLobe::Diffuse => (
+                Lobe::Diffuse,
+                ctx.settings.diffuse_rays,
+                ctx.look.blur_diffuse_rad,
+            ),
+            CacheLobe::Specular => (
+                Lobe::Specular,
+                ctx.specular_rays(),
+                ctx.look.blur_specular_rad,
+            ),
+        };
+        if n == 0 {
+            continue;
+        }
+        let tag = TAG_NODE[cache_lobe as usize];
+        let cache = layout.lobe_mut(cache_lobe);
+        let out = cache
+            .nodes
+            .par_iter()
+            .zip(cache.sums.par_iter_mut())
+            .with_min_len(64)
+            .map(|(node, sum)| {
+                let mut out = PassOutcome::empty();
+                if sum.passes < ctx.goal && !ctx.cancelled() {
+                    let mut rng = point_rng(
+                        ctx.settings.gather_seed,
+                        node.strand as u64,
+                        tag | node.key,
+                        sum.passes,
+                    );
+                    let origin =
+                        super::aov::offset_origin(node.position, node.normal, node.radius, extent);
+                    let coat = CoatPoint {
+                        height: node.t,
+                        normal: ctx.scene.fur.root_normals[node.strand as usize],
+                    };
+                    let shell = ConeShell::new(lobe, node.tangent, node.eye, blur);
+                    let mut scratch = Vec::new();
+                    gather_lobe(
+                        &shell,
+                        &ctx.settings.sampler,
+                        n,
+                        &mut rng,
+                        &mut scratch,
+                        |d| lighting.incident(origin, d, coat),
+                        sum,
+                    );
+                    match cache_lobe {
+                        CacheLobe::Diffuse => out.rays.diffuse += n as u64,
+                        CacheLobe::Specular => out.rays.specular += n as u64,
+                    }
+                    out.nodes[cache_lobe as usize] += 1;
+                }
+                out.count(sum.passes, ctx.goal);
+                out
+            })
+            .reduce(PassOutcome::empty, PassOutcome::merge);
+        total = total.merge(out);
+    }
+    total
+}
+
+/// A primary hit about to be shaded directly.
+struct HitPoint<'a> {
+    f: &'a Fragment,
+    lighting: &'a Lighting<'a>,
     extent: f32,
-    rng: &mut Rng,
-    scratch: &mut Vec<(f32, f32)>,
-    rays: &mut GatherRays,
-) {
-    let origin = super::aov::offset_origin(
-        f.surface.position,
-        f.surface.normal,
-        f.surface.radius,
-        extent,
-    );
-    match f.kind {
-        FragmentKind::Background => {}
-        FragmentKind::Strand => {
-            let t = f.surface.tangent;
-            let eye = -f.view_dir;
-            let coat = CoatPoint {
-                height: f.surface.strand_t,
-                normal: lighting.scene.fur.root_normals[f.surface.strand as usize],
-            };
-            let incident = |d: Vec3| lighting.incident(origin, d, coat);
-            if n_d > 0 {
-                let shell = ConeShell::new(Lobe::Diffuse, t, eye, look.blur_diffuse_rad);
-                gather_lobe(&shell, sampler, n_d, rng, scratch, incident, &mut s.diffuse);
-                rays.diffuse += n_d as u64;
-            }
-            if n_s > 0 {
-                let shell = ConeShell::new(Lobe::Specular, t, eye, look.blur_specular_rad);
-                gather_lobe(
-                    &shell,
-                    sampler,
-                    n_s,
-                    rng,
-                    scratch,
-                    incident,
-                    &mut s.specular,
-                );
-                rays.specular += n_s as u64;
-            }
+}
+
+impl HitPoint<'_> {
+    fn origin(&self) -> Vec3 {
+        let s = &self.f.surface;
+        super::aov::offset_origin(s.position, s.normal, s.radius, self.extent)
+    }
+
+    fn gather_strand(
+        &self,
+        ctx: &PassContext,
+        lobe: Lobe,
+        n: u32,
+        sum: &mut LobeSum,
+        rng: &mut Rng,
+        scratch: &mut Vec<(f32, f32)>,
+    ) {
+        let f = self.f;
+        let origin = self.origin();
+        let coat = CoatPoint {
+            height: f.surface.strand_t,
+            normal: self.lighting.scene.fur.root_normals[f.surface.strand as usize],
+        };
+        let blur = match lobe {
+            Lobe::Diffuse => ctx.look.blur_diffuse_rad,
+            Lobe::Specular => ctx.look.blur_specular_rad,
+        };
+        let shell = ConeShell::new(lobe, f.surface.tangent, -f.view_dir, blur);
+        let lighting = self.lighting;
+        gather_lobe(
+            &shell,
+            &ctx.settings.sampler,
+            n,
+            rng,
+            scratch,
+            |d| lighting.incident(origin, d, coat),
+            sum,
+        );
+    }
+
+    /// Lambert: cosine-weighted directions make every ray's weight equal.
+    fn gather_skin(&self, n: u32, sum: &mut LobeSum, rng: &mut Rng, scratch: &mut Vec<(f32, f32)>) {
+        let origin = self.origin();
+        let normal = self.f.surface.normal;
+        // Skin lies at the bottom of the coat: h_O = 0 over its own normal.
+        let coat = CoatPoint {
+            height: 0.0,
+            normal,
+        };
+        crate::rng::stratified_2d(n, rng, scratch);
+        for &(u1, u2) in scratch.iter() {
+            let d = super::aov::cosine_hemisphere(normal, u1, u2);
+            sum.add(1.0, self.lighting.incident(origin, d, coat));
         }
-        FragmentKind::Skin => {
-            // Lambert: cosine-weighted directions make every ray's weight equal.
-            let n = f.surface.normal;
-            // Skin lies at the bottom of the coat: h_O = 0 over its own normal.
-            let coat = CoatPoint {
-                height: 0.0,
-                normal: n,
-            };
-            crate::rng::stratified_2d(n_skin, rng, scratch);
-            for &(u1, u2) in scratch.iter() {
-                let d = super::aov::cosine_hemisphere(n, u1, u2);
-                s.diffuse.add(1.0, lighting.incident(origin, d, coat));
-            }
-            rays.skin += n_skin as u64;
-        }
+        sum.passes += 1;
     }
 }
 
-/// Pixels from the running sums: k_d·tint·D + k_s·S on hair, albedo·E on skin, the
-/// environment behind.
-pub fn resolve(scene: &Scene, look: &Look, frame: &PrimaryFrame, sums: &[FragmentSums]) -> Image {
+/// Pixels from the running sums: k_d·tint·D + k_s·S on hair (D and S read from the
+/// cache where the strand's lobe is cached, else from the hit's own sums),
+/// albedo·E on skin, the environment behind.
+pub fn resolve(
+    scene: &Scene,
+    look: &Look,
+    frame: &PrimaryFrame,
+    layout: &CacheLayout,
+    sums: &[FragmentSums],
+) -> Image {
     let pixels: Vec<Vec3> = (0..frame.pixel_count())
         .into_par_iter()
         .map(|i| {
@@ -235,18 +454,7 @@ pub fn resolve(scene: &Scene, look: &Look, frame: &PrimaryFrame, sums: &[Fragmen
                 .pixel(i)
                 .iter()
                 .zip(&sums[start..])
-                .map(|(f, s)| {
-                    let c = match f.kind {
-                        FragmentKind::Background => scene.environment.radiance(f.view_dir),
-                        FragmentKind::Skin => look.skin_color * s.diffuse.mean(),
-                        FragmentKind::Strand => {
-                            let tint = scene.fur.colors[f.surface.strand as usize];
-                            look.hair_color * tint * s.diffuse.mean()
-                                + look.specular * s.specular.mean()
-                        }
-                    };
-                    c * f.weight
-                })
+                .map(|(f, s)| fragment_radiance(scene, look, layout, f, s) * f.weight)
                 .sum()
         })
         .collect();
@@ -254,5 +462,35 @@ pub fn resolve(scene: &Scene, look: &Look, frame: &PrimaryFrame, sums: &[Fragmen
         width: frame.width,
         height: frame.height,
         pixels,
+    }
+}
+
+/// Radiance of one fragment towards the camera.
+pub fn fragment_radiance(
+    scene: &Scene,
+    look: &Look,
+    layout: &CacheLayout,
+    f: &Fragment,
+    s: &FragmentSums,
+) -> Vec3 {
+    match f.kind {
+        FragmentKind::Background => scene.environment.radiance(f.view_dir),
+        FragmentKind::Skin => look.skin_color * s.diffuse.mean(),
+        FragmentKind::Strand => {
+            let strand = f.surface.strand;
+            let t = f.surface.strand_t;
+            let read = |lobe: CacheLobe, direct: &LobeSum| {
+                layout
+                    .read(strand, lobe, t)
+                    .unwrap_or_else(|| direct.mean())
+            };
+            let tint = scene.fur.colors[strand as usize];
+            let specular = if look.specular > 0.0 {
+                look.specular * read(CacheLobe::Specular, &s.specular)
+            } else {
+                Vec3::ZERO
+            };
+            look.hair_color * tint * read(CacheLobe::Diffuse, &s.diffuse) + specular
+        }
     }
 }

@@ -1,7 +1,9 @@
 //! The frame pipeline (DESIGN.md): plan, primary pass, shading/outputs, stats. The
 //! CLI and the viewer drive the same `Renderer`.
 
+pub mod animation;
 pub mod aov;
+pub mod cache_study;
 pub mod fit;
 pub mod gather;
 pub mod image;
@@ -16,6 +18,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::accel::SceneAccel;
+use crate::cache::{CacheLayout, CacheLobe, CacheSettings};
 use crate::scene::Scene;
 use crate::shading::sampling::Sampler;
 use crate::shading::Look;
@@ -77,6 +80,8 @@ pub struct RenderSettings {
     pub gather_seed: u64,
     pub exposure_stops: f32,
     pub aov: Aov,
+    /// The reflection cache's densities and lattice mode (DESIGN.md step 3).
+    pub cache: CacheSettings,
 }
 
 impl Default for RenderSettings {
@@ -95,6 +100,7 @@ impl Default for RenderSettings {
             gather_seed: 1,
             exposure_stops: 0.0,
             aov: Aov::Beauty,
+            cache: CacheSettings::default(),
         }
     }
 }
@@ -105,10 +111,49 @@ pub struct Renderer {
     pub settings: RenderSettings,
     accel: SceneAccel,
     primary: Option<PrimaryFrame>,
+    layout: Option<CacheLayout>,
     sums: Vec<gather::FragmentSums>,
+    /// The pass count every active shading point is brought to.
+    pass_goal: u32,
+    /// Points below the goal after the last pass (or unknown after a reset).
+    behind: u64,
     passes_done: u32,
     image: Option<Image>,
     stats: Stats,
+}
+
+/// Which stages a change threw away (DESIGN.md: invalidation by stage).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct Invalidation {
+    /// Primary visibility (and everything after it).
+    pub primary: bool,
+    /// The cache layout was redone (surviving nodes keep their sums).
+    pub layout: bool,
+    /// Diffuse (and skin) sums reset.
+    pub diffuse: bool,
+    /// Specular sums reset.
+    pub specular: bool,
+    /// The image must be resolved again (nothing regathered when only this is set).
+    pub image: bool,
+    /// Cache nodes whose sums a relayout kept (both lobes).
+    pub carried_nodes: usize,
+}
+
+/// The cache settings a frame actually lays out: no specular nodes when k_s = 0,
+/// none at all outside cone-shell beauty.
+fn effective_cache(look: &Look, settings: &RenderSettings) -> Option<CacheSettings> {
+    let gathering = settings.aov == Aov::Beauty && look.model == crate::shading::Model::ConeShell;
+    let mut c = settings.cache;
+    if !gathering || !c.enabled {
+        return None;
+    }
+    if look.specular <= 0.0 || settings.specular_rays == 0 {
+        c.specular_density = 0.0;
+    }
+    if settings.diffuse_rays == 0 {
+        c.diffuse_density = 0.0;
+    }
+    Some(c)
 }
 
 impl Renderer {
@@ -144,7 +189,10 @@ impl Renderer {
             settings,
             accel,
             primary: None,
+            layout: None,
             sums: Vec::new(),
+            pass_goal: 0,
+            behind: 0,
             passes_done: 0,
             image: None,
             stats,
@@ -180,16 +228,163 @@ impl Renderer {
         })
     }
 
-    /// Changes the look, keeping geometry, BVHs and primary visibility. The gather
-    /// sums restart (finer invalidation by parameter comes with the cache).
-    pub fn set_look(&mut self, look: Look) {
-        let plan = Plan::new(&self.scene, &look, &self.settings);
+    /// The cache layout of this frame (laid out on first use after the primary pass).
+    pub fn layout(&mut self) -> &CacheLayout {
+        self.ensure_layout();
+        self.layout.get_or_insert_with(CacheLayout::default)
+    }
+
+    fn ensure_layout(&mut self) {
+        if self.layout.is_some() {
+            return;
+        }
+        self.primary();
+        let Some(frame) = self.primary.as_ref() else {
+            return;
+        };
+        let t = Instant::now();
+        let visible = primary::visible_strands(frame);
+        let layout = CacheLayout::build(
+            &self.scene.fur,
+            &self.scene.camera.rays(),
+            &visible,
+            effective_cache(&self.look, &self.settings),
+        );
+        self.stats.plan.cache = Some(layout.summary());
+        self.stats.time("cache layout", t.elapsed().as_secs_f64());
+        self.layout = Some(layout);
+    }
+
+    /// Changes the look, keeping geometry, BVHs and primary visibility; resets only
+    /// the sums the change makes stale.
+    pub fn set_look(&mut self, look: Look) -> Invalidation {
+        let settings = self.settings.clone();
+        self.update(look, settings)
+    }
+
+    /// Changes look and settings together, throwing away only the stages that
+    /// depend on what changed (DESIGN.md): colours re-resolve; β_d or β_s reset
+    /// their lobe; ρ, occlusion mode, sampler or gather seed reset both; cache
+    /// densities relay the cache, keeping every surviving node's sums; pixel samples
+    /// or the primary seed redo primary visibility.
+    pub fn update(&mut self, look: Look, settings: RenderSettings) -> Invalidation {
+        let (old_look, old_settings) = (&self.look, &self.settings);
+        let mut inv = Invalidation {
+            primary: settings.samples_per_pixel != old_settings.samples_per_pixel
+                || settings.seed != old_settings.seed,
+            ..Default::default()
+        };
+        let both = look.occlusion != old_look.occlusion
+            || look.density_rho != old_look.density_rho
+            || settings.sampler != old_settings.sampler
+            || settings.gather_seed != old_settings.gather_seed;
+        inv.diffuse = both || look.blur_diffuse_rad != old_look.blur_diffuse_rad;
+        inv.specular = both || look.blur_specular_rad != old_look.blur_specular_rad;
+        inv.layout = effective_cache(&look, &settings) != effective_cache(old_look, old_settings);
+        inv.image = inv.primary
+            || inv.layout
+            || inv.diffuse
+            || inv.specular
+            || look != *old_look
+            || settings != *old_settings;
+        let specular_was_off =
+            effective_cache(old_look, old_settings).is_none() || old_look.specular <= 0.0;
         self.look = look;
-        self.stats.plan = plan;
+        self.settings = settings;
+        self.stats.plan = Plan::new(&self.scene, &self.look, &self.settings);
+        if inv.primary {
+            self.reset_primary();
+            return Invalidation {
+                layout: true,
+                diffuse: true,
+                specular: true,
+                ..inv
+            };
+        }
+        if inv.layout {
+            inv.carried_nodes = self.relayout();
+        }
+        if inv.diffuse {
+            self.reset_lobe(CacheLobe::Diffuse);
+        }
+        if inv.specular {
+            self.reset_lobe(CacheLobe::Specular);
+        }
+        if inv.diffuse || inv.specular || inv.layout || specular_was_off {
+            // Some points may now be below the goal: let them catch up first.
+            self.behind = u64::MAX;
+            self.passes_done = 0;
+            self.stats.passes = 0;
+        }
+        if let Some(layout) = &self.layout {
+            self.stats.plan.cache = Some(layout.summary());
+        }
+        if inv.image {
+            self.image = None;
+        }
+        inv
+    }
+
+    /// Moves the camera: primary visibility and everything after it are redone; the
+    /// BVHs stay.
+    pub fn set_camera(&mut self, camera: crate::scene::Camera) {
+        self.scene.camera = camera;
+        self.stats.plan = Plan::new(&self.scene, &self.look, &self.settings);
+        self.reset_primary();
+    }
+
+    fn reset_primary(&mut self) {
+        self.primary = None;
+        self.layout = None;
         self.sums.clear();
+        self.pass_goal = 0;
+        self.behind = 0;
         self.passes_done = 0;
         self.stats.passes = 0;
         self.image = None;
+    }
+
+    fn relayout(&mut self) -> usize {
+        let Some(old) = self.layout.take() else {
+            return 0;
+        };
+        let Some(frame) = self.primary.as_ref() else {
+            return 0;
+        };
+        let t = Instant::now();
+        let mut layout = CacheLayout::build(
+            &self.scene.fur,
+            &self.scene.camera.rays(),
+            &primary::visible_strands(frame),
+            effective_cache(&self.look, &self.settings),
+        );
+        let carried = layout.carry_sums_from(&old);
+        // Hits whose lobe has just left the cache hold sums from before: start over.
+        if self.sums.len() == frame.fragments.len() {
+            for (f, s) in frame.fragments.iter().zip(self.sums.iter_mut()) {
+                if f.kind != primary::FragmentKind::Strand {
+                    continue;
+                }
+                let strand = f.surface.strand;
+                for lobe in CacheLobe::BOTH {
+                    if old.is_cached(strand, lobe) && !layout.is_cached(strand, lobe) {
+                        *s.lobe_mut(lobe) = Default::default();
+                    }
+                }
+            }
+        }
+        self.stats.time("cache layout", t.elapsed().as_secs_f64());
+        self.layout = Some(layout);
+        carried
+    }
+
+    fn reset_lobe(&mut self, lobe: CacheLobe) {
+        for s in &mut self.sums {
+            *s.lobe_mut(lobe) = Default::default();
+        }
+        if let Some(layout) = &mut self.layout {
+            layout.reset(lobe);
+        }
     }
 
     /// Coverage of every pixel, from this renderer's own primary pass (no new
@@ -198,44 +393,82 @@ impl Renderer {
         aov::coverage(self.primary())
     }
 
+    /// Passes every active shading point has received.
     pub fn passes_done(&self) -> u32 {
         self.passes_done
     }
 
     /// Adds one progressive gather pass (cone-shell beauty only; other outputs are
     /// complete after the primary pass).
-    pub fn run_pass(&mut self) {
-        self.primary();
+    pub fn run_pass(&mut self) -> Option<gather::PassOutcome> {
+        self.run_pass_cancellable(None)
+    }
+
+    /// One pass that stops early when `cancel` is set; what it did stays valid and
+    /// the next pass completes the points it skipped.
+    pub fn run_pass_cancellable(
+        &mut self,
+        cancel: Option<&std::sync::atomic::AtomicBool>,
+    ) -> Option<gather::PassOutcome> {
+        self.ensure_layout();
+        let gathering = self.stats.plan.aov == Aov::Beauty
+            && self.stats.plan.model == crate::shading::Model::ConeShell.name();
         let Renderer {
             scene,
             look,
             settings,
             accel,
             primary,
+            layout,
             sums,
+            pass_goal,
+            behind,
             passes_done,
             image,
             stats,
         } = self;
-        let Some(frame) = primary.as_ref() else {
-            return;
+        let (Some(frame), Some(layout)) = (primary.as_ref(), layout.as_mut()) else {
+            return None;
         };
-        if stats.plan.aov == Aov::Beauty
-            && stats.plan.model == crate::shading::Model::ConeShell.name()
-        {
+        let mut outcome = None;
+        if gathering {
             if sums.len() != frame.fragments.len() {
                 *sums = vec![gather::FragmentSums::default(); frame.fragments.len()];
             }
+            let goal = if *behind > 0 {
+                *pass_goal
+            } else {
+                *pass_goal + 1
+            };
+            let ctx = gather::PassContext {
+                scene,
+                look,
+                settings,
+                accel,
+                goal,
+                cancel,
+            };
             let t = Instant::now();
-            let rays = gather::run_pass(scene, look, settings, accel, frame, sums, *passes_done);
-            stats.rays.diffuse += rays.diffuse;
-            stats.rays.specular += rays.specular;
-            stats.rays.skin += rays.skin;
+            let out = gather::run_pass(&ctx, frame, layout, sums);
+            stats.rays.diffuse += out.rays.diffuse;
+            stats.rays.specular += out.rays.specular;
+            stats.rays.skin += out.rays.skin;
             stats.time("gather", t.elapsed().as_secs_f64());
+            *pass_goal = goal.max(1);
+            *behind = out.behind;
+            *passes_done = if out.min_passes == u32::MAX {
+                *pass_goal
+            } else {
+                out.min_passes
+            };
+            outcome = Some(out);
+        } else {
+            *pass_goal += 1;
+            *passes_done = *pass_goal;
         }
-        *passes_done += 1;
         stats.passes = *passes_done;
         *image = None;
+        outcome
     }
 
     /// Renders the frame's output (the plan's AOV) and returns it, linear: runs the
@@ -249,13 +482,14 @@ impl Renderer {
 
     /// The image from the passes run so far.
     pub fn resolve(&mut self) -> &Image {
-        self.primary();
+        self.ensure_layout();
         let Renderer {
             scene,
             look,
             settings,
             accel,
             primary,
+            layout,
             sums,
             image,
             stats,
@@ -265,6 +499,8 @@ impl Renderer {
             let Some(frame) = primary.as_ref() else {
                 return Image::new(scene.camera.width, scene.camera.height);
             };
+            let empty = CacheLayout::default();
+            let layout = layout.as_ref().unwrap_or(&empty);
             let t = Instant::now();
             let (img, stage) = match settings.aov {
                 Aov::Beauty => match look.model {
@@ -272,7 +508,7 @@ impl Renderer {
                         if sums.len() != frame.fragments.len() {
                             *sums = vec![gather::FragmentSums::default(); frame.fragments.len()];
                         }
-                        (gather::resolve(scene, look, frame, sums), "resolve")
+                        (gather::resolve(scene, look, frame, layout, sums), "resolve")
                     }
                     crate::shading::Model::KajiyaKay => (
                         aov::point_lit_beauty(scene, look, frame, glam::Vec3::ZERO),
@@ -297,6 +533,12 @@ impl Renderer {
             stats.time(stage, t.elapsed().as_secs_f64());
             img
         })
+    }
+
+    /// The primary frame, cache layout and hit sums as they stand (after `resolve`),
+    /// for studies that read shading at fixed visibility (the flicker figure).
+    pub fn shading_state(&self) -> Option<(&PrimaryFrame, &CacheLayout, &[gather::FragmentSums])> {
+        Some((self.primary.as_ref()?, self.layout.as_ref()?, &self.sums))
     }
 
     /// The output as it should look in a PNG: tone-mapped beauty, or the AOV mapped

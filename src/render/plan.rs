@@ -5,6 +5,7 @@
 use serde::Serialize;
 
 use super::{Aov, RenderSettings};
+use crate::cache::CacheSummary;
 use crate::scene::Scene;
 use crate::shading::{Look, Model};
 
@@ -46,6 +47,10 @@ pub struct Plan {
     /// Hair-occlusion traversal of gather rays: only for a true-hair image.
     pub hair_occlusion_rays: bool,
     pub density_rho: f32,
+    /// The reflection cache as set: "off", or lattice mode and densities.
+    pub cache_mode: String,
+    /// What the cache laid out (filled in once primary visibility is known).
+    pub cache: Option<CacheSummary>,
 }
 
 impl Plan {
@@ -97,6 +102,25 @@ impl Plan {
             skin_occlusion_rays: gathering && skin_triangles > 0 && look.occlusion.traces_skin(),
             hair_occlusion_rays: gathering && !scene.fur.is_empty() && look.occlusion.traces_hair(),
             density_rho: look.density_rho,
+            cache_mode: {
+                let c = &settings.cache;
+                if !gathering || !c.enabled {
+                    "off".into()
+                } else {
+                    format!(
+                        "{}, diffuse {}/px, specular {}/px, strands under {} px shaded per hit",
+                        if c.lattice {
+                            "nested lattices"
+                        } else {
+                            "per-frame nodes (lattice off)"
+                        },
+                        c.diffuse_density,
+                        if specular { c.specular_density } else { 0.0 },
+                        c.min_pixel_length
+                    )
+                }
+            },
+            cache: None,
         }
     }
 }
@@ -162,6 +186,20 @@ impl std::fmt::Display for Plan {
                         (false, false) => ", no occlusion rays",
                     }
                 )?;
+                writeln!(f, "  cache        {}", self.cache_mode)?;
+                if let Some(c) = &self.cache {
+                    writeln!(
+                        f,
+                        "               {} visible strands: {} cached, {} shaded per hit; {} diffuse + {} specular nodes (level ≤ {}), {:.2} MiB",
+                        c.visible_strands,
+                        c.cached_strands,
+                        c.uncached_strands,
+                        c.diffuse_nodes,
+                        c.specular_nodes,
+                        c.max_level,
+                        c.memory_bytes as f64 / (1024.0 * 1024.0)
+                    )?;
+                }
             }
             _ => writeln!(f, "  shading      none (geometry output)")?,
         }

@@ -8,6 +8,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::accel::{SceneAccel, SurfaceHit};
+use crate::cache::Visible;
 use crate::rng::Rng;
 use crate::scene::Scene;
 
@@ -108,4 +109,17 @@ pub fn trace(scene: &Scene, accel: &SceneAccel, spp: u32, seed: u64) -> PrimaryF
         first: (0..=(w * h)).map(|i| i * spp).collect(),
         fragments,
     }
+}
+
+/// The strands with at least one fragment and the t of each hit: what the cache
+/// lays out nodes for.
+pub fn visible_strands(frame: &PrimaryFrame) -> Visible {
+    Visible::from_hits(
+        frame
+            .fragments
+            .iter()
+            .filter(|f| f.kind == FragmentKind::Strand)
+            .map(|f| (f.surface.strand, f.surface.strand_t))
+            .collect(),
+    )
 }

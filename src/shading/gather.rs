@@ -22,6 +22,9 @@ pub struct LobeSum {
     pub weight: f32,
     /// Σ (w'/q)·V·L.
     pub radiance: Vec3,
+    /// Passes gathered into these sums: progressive rendering brings every shading
+    /// point to the same count, and a reset point catches up first.
+    pub passes: u32,
 }
 
 impl LobeSum {
@@ -61,6 +64,7 @@ pub fn gather_lobe(
         }
         sum.add(s.weight / s.q, incident(s.dir));
     }
+    sum.passes += 1;
 }
 
 #[cfg(test)]

@@ -1,0 +1,197 @@
+//! The reflection cache through the renderer: invalidation by stage shown by ray
+//! counts, cancellation, the white furnace through cached nodes, and the layout the
+//! plan reports.
+
+mod common;
+
+use furgather::render::RenderSettings;
+use furgather::shading::{Look, Occlusion};
+use furgather::Renderer;
+
+fn small() -> (furgather::Scene, Look, RenderSettings) {
+    let mut p = common::preset("default.toml");
+    common::shrink(&mut p, 96, 2);
+    p.file.fur.strands = Some(6000);
+    p.file.render.passes = 2;
+    let mut settings = p.render_settings();
+    // Long enough strands at 96 px to be cached at these densities.
+    settings.cache.min_pixel_length = 1.0;
+    settings.cache.diffuse_density = 0.5;
+    settings.cache.specular_density = 1.0;
+    (p.scene().unwrap(), p.look(), settings)
+}
+
+/// Gather rays a change costs until the image is back at the planned passes.
+fn rays_after(r: &mut Renderer) -> (u64, u64, u64, u64) {
+    let before = r.stats().rays.clone();
+    r.render();
+    let after = &r.stats().rays;
+    (
+        after.primary - before.primary,
+        after.diffuse - before.diffuse,
+        after.specular - before.specular,
+        after.skin - before.skin,
+    )
+}
+
+#[test]
+fn invalidation_by_stage_is_shown_by_ray_counts() {
+    let (scene, look, settings) = small();
+    let mut r = Renderer::new(scene, look.clone(), settings.clone());
+    let (primary, d0, s0, k0) = rays_after(&mut r);
+    assert!(primary > 0 && d0 > 0 && s0 > 0 && k0 > 0);
+    let summary = r.plan().cache.expect("the plan reports the cache");
+    assert!(summary.cached_strands > 0 && summary.diffuse_nodes > 0 && summary.specular_nodes > 0);
+
+    // A colour change regathers nothing.
+    let mut l = look.clone();
+    l.hair_color *= 0.5;
+    l.specular = 0.3;
+    let inv = r.set_look(l.clone());
+    assert!(inv.image && !inv.diffuse && !inv.specular && !inv.layout && !inv.primary);
+    assert_eq!(rays_after(&mut r), (0, 0, 0, 0));
+
+    // β_s resets the specular sums only.
+    l.blur_specular_rad *= 0.5;
+    let inv = r.set_look(l.clone());
+    assert!(inv.specular && !inv.diffuse && !inv.primary);
+    assert_eq!(rays_after(&mut r), (0, 0, s0, 0));
+
+    // β_d resets the diffuse sums (hair and skin share the diffuse stage).
+    l.blur_diffuse_rad *= 0.5;
+    let inv = r.set_look(l.clone());
+    assert!(inv.diffuse && !inv.specular);
+    let (p, d, s, k) = rays_after(&mut r);
+    assert_eq!((p, d, s, k), (0, d0, 0, k0));
+
+    // ρ and the occlusion mode reset both lobes; primary visibility stays.
+    l.density_rho = 4.0;
+    assert_eq!(rays_after_look(&mut r, &l), (0, d0, s0, k0));
+    l.occlusion = Occlusion::Volumetric;
+    let (p, d, s, k) = rays_after_look(&mut r, &l);
+    assert!(p == 0 && d == d0 && s == s0 && k == k0);
+
+    // A specular density change relays the cache: diffuse untouched, and only the
+    // specular nodes the new layout adds are gathered.
+    let mut st = settings.clone();
+    st.cache.specular_density *= 2.0;
+    let before = r.plan().cache.unwrap();
+    let nodes_before = before.specular_nodes;
+    let inv = r.update(l.clone(), st.clone());
+    assert!(inv.layout && !inv.diffuse && !inv.specular && !inv.primary);
+    let nodes_after = r.plan().cache.unwrap().specular_nodes;
+    assert!(nodes_after > nodes_before);
+    let (p, d, s, k) = rays_after(&mut r);
+    assert_eq!((p, d, k), (0, 0, 0));
+    let per_node = (settings.specular_rays * settings.passes) as u64;
+    assert!(s > 0 && s < s0, "specular rays {s} of {s0}");
+    // Every new node costs one full catch-up; surviving nodes cost nothing.
+    let carried_specular = inv.carried_nodes - before.diffuse_nodes;
+    assert!(carried_specular > 0);
+    assert_eq!(s, (nodes_after - carried_specular) as u64 * per_node);
+
+    // Pixel samples redo primary visibility.
+    let mut st2 = st.clone();
+    st2.samples_per_pixel = 3;
+    let inv = r.update(l.clone(), st2);
+    assert!(inv.primary);
+    let (p, _, _, _) = rays_after(&mut r);
+    assert!(p > 0);
+}
+
+fn rays_after_look(r: &mut Renderer, l: &Look) -> (u64, u64, u64, u64) {
+    r.set_look(l.clone());
+    rays_after(r)
+}
+
+#[test]
+fn a_cancelled_pass_completes_later_to_the_same_bits() {
+    let (scene, look, settings) = small();
+    let mut plain = Renderer::new(scene.clone(), look.clone(), settings.clone());
+    let expected = plain.render().clone();
+
+    let mut r = Renderer::new(scene, look, settings);
+    r.run_pass();
+    let cancel = std::sync::atomic::AtomicBool::new(true);
+    let out = r.run_pass_cancellable(Some(&cancel)).unwrap();
+    assert_eq!(out.rays.total(), 0, "a cancelled pass traces nothing");
+    assert!(out.behind > 0);
+    assert_eq!(r.passes_done(), 1);
+    let img = r.render().clone();
+    assert_eq!(r.passes_done(), 2);
+    assert!(
+        img.pixels == expected.pixels,
+        "cancellation changed the image"
+    );
+}
+
+#[test]
+fn white_furnace_through_the_cache() {
+    // Uniform white light, no occlusion: every node and hit gathers exactly 1, so a
+    // hair pixel is k_d·tint + k_s wherever it reads the cache.
+    let (mut scene, mut look, settings) = small();
+    scene.environment = furgather::scene::env::Environment::constant(glam::Vec3::ONE);
+    look.occlusion = Occlusion::None;
+    let mut r = Renderer::new(scene.clone(), look.clone(), settings);
+    let img = r.render().clone();
+    assert!(r.plan().cache.unwrap().cached_strands > 0);
+    let (frame, layout, sums) = r.shading_state().unwrap();
+    let mut checked = 0;
+    for (f, s) in frame.fragments.iter().zip(sums) {
+        if f.kind == furgather::render::primary::FragmentKind::Strand {
+            let c = furgather::render::gather::fragment_radiance(&scene, &look, layout, f, s);
+            let tint = scene.fur.colors[f.surface.strand as usize];
+            let expected = look.hair_color * tint + glam::Vec3::splat(look.specular);
+            assert!(
+                (c - expected).abs().max_element() < 1e-5,
+                "{c} vs {expected}"
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 100);
+    assert!(img.pixels.iter().all(|p| p.is_finite()));
+}
+
+#[test]
+fn cache_off_gathers_at_every_hit_and_lays_out_nothing() {
+    let (scene, look, mut settings) = small();
+    settings.cache.enabled = false;
+    let mut r = Renderer::new(scene, look, settings);
+    r.render();
+    let c = r.plan().cache.unwrap();
+    assert_eq!(c.diffuse_nodes + c.specular_nodes, 0);
+    assert!(r.plan().cache_mode == "off");
+}
+
+/// Lattices against nodes placed per frame, on a short orbit: the shading at fixed
+/// visibility changes far less from frame to frame with the lattices.
+#[test]
+fn lattices_flicker_less_than_per_frame_nodes() {
+    use furgather::render::animation::{animate, mean_flicker, CameraMove};
+    let mut p = common::preset("default.toml");
+    common::shrink(&mut p, 200, 2);
+    p.file.render.passes = 1;
+    let mv = CameraMove {
+        frames: 4,
+        orbit_deg: 3.0,
+        dolly: 0.97,
+    };
+    let figure = |lattice: bool| {
+        let mut settings = p.render_settings();
+        settings.cache.lattice = lattice;
+        let mut r = Renderer::new(p.scene().unwrap(), p.look(), settings);
+        let figures = animate(&mut r, mv, |_, _, _, _| Ok::<(), ()>(())).unwrap();
+        assert_eq!(figures.len(), 3);
+        mean_flicker(&figures)
+    };
+    let on = figure(true);
+    let off = figure(false);
+    assert!(on.pixels > 1000 && off.pixels > 1000);
+    assert!(
+        on.shading_abs * 3.0 <= off.shading_abs,
+        "lattice {} vs per-frame {}",
+        on.shading_abs,
+        off.shading_abs
+    );
+}
