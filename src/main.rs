@@ -58,7 +58,15 @@ fn apply_cache(preset: &mut Preset, args: &CacheArgs) {
 #[derive(Subcommand)]
 enum Command {
     /// Open the interactive viewer (needs the `gui` feature and a display).
-    View { preset: Option<PathBuf> },
+    View {
+        preset: Option<PathBuf>,
+        /// Save a screenshot of the window here once every pane has
+        /// --after-passes passes, then quit (for CI and documentation).
+        #[arg(long)]
+        screenshot: Option<PathBuf>,
+        #[arg(long, default_value_t = 4)]
+        after_passes: u32,
+    },
     /// Render a preset (the embedded default if none) to an image.
     Render {
         preset: Option<PathBuf>,
@@ -154,6 +162,9 @@ enum Command {
         /// (e.g. presets/default.toml) against a many-pass reference.
         #[arg(long)]
         samplers: bool,
+        /// Instead: the viewer's β change → updated image latency (no window).
+        #[arg(long)]
+        viewer: bool,
         #[command(flatten)]
         size: SizeArgs,
     },
@@ -189,9 +200,17 @@ fn load_scene(preset: &Preset) -> Result<(furgather::Scene, f64), Error> {
 }
 
 fn run(cli: Cli) -> Result<(), Error> {
-    let command = cli.command.unwrap_or(Command::View { preset: None });
+    let command = cli.command.unwrap_or(Command::View {
+        preset: None,
+        screenshot: None,
+        after_passes: 4,
+    });
     match command {
-        Command::View { preset } => view(preset),
+        Command::View {
+            preset,
+            screenshot,
+            after_passes,
+        } => view(preset, screenshot, after_passes),
         Command::Render {
             preset,
             output,
@@ -396,6 +415,23 @@ fn run(cli: Cli) -> Result<(), Error> {
             preset,
             repeat,
             samplers,
+            viewer: true,
+            size,
+        } => {
+            let mut p = match preset {
+                Some(path) => Preset::load(&path)?,
+                None => Preset::embedded_default()?,
+            };
+            apply_size(&mut p, &size)?;
+            let _ = samplers;
+            print!("{}", bench_viewer(p, repeat.max(1) * 3)?);
+            Ok(())
+        }
+        Command::Bench {
+            preset,
+            repeat,
+            samplers,
+            viewer: false,
             size,
         } => {
             let path = preset.unwrap_or_else(|| PathBuf::from("presets/paper.toml"));
@@ -631,13 +667,37 @@ fn write_labelled_sheet(
 }
 
 #[cfg(feature = "gui")]
-fn view(preset: Option<PathBuf>) -> Result<(), Error> {
-    let p = furgather::load_preset(preset.as_deref())?;
-    furgather::app::run(p).map_err(Error::Usage)
+fn bench_viewer(p: Preset, trials: u32) -> Result<String, Error> {
+    furgather::app::bench_beta_change(p, trials).map_err(Error::Usage)
 }
 
 #[cfg(not(feature = "gui"))]
-fn view(_preset: Option<PathBuf>) -> Result<(), Error> {
+fn bench_viewer(_p: Preset, _trials: u32) -> Result<String, Error> {
+    Err(Error::Usage(
+        "bench --viewer needs the viewer (built without the `gui` feature)".into(),
+    ))
+}
+
+#[cfg(feature = "gui")]
+fn view(
+    preset: Option<PathBuf>,
+    screenshot: Option<PathBuf>,
+    after_passes: u32,
+) -> Result<(), Error> {
+    let p = furgather::load_preset(preset.as_deref())?;
+    let request = screenshot.map(|path| furgather::app::ScreenshotRequest {
+        path,
+        after_passes: after_passes.max(1),
+    });
+    furgather::app::run(p, request).map_err(Error::Usage)
+}
+
+#[cfg(not(feature = "gui"))]
+fn view(
+    _preset: Option<PathBuf>,
+    _screenshot: Option<PathBuf>,
+    _after_passes: u32,
+) -> Result<(), Error> {
     Err(Error::Usage(
         "this build has no viewer (built without the `gui` feature); use `furgather render PRESET -o out.png`".into(),
     ))

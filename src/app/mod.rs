@@ -1,18 +1,19 @@
-//! The viewer (feature `gui`). For now it shows the preview render of a preset; the
-//! look-development panels arrive with the viewer issue. It drives the same
-//! `Renderer` as the CLI, on a worker thread, and never renders inside UI code.
+//! The look-development viewer (feature `gui`). The preset being edited is the one
+//! source of truth: panels edit its sections, and its look, settings and camera are
+//! posted to the render worker, which drives the same `Renderer` as the CLI. So what
+//! is saved renders headless to the same image.
 
-use std::sync::mpsc;
+pub mod panels;
+pub mod worker;
 
-use crate::preset::Preset;
-use crate::render::Renderer;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
 
-struct ViewerApp {
-    title: String,
-    result: mpsc::Receiver<Result<(crate::render::Image, String), String>>,
-    texture: Option<egui::TextureHandle>,
-    status: String,
-}
+use crate::preset::{Preset, PresetFile};
+use crate::shading::Occlusion;
+use worker::{Params, Snapshot, Worker};
 
 /// True when a window can be opened (an X11 or Wayland display is set).
 pub fn display_available() -> bool {
@@ -20,7 +21,14 @@ pub fn display_available() -> bool {
         || std::env::var_os("WAYLAND_DISPLAY").is_some_and(|d| !d.is_empty())
 }
 
-pub fn run(preset: Preset) -> Result<(), String> {
+/// Take a screenshot of the window once every pane has this many passes, then quit.
+#[derive(Clone, Debug)]
+pub struct ScreenshotRequest {
+    pub path: PathBuf,
+    pub after_passes: u32,
+}
+
+pub fn run(preset: Preset, screenshot: Option<ScreenshotRequest>) -> Result<(), String> {
     if !display_available() {
         return Err(
             "no display to open the viewer on (DISPLAY and WAYLAND_DISPLAY are unset); \
@@ -28,73 +36,389 @@ pub fn run(preset: Preset) -> Result<(), String> {
                 .into(),
         );
     }
-    let (tx, rx) = mpsc::channel();
-    let title = format!("furgather — {}", preset.origin);
-    std::thread::spawn(move || {
-        let result = (|| {
-            let scene = preset.scene().map_err(|e| e.to_string())?;
-            let mut renderer = Renderer::new(scene, preset.look(), preset.render_settings());
-            let exposure = renderer.settings.exposure_stops;
-            let mut img = renderer.render().clone();
-            let scale = exposure.exp2();
-            for p in &mut img.pixels {
-                *p *= scale;
-            }
-            Ok((img, renderer.stats().summary().replace('\n', "  ")))
-        })();
-        let _ = tx.send(result);
-    });
-    let options = eframe::NativeOptions::default();
+    let options = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_inner_size([1280.0, 760.0])
+            .with_title("furgather"),
+        ..Default::default()
+    };
+    let failed: Arc<std::sync::Mutex<Option<String>>> = Default::default();
+    let failed_in_app = failed.clone();
     eframe::run_native(
         "furgather",
         options,
-        Box::new(move |_cc| {
-            Ok(Box::new(ViewerApp {
-                title,
-                result: rx,
-                texture: None,
-                status: "rendering…".into(),
-            }))
+        Box::new(move |cc| {
+            let mut app = ViewerApp::new(&cc.egui_ctx, preset);
+            app.screenshot = screenshot.map(|r| ScreenshotState {
+                request: r,
+                taken: Arc::new(AtomicBool::new(false)),
+                requested: false,
+                failure: failed_in_app,
+            });
+            Ok(Box::new(app))
         }),
     )
-    .map_err(|e| format!("cannot open the viewer window: {e}"))
+    .map_err(|e| format!("cannot open the viewer window: {e}"))?;
+    match failed.lock().ok().and_then(|f| f.clone()) {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
 }
 
-fn image_ui(ui: &mut egui::Ui, texture: Option<&egui::TextureHandle>) {
-    if let Some(tex) = texture {
-        ui.add(egui::Image::new(tex).shrink_to_fit());
+struct ScreenshotState {
+    request: ScreenshotRequest,
+    taken: Arc<AtomicBool>,
+    requested: bool,
+    failure: Arc<std::sync::Mutex<Option<String>>>,
+}
+
+/// The modes a pane can show, in the order the panel lists them.
+pub const PANE_MODES: [Occlusion; 5] = [
+    Occlusion::Skin,
+    Occlusion::Volumetric,
+    Occlusion::Combined,
+    Occlusion::None,
+    Occlusion::TrueHair,
+];
+
+pub struct ViewerApp {
+    /// The preset as edited.
+    pub preset: Preset,
+    /// The preset as last saved or opened (for the unsaved-changes marker).
+    pub saved: PresetFile,
+    /// Where Save writes; None for the embedded default until Save as.
+    pub path: Option<PathBuf>,
+    pub save_as_path: String,
+    /// Several occlusion modes side by side, or one pane in the preset's mode.
+    pub compare: bool,
+    pub compare_modes: [bool; 5],
+    pub max_passes: u32,
+    pub message: String,
+    worker: Worker,
+    textures: Vec<(Occlusion, u32, egui::TextureHandle)>,
+    pub snapshot: Snapshot,
+    screenshot: Option<ScreenshotState>,
+    /// Seconds the last UI frames took (CPU side of `ui`), newest last.
+    pub frame_secs: Vec<f64>,
+}
+
+impl ViewerApp {
+    pub fn new(ctx: &egui::Context, preset: Preset) -> Self {
+        let path = preset
+            .base_dir
+            .as_ref()
+            .map(|_| PathBuf::from(&preset.origin));
+        let saved = preset.file.clone();
+        let app = Self {
+            save_as_path: path
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_else(|| "presets/my_look.toml".into()),
+            path,
+            saved,
+            compare: true,
+            compare_modes: [true, true, true, false, false],
+            max_passes: 256,
+            message: String::new(),
+            worker: {
+                let ctx = ctx.clone();
+                Worker::start(preset.clone(), Params::default_for(&preset), move || {
+                    ctx.request_repaint()
+                })
+            },
+            preset,
+            textures: Vec::new(),
+            snapshot: Snapshot::default(),
+            screenshot: None,
+            frame_secs: Vec::new(),
+        };
+        app.post();
+        app
+    }
+
+    /// The occlusion modes of the panes, left to right.
+    pub fn modes(&self) -> Vec<Occlusion> {
+        if self.compare {
+            PANE_MODES
+                .iter()
+                .zip(self.compare_modes)
+                .filter(|(_, on)| *on)
+                .map(|(m, _)| *m)
+                .collect()
+        } else {
+            vec![self.preset.look().occlusion]
+        }
+    }
+
+    pub fn params(&self) -> Params {
+        Params {
+            look: self.preset.look(),
+            settings: self.preset.render_settings(),
+            camera: self.preset.camera(),
+            modes: self.modes(),
+            max_passes: self.max_passes,
+        }
+    }
+
+    /// Sends the current parameters to the worker (it ignores repeats).
+    pub fn post(&self) {
+        self.worker.post(&self.params());
+    }
+
+    pub fn unsaved(&self) -> bool {
+        self.preset.file != self.saved
+    }
+
+    pub fn save_to(&mut self, path: PathBuf) {
+        match self.preset.save(&path) {
+            Ok(()) => {
+                self.message = format!("saved {}", path.display());
+                self.saved = self.preset.file.clone();
+                self.save_as_path = path.display().to_string();
+                // Paths inside the preset stay relative to where it was loaded from.
+                self.path = Some(path);
+            }
+            Err(e) => self.message = format!("not saved: {e}"),
+        }
+    }
+
+    pub fn open(&mut self, path: PathBuf) {
+        match Preset::load(&path) {
+            Ok(p) => {
+                self.saved = p.file.clone();
+                self.preset = p;
+                self.path = Some(path.clone());
+                self.save_as_path = path.display().to_string();
+                self.textures.clear();
+                self.worker.open(self.preset.clone(), &self.params());
+                self.message = format!("opened {}", path.display());
+            }
+            Err(e) => self.message = format!("not opened: {e}"),
+        }
+    }
+
+    /// Waits (tests and benchmarks only) until the worker has published a frame of
+    /// the current parameters with at least `passes` passes in every pane.
+    pub fn wait_for_passes(&mut self, passes: u32, timeout_secs: f64) -> bool {
+        let t = Instant::now();
+        let generation = self.worker.generation();
+        while t.elapsed().as_secs_f64() < timeout_secs {
+            let s = self.worker.snapshot();
+            if s.generation == generation
+                && !s.panes.is_empty()
+                && s.panes.iter().all(|p| p.passes >= passes)
+            {
+                self.snapshot = s;
+                return true;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        false
+    }
+
+    /// Uploads the panes the worker has finished since the last frame.
+    fn upload(&mut self, ctx: &egui::Context) {
+        self.snapshot = self.worker.snapshot();
+        let panes = &self.snapshot.panes;
+        self.textures
+            .retain(|(m, _, _)| panes.iter().any(|p| p.mode == *m));
+        for pane in panes {
+            let fresh = |t: &&mut (Occlusion, u32, egui::TextureHandle)| t.0 == pane.mode;
+            let image =
+                || egui::ColorImage::from_rgba_unmultiplied([pane.width, pane.height], &pane.rgba);
+            match self.textures.iter_mut().find(fresh) {
+                Some(t) if t.1 == pane.passes && t.2.size() == [pane.width, pane.height] => {}
+                Some(t) => {
+                    t.2.set(image(), egui::TextureOptions::LINEAR);
+                    t.1 = pane.passes;
+                }
+                None => {
+                    let tex = ctx.load_texture(
+                        format!("pane {}", pane.mode.name()),
+                        image(),
+                        egui::TextureOptions::LINEAR,
+                    );
+                    self.textures.push((pane.mode, pane.passes, tex));
+                }
+            }
+        }
+    }
+
+    fn texture(&self, mode: Occlusion) -> Option<&egui::TextureHandle> {
+        self.textures.iter().find(|t| t.0 == mode).map(|t| &t.2)
+    }
+
+    fn screenshot_step(&mut self, ctx: &egui::Context) {
+        let Some(state) = &mut self.screenshot else {
+            return;
+        };
+        if state.taken.load(Ordering::Relaxed) {
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+            return;
+        }
+        let ready = !self.snapshot.panes.is_empty()
+            && self
+                .snapshot
+                .panes
+                .iter()
+                .all(|p| p.passes >= state.request.after_passes)
+            && self.textures.len() == self.snapshot.panes.len();
+        if ready && !state.requested {
+            state.requested = true;
+            let path = state.request.path.clone();
+            let taken = state.taken.clone();
+            let failure = state.failure.clone();
+            let repaint = ctx.clone();
+            ctx.request_screenshot(move |image| {
+                let [w, h] = image.size;
+                let rgba: Vec<u8> = image.pixels.iter().flat_map(|c| c.to_array()).collect();
+                let result = image::RgbaImage::from_raw(w as u32, h as u32, rgba)
+                    .ok_or_else(|| "screenshot has the wrong size".to_string())
+                    .and_then(|img| {
+                        let mut png = Vec::new();
+                        img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+                            .map_err(|e| e.to_string())?;
+                        crate::io::write_atomically(&path, &png).map_err(|e| e.to_string())
+                    });
+                if let Err(e) = result {
+                    if let Ok(mut f) = failure.lock() {
+                        *f = Some(format!("{}: {e}", path.display()));
+                    }
+                }
+                taken.store(true, Ordering::Relaxed);
+                repaint.request_repaint();
+            });
+        }
+        ctx.request_repaint_after(std::time::Duration::from_millis(20));
+    }
+
+    /// The whole window (also what the kittest tests drive).
+    pub fn ui_all(&mut self, ui: &mut egui::Ui) {
+        let started = Instant::now();
+        let ctx = ui.ctx().clone();
+        self.upload(&ctx);
+        let before = self.params();
+        egui::Panel::left("controls")
+            .resizable(false)
+            .default_size(300.0)
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical().show(ui, |ui| {
+                    panels::preset_ui(ui, self);
+                    ui.separator();
+                    panels::look_ui(ui, &mut self.preset);
+                    ui.separator();
+                    panels::cache_ui(ui, &mut self.preset);
+                    ui.separator();
+                    panels::rays_ui(ui, &mut self.preset);
+                    ui.separator();
+                    panels::panes_ui(ui, self);
+                });
+            });
+        egui::Panel::bottom("status")
+            .resizable(false)
+            .show(ui, |ui| {
+                panels::status_ui(ui, self);
+            });
+        egui::CentralPanel::default().show(ui, |ui| {
+            panels::viewport_ui(ui, self);
+        });
+        if self.params() != before {
+            self.post();
+        }
+        self.screenshot_step(&ctx);
+        if !self.snapshot.idle {
+            // Refining: look again soon even if no input arrives.
+            ctx.request_repaint_after(std::time::Duration::from_millis(30));
+        }
+        self.frame_secs.push(started.elapsed().as_secs_f64());
+        if self.frame_secs.len() > 600 {
+            self.frame_secs.drain(..300);
+        }
+    }
+}
+
+impl Params {
+    fn default_for(p: &Preset) -> Self {
+        Params {
+            look: p.look(),
+            settings: p.render_settings(),
+            camera: p.camera(),
+            modes: vec![p.look().occlusion],
+            max_passes: 256,
+        }
     }
 }
 
 impl eframe::App for ViewerApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
-        if let Ok(result) = self.result.try_recv() {
-            match result {
-                Ok((img, summary)) => {
-                    let rgba: Vec<u8> = img
-                        .to_srgb8(0.0, true)
-                        .chunks_exact(3)
-                        .flat_map(|c| [c[0], c[1], c[2], 255])
-                        .collect();
-                    let color = egui::ColorImage::from_rgba_unmultiplied(
-                        [img.width as usize, img.height as usize],
-                        &rgba,
-                    );
-                    self.texture = Some(ui.ctx().load_texture(
-                        "render",
-                        color,
-                        egui::TextureOptions::LINEAR,
-                    ));
-                    self.status = summary;
-                }
-                Err(e) => self.status = format!("error: {e}"),
-            }
-        } else if self.texture.is_none() {
-            ui.ctx()
-                .request_repaint_after(std::time::Duration::from_millis(50));
-        }
-        ui.heading(&self.title);
-        ui.label(&self.status);
-        image_ui(ui, self.texture.as_ref());
+        self.ui_all(ui);
     }
+
+    fn on_exit(&mut self) {
+        if self.screenshot.is_some() {
+            let mut t = self.frame_secs.clone();
+            if !t.is_empty() {
+                t.sort_by(f64::total_cmp);
+                println!(
+                    "ui frame time over {} frames: median {:.2} ms, max {:.2} ms",
+                    t.len(),
+                    1e3 * t[t.len() / 2],
+                    1e3 * t[t.len() - 1]
+                );
+            }
+        }
+    }
+}
+
+/// The viewer's responsiveness without a window: on one pane in the preset's mode,
+/// the time from a β_s change to the first updated full-resolution image, over
+/// `trials` changes (each after the pane has refined for two passes).
+pub fn bench_beta_change(preset: Preset, trials: u32) -> Result<String, String> {
+    let mut params = Params::default_for(&preset);
+    params.max_passes = 2;
+    let worker = Worker::start(preset.clone(), params.clone(), || {});
+    let wait = |generation: u64, passes: u32| -> Result<f64, String> {
+        let t = Instant::now();
+        loop {
+            let s = worker.snapshot();
+            if let Some(e) = s.error {
+                return Err(e);
+            }
+            if s.generation == generation && s.panes.first().is_some_and(|p| p.passes >= passes) {
+                return Ok(t.elapsed().as_secs_f64());
+            }
+            if t.elapsed().as_secs_f64() > 600.0 {
+                return Err("the render worker stopped answering".into());
+            }
+            std::thread::sleep(std::time::Duration::from_micros(200));
+        }
+    };
+    let first = wait(worker.generation(), 2)?;
+    let mut latencies = Vec::new();
+    for k in 0..trials.max(1) {
+        params.look.blur_specular_rad = (8.0 + 3.0 * (k % 5) as f32).to_radians();
+        let t = Instant::now();
+        worker.post(&params);
+        wait(worker.generation(), 1)?;
+        latencies.push(t.elapsed().as_secs_f64());
+        wait(worker.generation(), 2)?;
+    }
+    let snapshot = worker.snapshot();
+    let pane = snapshot.panes.first().ok_or("no pane rendered")?;
+    latencies.sort_by(f64::total_cmp);
+    Ok(format!(
+        "viewer, {}x{} px, occlusion {}: first image after {:.3} s (BVHs, primary, one pass)\n\
+         beta_s change -> first updated full-resolution image over {} changes: median {:.1} ms, max {:.1} ms \
+         (invalidated: specular {}, diffuse {}, primary {})\n",
+        pane.width,
+        pane.height,
+        pane.mode.name(),
+        first,
+        latencies.len(),
+        1e3 * latencies[latencies.len() / 2],
+        1e3 * latencies[latencies.len() - 1],
+        pane.invalidation.specular,
+        pane.invalidation.diffuse,
+        pane.invalidation.primary,
+    ))
 }

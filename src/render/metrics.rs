@@ -26,6 +26,77 @@ pub fn relative_rmse(image: &Image, reference: &Image, mask: impl Fn(usize) -> b
     }
 }
 
+/// The render's own error estimate, from the spread of its passes: pass k's own
+/// estimate is k·I_k − (k − 1)·I_(k−1) (exact for plain means, and close for the
+/// self-normalised sums), and the variance of the mean of n passes is the sample
+/// variance over n. The figure is the same relative RMSE as `relative_rmse`, with
+/// the expected squared error in the numerator, over the same kind of mask.
+#[derive(Clone, Debug, Default)]
+pub struct PassVariance {
+    previous: Vec<f64>,
+    previous_passes: u32,
+    mean: Vec<f64>,
+    m2: Vec<f64>,
+    n: u32,
+}
+
+impl PassVariance {
+    pub fn reset(&mut self) {
+        *self = Self::default();
+    }
+
+    /// Feeds the image after `passes` passes. Images that are not exactly one pass
+    /// after the last (a restart, a catch-up) start the estimate over from there.
+    pub fn add(&mut self, image: &Image, passes: u32) {
+        let lum: Vec<f64> = image.pixels.iter().map(|p| luminance(*p)).collect();
+        let follows = passes == self.previous_passes + 1 && self.previous.len() == lum.len();
+        if passes == 1 || follows {
+            let k = passes as f64;
+            if self.mean.len() != lum.len() {
+                self.mean = vec![0.0; lum.len()];
+                self.m2 = vec![0.0; lum.len()];
+                self.n = 0;
+            }
+            self.n += 1;
+            let n = self.n as f64;
+            for (i, l) in lum.iter().enumerate() {
+                let prev = if passes == 1 { 0.0 } else { self.previous[i] };
+                let x = k * l - (k - 1.0) * prev;
+                let d = x - self.mean[i];
+                self.mean[i] += d / n;
+                self.m2[i] += d * (x - self.mean[i]);
+            }
+        } else {
+            self.mean.clear();
+            self.m2.clear();
+            self.n = 0;
+        }
+        self.previous = lum;
+        self.previous_passes = passes;
+    }
+
+    /// Estimated rRMSE of the current image over pixels where `mask` holds; None
+    /// until two consecutive passes have been seen.
+    pub fn relative_error(&self, mask: impl Fn(usize) -> bool) -> Option<f64> {
+        if self.n < 2 {
+            return None;
+        }
+        let n = self.n as f64;
+        let (mut num, mut den) = (0.0f64, 0.0f64);
+        for (i, (m, v)) in self.mean.iter().zip(&self.m2).enumerate() {
+            if mask(i) {
+                num += v / (n - 1.0) / n;
+                den += m * m;
+            }
+        }
+        (den > 0.0).then(|| (num / den).sqrt())
+    }
+
+    pub fn passes_seen(&self) -> u32 {
+        self.n
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -46,5 +117,39 @@ mod tests {
         }
         assert!((relative_rmse(&x, &r, |_| true) - 0.1).abs() < 1e-6);
         assert_eq!(relative_rmse(&r, &r, |_| true), 0.0);
+    }
+
+    /// Passes whose pixels are i.i.d. with known variance: the estimate must match
+    /// the true rRMSE of the running mean within its own sampling spread.
+    #[test]
+    fn pass_variance_estimates_the_error_of_the_mean() {
+        let mut rng = crate::rng::Rng::for_item(7, 1, 2, 3);
+        let (pixels, passes) = (4000, 16);
+        let sigma = 0.3f64;
+        let mut est = PassVariance::default();
+        let mut sum = vec![0.0f64; pixels];
+        for k in 1..=passes {
+            for s in sum.iter_mut() {
+                // Uniform noise of standard deviation σ about 1.
+                *s += 1.0 + sigma * 3f64.sqrt() * (2.0 * rng.next_f32() as f64 - 1.0);
+            }
+            let img = Image {
+                width: pixels as u32,
+                height: 1,
+                pixels: sum
+                    .iter()
+                    .map(|s| Vec3::splat((s / k as f64) as f32))
+                    .collect(),
+            };
+            est.add(&img, k);
+        }
+        let got = est.relative_error(|_| true).unwrap();
+        let expected = sigma / (passes as f64).sqrt();
+        // The estimate pools 4000 pixels of 15-degree-of-freedom variances: its
+        // relative spread is about sqrt(2 / (4000 · 15)) ≈ 0.6%; allow 5σ.
+        assert!((got / expected - 1.0).abs() < 0.03, "{got} vs {expected}");
+        // A jump in passes restarts the estimate.
+        est.add(&Image::new(pixels as u32, 1), passes + 3);
+        assert_eq!(est.relative_error(|_| true), None);
     }
 }

@@ -535,6 +535,11 @@ impl Renderer {
         })
     }
 
+    /// The image resolved last, if nothing has changed since.
+    pub fn image(&self) -> Option<&Image> {
+        self.image.as_ref()
+    }
+
     /// The primary frame, cache layout and hit sums as they stand (after `resolve`),
     /// for studies that read shading at fixed visibility (the flicker figure).
     pub fn shading_state(&self) -> Option<(&PrimaryFrame, &CacheLayout, &[gather::FragmentSums])> {

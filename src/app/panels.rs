@@ -1,0 +1,357 @@
+//! One function per panel. Each edits the preset (or the viewer's own state) and
+//! nothing else; `ViewerApp::ui_all` posts whatever changed to the worker.
+
+use super::{ViewerApp, PANE_MODES};
+use crate::preset::Preset;
+use crate::shading::Occlusion;
+
+/// Open, save, save as, and the unsaved-changes marker.
+pub fn preset_ui(ui: &mut egui::Ui, app: &mut ViewerApp) {
+    let name = app
+        .path
+        .as_ref()
+        .map(|p| p.display().to_string())
+        .unwrap_or_else(|| "embedded default".into());
+    ui.horizontal(|ui| {
+        ui.strong("preset");
+        ui.label(&name);
+        if app.unsaved() {
+            ui.colored_label(egui::Color32::from_rgb(230, 160, 60), "* unsaved")
+                .on_hover_text("the look differs from the preset on disk");
+        }
+    });
+    let mut open = None;
+    egui::ComboBox::from_label("open")
+        .selected_text("presets/…")
+        .show_ui(ui, |ui| {
+            for path in preset_files() {
+                if ui
+                    .selectable_label(false, path.display().to_string())
+                    .clicked()
+                {
+                    open = Some(path);
+                }
+            }
+        });
+    if let Some(path) = open {
+        app.open(path);
+    }
+    ui.horizontal(|ui| {
+        let can_save = app.path.is_some();
+        if ui
+            .add_enabled(can_save, egui::Button::new("save"))
+            .clicked()
+        {
+            if let Some(p) = app.path.clone() {
+                app.save_to(p);
+            }
+        }
+        if ui.button("save as").clicked() {
+            let p = std::path::PathBuf::from(app.save_as_path.trim());
+            app.save_to(p);
+        }
+    });
+    ui.add(
+        egui::TextEdit::singleline(&mut app.save_as_path)
+            .hint_text("path for save as")
+            .id_salt("save as path"),
+    )
+    .labelled_by(ui.label("save as path").id);
+    if !app.message.is_empty() {
+        ui.small(&app.message);
+    }
+}
+
+fn preset_files() -> Vec<std::path::PathBuf> {
+    let mut v: Vec<_> = std::fs::read_dir("presets")
+        .map(|d| {
+            d.filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+/// Blur angles, density exponent, colours, occlusion mode, sampler.
+pub fn look_ui(ui: &mut egui::Ui, preset: &mut Preset) {
+    ui.strong("look");
+    let l = &mut preset.file.look;
+    ui.add(egui::Slider::new(&mut l.blur_specular_deg, 0.0..=90.0).text("β_s specular blur °"));
+    ui.add(egui::Slider::new(&mut l.blur_diffuse_deg, 0.0..=90.0).text("β_d diffuse blur °"));
+    ui.add(
+        egui::Slider::new(&mut l.density_rho, 0.0..=32.0)
+            .logarithmic(true)
+            .text("ρ density exponent"),
+    );
+    colour_ui(ui, &mut l.hair_color, "k_d hair colour");
+    ui.add(egui::Slider::new(&mut l.specular, 0.0..=1.0).text("k_s specular"));
+    colour_ui(ui, &mut l.skin_color, "skin colour");
+    egui::ComboBox::from_label("occlusion")
+        .selected_text(l.occlusion.clone())
+        .show_ui(ui, |ui| {
+            for m in Occlusion::ALL {
+                ui.selectable_value(&mut l.occlusion, m.name().to_string(), m.name());
+            }
+        });
+    let r = &mut preset.file.render;
+    egui::ComboBox::from_label("sampler")
+        .selected_text(r.sampler.clone())
+        .show_ui(ui, |ui| {
+            for s in ["uniform", "raised-triangle", "semicircle"] {
+                ui.selectable_value(&mut r.sampler, s.to_string(), s);
+            }
+        });
+}
+
+/// A colour button that writes back only when the user changes the colour: the
+/// button's own colour-space round trip would otherwise nudge the preset's values
+/// and mark it unsaved.
+fn colour_ui(ui: &mut egui::Ui, rgb: &mut [f32; 3], label: &str) {
+    ui.horizontal(|ui| {
+        let mut edit = *rgb;
+        if ui.color_edit_button_rgb(&mut edit).changed() {
+            *rgb = edit;
+        }
+        ui.label(label);
+    });
+}
+
+/// Cache densities, lattices, on/off.
+pub fn cache_ui(ui: &mut egui::Ui, preset: &mut Preset) {
+    ui.strong("reflection cache");
+    let c = &mut preset.file.cache;
+    ui.checkbox(&mut c.enabled, "cache on");
+    ui.add_enabled_ui(c.enabled, |ui| {
+        ui.add(
+            egui::Slider::new(&mut c.diffuse_density, 0.0..=8.0)
+                .logarithmic(true)
+                .text("diffuse cache density /px"),
+        );
+        ui.add(
+            egui::Slider::new(&mut c.specular_density, 0.0..=8.0)
+                .logarithmic(true)
+                .text("specular cache density /px"),
+        );
+        ui.add(
+            egui::Slider::new(&mut c.min_pixel_length, 0.0..=64.0)
+                .text("shade strands under px directly"),
+        );
+        ui.checkbox(&mut c.lattice, "fixed nested lattices");
+    });
+}
+
+/// Rays per pass.
+pub fn rays_ui(ui: &mut egui::Ui, preset: &mut Preset) {
+    ui.strong("rays per pass");
+    let r = &mut preset.file.render;
+    ui.add(egui::Slider::new(&mut r.diffuse_rays, 0..=64).text("diffuse rays / pass"));
+    ui.add(egui::Slider::new(&mut r.specular_rays, 0..=64).text("specular rays / pass"));
+    ui.add(egui::Slider::new(&mut r.skin_rays, 0..=64).text("skin rays / pass"));
+}
+
+/// Which occlusion modes are shown side by side.
+pub fn panes_ui(ui: &mut egui::Ui, app: &mut ViewerApp) {
+    ui.strong("panes");
+    ui.checkbox(&mut app.compare, "compare occlusion modes");
+    ui.add_enabled_ui(app.compare, |ui| {
+        let on = app.compare_modes.iter().filter(|b| **b).count();
+        for (i, mode) in PANE_MODES.iter().enumerate() {
+            let mut v = app.compare_modes[i];
+            // Two to four panes: a fifth cannot be added, the last two not removed.
+            let locked = (v && on <= 2) || (!v && on >= 4);
+            if ui
+                .add_enabled(!locked, egui::Checkbox::new(&mut v, mode.name()))
+                .changed()
+            {
+                app.compare_modes[i] = v;
+            }
+        }
+    });
+    ui.add(egui::Slider::new(&mut app.max_passes, 1..=4096).text("stop after passes"));
+}
+
+/// Passes, rays/s, elapsed time, estimated error, the error plot and the plan.
+pub fn status_ui(ui: &mut egui::Ui, app: &ViewerApp) {
+    let s = &app.snapshot;
+    if let Some(e) = &s.error {
+        ui.colored_label(egui::Color32::RED, e);
+    }
+    ui.horizontal_wrapped(|ui| {
+        for p in &s.panes {
+            let rays_per_sec = p.gather_rays as f64 / p.gather_secs.max(1e-9);
+            let err = p
+                .estimated_error
+                .map_or("–".to_string(), |e| format!("{:.2}%", 100.0 * e));
+            ui.label(format!(
+                "{}: {} passes, {:.2} M rays/s, est. error {err}",
+                p.mode.name(),
+                p.passes,
+                rays_per_sec / 1e6
+            ));
+            ui.separator();
+        }
+        ui.label(format!("{:.1} s since the last change", s.elapsed_secs));
+        if let Some(l) = s.update_latency_secs {
+            ui.label(format!("first update {:.0} ms", 1e3 * l));
+        }
+        if s.idle {
+            ui.label("done");
+        }
+    });
+    ui.horizontal(|ui| {
+        error_plot_ui(ui, &s.error_history);
+        egui::CollapsingHeader::new("plan")
+            .default_open(false)
+            .show(ui, |ui| {
+                ui.monospace(&s.plan);
+            });
+    });
+}
+
+/// Estimated error against time since the last change, log–log.
+pub fn error_plot_ui(ui: &mut egui::Ui, history: &[(f64, f64)]) {
+    let (rect, _) = ui.allocate_exact_size(egui::vec2(260.0, 90.0), egui::Sense::hover());
+    let painter = ui.painter_at(rect);
+    painter.rect_filled(rect, 2.0, ui.visuals().extreme_bg_color);
+    let points: Vec<(f64, f64)> = history
+        .iter()
+        .filter(|(t, e)| *t > 0.0 && *e > 0.0)
+        .map(|(t, e)| (t.log10(), e.log10()))
+        .collect();
+    if points.len() < 2 {
+        painter.text(
+            rect.center(),
+            egui::Align2::CENTER_CENTER,
+            "error vs time (log–log)",
+            egui::FontId::proportional(11.0),
+            ui.visuals().weak_text_color(),
+        );
+        return;
+    }
+    let (tx0, tx1) = bounds(points.iter().map(|p| p.0));
+    let (ey0, ey1) = bounds(points.iter().map(|p| p.1));
+    let to_screen = |(x, y): (f64, f64)| {
+        egui::pos2(
+            rect.left() + 4.0 + (rect.width() - 8.0) * ((x - tx0) / (tx1 - tx0)) as f32,
+            rect.bottom() - 4.0 - (rect.height() - 8.0) * ((y - ey0) / (ey1 - ey0)) as f32,
+        )
+    };
+    let line: Vec<egui::Pos2> = points.iter().map(|p| to_screen(*p)).collect();
+    painter.add(egui::Shape::line(
+        line,
+        egui::Stroke::new(1.5, ui.visuals().hyperlink_color),
+    ));
+    painter.text(
+        rect.left_top() + egui::vec2(4.0, 2.0),
+        egui::Align2::LEFT_TOP,
+        format!("{:.2}%", 100.0 * 10f64.powf(ey1)),
+        egui::FontId::proportional(10.0),
+        ui.visuals().weak_text_color(),
+    );
+    painter.text(
+        rect.left_bottom() + egui::vec2(4.0, -2.0),
+        egui::Align2::LEFT_BOTTOM,
+        format!(
+            "{:.2}%  ·  {:.1}–{:.1} s",
+            100.0 * 10f64.powf(ey0),
+            10f64.powf(tx0),
+            10f64.powf(tx1)
+        ),
+        egui::FontId::proportional(10.0),
+        ui.visuals().weak_text_color(),
+    );
+}
+
+fn bounds(v: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = v.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+        (a.min(x), b.max(x))
+    });
+    if hi - lo < 1e-6 {
+        (lo - 0.5, hi + 0.5)
+    } else {
+        (lo, hi)
+    }
+}
+
+/// The panes side by side; drag to orbit, scroll to zoom (one camera for all).
+pub fn viewport_ui(ui: &mut egui::Ui, app: &mut ViewerApp) {
+    let modes = app.modes();
+    let n = modes.len().max(1) as f32;
+    let avail = ui.available_size();
+    let (w, h) = (
+        app.preset.file.camera.width as f32,
+        app.preset.file.camera.height as f32,
+    );
+    let cols = if n <= 2.0 { n } else { 2.0 };
+    let rows = (n / cols).ceil();
+    let scale = ((avail.x / cols - 8.0) / w)
+        .min((avail.y / rows - 24.0) / h)
+        .max(0.05);
+    let size = egui::vec2(w * scale, h * scale);
+    let mut drag = egui::Vec2::ZERO;
+    let mut zoom = 1.0f32;
+    egui::Grid::new("panes").spacing([6.0, 4.0]).show(ui, |ui| {
+        for (i, mode) in modes.iter().enumerate() {
+            ui.vertical(|ui| {
+                ui.label(mode.name());
+                let response = match app.texture(*mode) {
+                    Some(tex) => ui.add(
+                        egui::Image::new((tex.id(), size)).sense(egui::Sense::click_and_drag()),
+                    ),
+                    None => {
+                        let (rect, r) = ui.allocate_exact_size(size, egui::Sense::click_and_drag());
+                        ui.painter()
+                            .rect_filled(rect, 0.0, egui::Color32::from_gray(24));
+                        ui.painter().text(
+                            rect.center(),
+                            egui::Align2::CENTER_CENTER,
+                            "rendering…",
+                            egui::FontId::proportional(14.0),
+                            egui::Color32::GRAY,
+                        );
+                        r
+                    }
+                };
+                if response.dragged() {
+                    drag += response.drag_delta();
+                }
+                if response.hovered() {
+                    let scroll = ui.input(|i| i.smooth_scroll_delta.y);
+                    if scroll != 0.0 {
+                        zoom *= (-scroll * 0.002).exp();
+                    }
+                }
+            });
+            if (i + 1) % cols as usize == 0 {
+                ui.end_row();
+            }
+        }
+    });
+    if drag != egui::Vec2::ZERO || zoom != 1.0 {
+        orbit(&mut app.preset, drag.x * 0.4, drag.y * 0.4, zoom);
+    }
+}
+
+/// Orbits the preset's camera about its target (yaw about up, pitch about the
+/// camera's right axis) and scales its distance.
+pub fn orbit(preset: &mut Preset, yaw_deg: f32, pitch_deg: f32, zoom: f32) {
+    use glam::{Quat, Vec3};
+    let c = &mut preset.file.camera;
+    let target = Vec3::from(c.target);
+    let up = Vec3::from(c.up).normalize_or(Vec3::Y);
+    let offset = Vec3::from(c.position) - target;
+    let right = offset.cross(up).normalize_or(Vec3::X);
+    let q = Quat::from_axis_angle(up, (-yaw_deg).to_radians())
+        * Quat::from_axis_angle(right, pitch_deg.to_radians());
+    let mut next = q * offset * zoom.clamp(0.2, 5.0);
+    // Never through the pole: keep the view off the up axis.
+    if next.normalize_or(up).dot(up).abs() > 0.995 {
+        next = offset * zoom.clamp(0.2, 5.0);
+    }
+    let len = next.length();
+    if len.is_finite() && len > 1e-4 {
+        c.position = (target + next).to_array();
+    }
+}

@@ -1,0 +1,382 @@
+//! The render worker: one thread that owns a `Renderer` per pane and runs their
+//! passes in turn. The UI thread only posts parameters and takes the latest finished
+//! frames; it never waits on a pass. A new post cancels the pass in flight (between
+//! work items) and the renderers restart only the stages the change invalidated.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::Instant;
+
+use crate::preset::Preset;
+use crate::render::metrics::PassVariance;
+use crate::render::{Invalidation, RenderSettings, Renderer};
+use crate::scene::{Camera, Scene};
+use crate::shading::{Look, Occlusion};
+
+/// Everything a pane's image depends on, as the UI last set it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Params {
+    pub look: Look,
+    pub settings: RenderSettings,
+    pub camera: Camera,
+    /// One pane per mode, in order.
+    pub modes: Vec<Occlusion>,
+    /// Passes after which a pane stops refining.
+    pub max_passes: u32,
+}
+
+/// One pane's latest image, ready to upload.
+#[derive(Clone, Debug)]
+pub struct PaneFrame {
+    pub mode: Occlusion,
+    pub width: usize,
+    pub height: usize,
+    /// sRGB, exposure applied, 4 bytes a pixel.
+    pub rgba: Vec<u8>,
+    pub passes: u32,
+    pub estimated_error: Option<f64>,
+    pub gather_rays: u64,
+    pub gather_secs: f64,
+    /// What the last change threw away in this pane.
+    pub invalidation: Invalidation,
+}
+
+/// What the UI reads back.
+#[derive(Clone, Debug, Default)]
+pub struct Snapshot {
+    pub panes: Vec<PaneFrame>,
+    /// The params generation these frames belong to.
+    pub generation: u64,
+    /// Seconds since the last parameter change.
+    pub elapsed_secs: f64,
+    /// From the last change to the first updated full-resolution image of pane 0.
+    pub update_latency_secs: Option<f64>,
+    /// (seconds since the change, estimated rRMSE of pane 0).
+    pub error_history: Vec<(f64, f64)>,
+    pub plan: String,
+    pub error: Option<String>,
+    /// Every pane has reached the pass limit: nothing is running.
+    pub idle: bool,
+}
+
+struct Shared {
+    params: Params,
+    generation: u64,
+    /// A new scene to build (preset opened); replaces every pane.
+    scene: Option<Box<Preset>>,
+    latest: Snapshot,
+    quit: bool,
+}
+
+pub struct Worker {
+    shared: Arc<(Mutex<Shared>, Condvar)>,
+    cancel: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+struct Pane {
+    mode: Occlusion,
+    renderer: Renderer,
+    variance: PassVariance,
+    coverage: Vec<bool>,
+    invalidation: Invalidation,
+}
+
+impl Worker {
+    /// Starts the worker on `preset`; `repaint` is called whenever a frame is ready.
+    pub fn start(preset: Preset, params: Params, repaint: impl Fn() + Send + 'static) -> Self {
+        let shared = Arc::new((
+            Mutex::new(Shared {
+                params,
+                generation: 1,
+                scene: Some(Box::new(preset)),
+                latest: Snapshot::default(),
+                quit: false,
+            }),
+            Condvar::new(),
+        ));
+        let cancel = Arc::new(AtomicBool::new(false));
+        let thread = {
+            let shared = shared.clone();
+            let cancel = cancel.clone();
+            std::thread::Builder::new()
+                .name("furgather render".into())
+                .spawn(move || work(&shared, &cancel, &repaint))
+                .ok()
+        };
+        Self {
+            shared,
+            cancel,
+            thread,
+        }
+    }
+
+    /// Posts new parameters (no-op when unchanged). Cancels the pass in flight.
+    pub fn post(&self, params: &Params) {
+        let (lock, cv) = &*self.shared;
+        let Ok(mut s) = lock.lock() else { return };
+        if s.params == *params {
+            return;
+        }
+        s.params = params.clone();
+        s.generation += 1;
+        self.cancel.store(true, Ordering::Relaxed);
+        cv.notify_all();
+    }
+
+    /// Replaces the scene (a preset was opened).
+    pub fn open(&self, preset: Preset, params: &Params) {
+        let (lock, cv) = &*self.shared;
+        let Ok(mut s) = lock.lock() else { return };
+        s.params = params.clone();
+        s.scene = Some(Box::new(preset));
+        s.generation += 1;
+        self.cancel.store(true, Ordering::Relaxed);
+        cv.notify_all();
+    }
+
+    /// The latest frames (cheap: the UI calls this every frame).
+    pub fn snapshot(&self) -> Snapshot {
+        let (lock, _) = &*self.shared;
+        lock.lock().map(|s| s.latest.clone()).unwrap_or_default()
+    }
+
+    pub fn generation(&self) -> u64 {
+        let (lock, _) = &*self.shared;
+        lock.lock().map(|s| s.generation).unwrap_or(0)
+    }
+}
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        {
+            let (lock, cv) = &*self.shared;
+            if let Ok(mut s) = lock.lock() {
+                s.quit = true;
+            }
+            self.cancel.store(true, Ordering::Relaxed);
+            cv.notify_all();
+        }
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn pane_look(look: &Look, mode: Occlusion) -> Look {
+    Look {
+        occlusion: mode,
+        ..look.clone()
+    }
+}
+
+fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn()) {
+    let (lock, cv) = shared;
+    let mut scene: Option<Scene> = None;
+    let mut panes: Vec<Pane> = Vec::new();
+    let mut applied = 0u64;
+    let mut params: Option<Params> = None;
+    let mut changed_at = Instant::now();
+    let mut first_update: Option<f64> = None;
+    let mut history: Vec<(f64, f64)> = Vec::new();
+    let mut error: Option<String> = None;
+    loop {
+        // Take what the UI posted; sleep while everything has converged.
+        let (generation, new_scene) = {
+            let Ok(mut s) = lock.lock() else { return };
+            loop {
+                if s.quit {
+                    return;
+                }
+                let idle = params.as_ref().is_some_and(|p| {
+                    panes
+                        .iter()
+                        .all(|pane| pane.renderer.passes_done() >= p.max_passes)
+                });
+                if s.generation != applied || !(idle || error.is_some()) {
+                    break;
+                }
+                s.latest.idle = true;
+                s = match cv.wait(s) {
+                    Ok(s) => s,
+                    Err(_) => return,
+                };
+            }
+            if s.generation != applied {
+                params = Some(s.params.clone());
+                cancel.store(false, Ordering::Relaxed);
+            }
+            (s.generation, s.scene.take())
+        };
+        let Some(p) = params.clone() else { continue };
+        if let Some(preset) = new_scene {
+            panes.clear();
+            error = None;
+            match preset.scene() {
+                Ok(s) => scene = Some(s),
+                Err(e) => {
+                    scene = None;
+                    error = Some(e.to_string());
+                }
+            }
+        }
+        let Some(base) = scene.as_ref() else {
+            publish(lock, generation, &[], &p, 0.0, None, &[], error.clone());
+            applied = generation;
+            continue;
+        };
+        if generation != applied {
+            applied = generation;
+            changed_at = Instant::now();
+            first_update = None;
+            history.clear();
+            apply(&mut panes, base, &p);
+        }
+        // One pass for each pane, in turn, publishing after each.
+        for i in 0..panes.len() {
+            if cancel.load(Ordering::Relaxed) {
+                break;
+            }
+            let pane = &mut panes[i];
+            if pane.renderer.passes_done() >= p.max_passes {
+                continue;
+            }
+            pane.renderer.run_pass_cancellable(Some(cancel));
+            if cancel.load(Ordering::Relaxed) {
+                break;
+            }
+            let passes = pane.renderer.passes_done();
+            let image = pane.renderer.resolve().clone();
+            if pane.coverage.len() != image.pixels.len() {
+                let cov = pane.renderer.coverage();
+                pane.coverage = cov.pixels.iter().map(|c| c.x > 0.999).collect();
+            }
+            pane.variance.add(&image, passes);
+            let secs = changed_at.elapsed().as_secs_f64();
+            if i == 0 {
+                first_update.get_or_insert(secs);
+                if let Some(e) = pane.variance.relative_error(|k| pane.coverage[k]) {
+                    history.push((secs, e));
+                }
+            }
+            publish(
+                lock,
+                generation,
+                &panes,
+                &p,
+                secs,
+                first_update,
+                &history,
+                None,
+            );
+            repaint();
+        }
+    }
+}
+
+/// Brings the panes to `p`: keeps a pane per mode that stays, updates it in place
+/// (invalidating only what changed), builds panes for new modes.
+fn apply(panes: &mut Vec<Pane>, scene: &Scene, p: &Params) {
+    let mut kept: Vec<Pane> = Vec::new();
+    for &mode in &p.modes {
+        let look = pane_look(&p.look, mode);
+        match panes.iter().position(|x| x.mode == mode) {
+            Some(i) => {
+                let mut pane = panes.swap_remove(i);
+                if pane.renderer.scene.camera != p.camera {
+                    pane.renderer.set_camera(p.camera.clone());
+                    pane.coverage.clear();
+                }
+                pane.invalidation = pane.renderer.update(look, p.settings.clone());
+                if pane.invalidation.diffuse
+                    || pane.invalidation.specular
+                    || pane.invalidation.layout
+                {
+                    pane.variance.reset();
+                }
+                kept.push(pane);
+            }
+            None => {
+                let mut s = scene.clone();
+                s.camera = p.camera.clone();
+                kept.push(Pane {
+                    mode,
+                    renderer: Renderer::new(s, look, p.settings.clone()),
+                    variance: PassVariance::default(),
+                    coverage: Vec::new(),
+                    invalidation: Invalidation {
+                        primary: true,
+                        layout: true,
+                        diffuse: true,
+                        specular: true,
+                        image: true,
+                        carried_nodes: 0,
+                    },
+                });
+            }
+        }
+    }
+    *panes = kept;
+}
+
+#[allow(clippy::too_many_arguments)]
+fn publish(
+    lock: &Mutex<Shared>,
+    generation: u64,
+    panes: &[Pane],
+    p: &Params,
+    elapsed_secs: f64,
+    update_latency_secs: Option<f64>,
+    history: &[(f64, f64)],
+    error: Option<String>,
+) {
+    let frames: Vec<PaneFrame> = panes
+        .iter()
+        .map(|pane| {
+            let r = &pane.renderer;
+            let exposure = p.settings.exposure_stops;
+            // The renderer's cached image: resolve ran just before publishing.
+            let image = r.image().cloned().unwrap_or_else(|| {
+                crate::render::Image::new(r.scene.camera.width, r.scene.camera.height)
+            });
+            let rgba = image
+                .to_srgb8(exposure, true)
+                .chunks_exact(3)
+                .flat_map(|c| [c[0], c[1], c[2], 255])
+                .collect();
+            PaneFrame {
+                mode: pane.mode,
+                width: image.width as usize,
+                height: image.height as usize,
+                rgba,
+                passes: r.passes_done(),
+                estimated_error: pane
+                    .variance
+                    .relative_error(|k| pane.coverage.get(k).copied().unwrap_or(false)),
+                gather_rays: r.stats().rays.gather(),
+                gather_secs: r.stats().secs("gather").unwrap_or(0.0),
+                invalidation: pane.invalidation,
+            }
+        })
+        .collect();
+    let plan = panes
+        .first()
+        .map(|pane| pane.renderer.plan().to_string())
+        .unwrap_or_default();
+    if let Ok(mut s) = lock.lock() {
+        if s.generation != generation {
+            // Stale: a newer change is already waiting; keep the last frames.
+            return;
+        }
+        s.latest = Snapshot {
+            panes: frames,
+            generation,
+            elapsed_secs,
+            update_latency_secs,
+            error_history: history.to_vec(),
+            plan,
+            error,
+            idle: false,
+        };
+    }
+}

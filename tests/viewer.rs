@@ -1,0 +1,158 @@
+//! The viewer driven headless through egui_kittest: the real app, its panels and
+//! its render worker, with wgpu on Mesa's lavapipe where there is no GPU.
+#![cfg(feature = "gui")]
+
+mod common;
+
+use egui::accesskit::Role;
+use egui_kittest::kittest::Queryable;
+use egui_kittest::Harness;
+use furgather::app::ViewerApp;
+use furgather::shading::Occlusion;
+
+fn small_preset() -> furgather::Preset {
+    let mut p = common::preset("default.toml");
+    common::shrink(&mut p, 120, 2);
+    p.file.fur.strands = Some(8000);
+    p
+}
+
+fn harness(compare: bool) -> Harness<'static, ViewerApp> {
+    let preset = small_preset();
+    // The app's own repaint requests go to a context of their own: the harness
+    // steps frames itself.
+    let mut app = ViewerApp::new(&egui::Context::default(), preset);
+    app.compare = compare;
+    app.max_passes = 3;
+    app.post();
+    let mut h = Harness::builder()
+        .with_size([1100.0, 700.0])
+        .build_ui_state(|ui, app: &mut ViewerApp| app.ui_all(ui), app);
+    h.run_steps(2);
+    h
+}
+
+/// Steps the UI until every pane has `passes` passes (the worker renders meanwhile).
+fn settle(h: &mut Harness<'static, ViewerApp>, passes: u32) {
+    assert!(
+        h.state_mut().wait_for_passes(passes, 120.0),
+        "the worker did not reach {passes} passes"
+    );
+    h.run_steps(2);
+}
+
+#[test]
+fn beta_slider_sets_the_parameter_and_invalidates_only_specular() {
+    let mut h = harness(false);
+    settle(&mut h, 2);
+    h.get_by_role_and_label(Role::Slider, "β_s specular blur °")
+        .set_value_accesskit(25.0);
+    h.run_steps(2);
+    assert_eq!(h.state().preset.file.look.blur_specular_deg, 25.0);
+    assert!(h.state().unsaved());
+    settle(&mut h, 1);
+    let pane = &h.state().snapshot.panes[0];
+    assert!(pane.invalidation.specular, "{:?}", pane.invalidation);
+    assert!(!pane.invalidation.diffuse && !pane.invalidation.primary && !pane.invalidation.layout);
+
+    // ρ resets both lobes; primary visibility is still kept.
+    h.get_by_role_and_label(Role::Slider, "ρ density exponent")
+        .set_value_accesskit(4.0);
+    h.run_steps(2);
+    settle(&mut h, 1);
+    let inv = h.state().snapshot.panes[0].invalidation;
+    assert!(inv.diffuse && inv.specular && !inv.primary, "{inv:?}");
+}
+
+#[test]
+fn panes_toggle_and_share_one_camera() {
+    let mut h = harness(true);
+    settle(&mut h, 1);
+    let modes: Vec<Occlusion> = h.state().snapshot.panes.iter().map(|p| p.mode).collect();
+    assert_eq!(
+        modes,
+        vec![Occlusion::Skin, Occlusion::Volumetric, Occlusion::Combined]
+    );
+    h.get_by_role_and_label(Role::CheckBox, "none")
+        .click_accesskit();
+    h.run_steps(2);
+    settle(&mut h, 1);
+    assert_eq!(h.state().snapshot.panes.len(), 4);
+    // A fifth pane cannot be added.
+    h.get_by_role_and_label(Role::CheckBox, "true-hair")
+        .click_accesskit();
+    h.run_steps(2);
+    assert_eq!(h.state().modes().len(), 4);
+    h.get_by_role_and_label(Role::CheckBox, "skin")
+        .click_accesskit();
+    h.run_steps(2);
+    settle(&mut h, 1);
+    let panes = &h.state().snapshot.panes;
+    assert_eq!(panes.len(), 3);
+    assert!(panes
+        .iter()
+        .all(|p| p.width == panes[0].width && p.height == panes[0].height));
+}
+
+#[test]
+fn save_as_writes_a_preset_that_loads_back_equal() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("look.toml");
+    let mut h = harness(false);
+    h.get_by_role_and_label(Role::Slider, "β_s specular blur °")
+        .set_value_accesskit(17.0);
+    h.run_steps(2);
+    assert!(h.state().unsaved());
+    h.state_mut().save_as_path = path.display().to_string();
+    h.get_by_role_and_label(Role::Button, "save as")
+        .click_accesskit();
+    h.run_steps(2);
+    assert!(!h.state().unsaved(), "{}", h.state().message);
+    let loaded = furgather::Preset::load(&path).unwrap();
+    assert_eq!(loaded.file, h.state().preset.file);
+    assert_eq!(loaded.file.look.blur_specular_deg, 17.0);
+}
+
+#[test]
+fn a_pane_matches_the_headless_render_of_the_same_preset() {
+    let mut h = harness(false);
+    settle(&mut h, 2);
+    let pane = h.state().snapshot.panes[0].clone();
+    assert_eq!(pane.passes, 2);
+    let mut p = h.state().preset.clone();
+    p.file.render.passes = 2;
+    let (img, _) = common::render(&p, furgather::Aov::Beauty);
+    let rgba: Vec<u8> = img
+        .to_srgb8(p.file.render.exposure_stops, true)
+        .chunks_exact(3)
+        .flat_map(|c| [c[0], c[1], c[2], 255])
+        .collect();
+    assert!(rgba == pane.rgba, "the viewer's pane differs from `render`");
+    // And it shows fur, not a blank pane.
+    let distinct: std::collections::HashSet<&[u8]> = pane.rgba.chunks(4).collect();
+    assert!(distinct.len() > 500);
+}
+
+#[test]
+fn look_panel_snapshot() {
+    let mut preset = small_preset();
+    preset.file.look.blur_specular_deg = 12.0;
+    let mut h = Harness::builder().with_size([320.0, 330.0]).build_ui_state(
+        |ui, p: &mut furgather::Preset| furgather::app::panels::look_ui(ui, p),
+        preset,
+    );
+    h.run();
+    h.snapshot("look_panel");
+}
+
+#[test]
+fn opening_a_preset_leaves_it_unchanged() {
+    let h = harness(true);
+    let app = h.state();
+    assert!(
+        !app.unsaved(),
+        "{:#?}\nvs\n{:#?}",
+        app.preset.file,
+        app.saved
+    );
+}
