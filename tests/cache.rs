@@ -195,3 +195,28 @@ fn lattices_flicker_less_than_per_frame_nodes() {
         off.shading_abs
     );
 }
+
+#[test]
+fn a_preview_after_a_change_leaves_the_render_bit_identical() {
+    let (scene, look, settings) = small();
+    let mut l = look.clone();
+    l.blur_specular_rad *= 0.5;
+    let mut plain = Renderer::new(scene.clone(), look.clone(), settings.clone());
+    plain.render();
+    plain.set_look(l.clone());
+    let expected = plain.render().clone();
+
+    let mut r = Renderer::new(scene, look, settings);
+    r.render();
+    r.set_look(l);
+    let before = r.stats().rays.specular;
+    let preview = r.preview(1, None).expect("a reset lobe is behind");
+    assert!(r.stats().rays.specular > before, "the preview gathers");
+    assert_eq!(r.passes_done(), 0);
+    assert!(preview.pixels.iter().all(|p| p.is_finite()));
+    assert!(preview.pixels != expected.pixels);
+    assert!(
+        r.render().pixels == expected.pixels,
+        "the preview leaked into the sums"
+    );
+}

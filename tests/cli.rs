@@ -312,3 +312,15 @@ fn animation_writes_a_numbered_sequence_and_a_flicker_figure() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[cfg(feature = "gui")]
+#[test]
+fn the_viewer_without_a_display_says_so_in_one_line() {
+    let out = furgather()
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap();
+    one_line_failure(&out, "no display");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("furgather render"));
+}

@@ -100,6 +100,8 @@ pub struct ViewerApp {
     screenshot: Option<ScreenshotState>,
     /// Seconds the last UI frames took (CPU side of `ui`), newest last.
     pub frame_secs: Vec<f64>,
+    /// Whole-frame CPU seconds as eframe reports them, newest last.
+    pub frame_cpu_secs: Vec<f64>,
 }
 
 impl ViewerApp {
@@ -131,6 +133,7 @@ impl ViewerApp {
             snapshot: Snapshot::default(),
             screenshot: None,
             frame_secs: Vec::new(),
+            frame_cpu_secs: Vec::new(),
         };
         app.post();
         app
@@ -350,19 +353,34 @@ impl Params {
 }
 
 impl eframe::App for ViewerApp {
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
+        // eframe's figure covers the whole previous frame on the CPU (UI, layout,
+        // tessellation, upload), not just `ui_all`.
+        if let Some(secs) = frame.info().cpu_usage {
+            self.frame_cpu_secs.push(secs as f64);
+            if self.frame_cpu_secs.len() > 4000 {
+                self.frame_cpu_secs.drain(..2000);
+            }
+        }
         self.ui_all(ui);
     }
 
     fn on_exit(&mut self) {
         if self.screenshot.is_some() {
-            let mut t = self.frame_secs.clone();
-            if !t.is_empty() {
+            for (what, v) in [
+                ("ui code", &self.frame_secs),
+                ("whole frame (eframe cpu_usage)", &self.frame_cpu_secs),
+            ] {
+                let mut t = v.clone();
+                if t.is_empty() {
+                    continue;
+                }
                 t.sort_by(f64::total_cmp);
                 println!(
-                    "ui frame time over {} frames: median {:.2} ms, max {:.2} ms",
+                    "{what} time over {} frames while rendering: median {:.2} ms, p95 {:.2} ms, max {:.2} ms",
                     t.len(),
                     1e3 * t[t.len() / 2],
+                    1e3 * t[t.len() * 95 / 100],
                     1e3 * t[t.len() - 1]
                 );
             }
@@ -394,29 +412,35 @@ pub fn bench_beta_change(preset: Preset, trials: u32) -> Result<String, String> 
         }
     };
     let first = wait(worker.generation(), 2)?;
-    let mut latencies = Vec::new();
+    let (mut preview, mut full) = (Vec::new(), Vec::new());
     for k in 0..trials.max(1) {
         params.look.blur_specular_rad = (8.0 + 3.0 * (k % 5) as f32).to_radians();
         let t = Instant::now();
         worker.post(&params);
+        wait(worker.generation(), 0)?;
+        preview.push(t.elapsed().as_secs_f64());
         wait(worker.generation(), 1)?;
-        latencies.push(t.elapsed().as_secs_f64());
+        full.push(t.elapsed().as_secs_f64());
         wait(worker.generation(), 2)?;
     }
     let snapshot = worker.snapshot();
     let pane = snapshot.panes.first().ok_or("no pane rendered")?;
-    latencies.sort_by(f64::total_cmp);
+    let stat = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        (1e3 * v[v.len() / 2], 1e3 * v[v.len() - 1])
+    };
+    let (p_med, p_max) = stat(preview);
+    let (f_med, f_max) = stat(full);
     Ok(format!(
         "viewer, {}x{} px, occlusion {}: first image after {:.3} s (BVHs, primary, one pass)\n\
-         beta_s change -> first updated full-resolution image over {} changes: median {:.1} ms, max {:.1} ms \
+         beta_s change -> first updated full-resolution image (one-ray preview): median {p_med:.1} ms, max {p_max:.1} ms\n\
+         beta_s change -> first full pass: median {f_med:.1} ms, max {f_max:.1} ms, over {} changes \
          (invalidated: specular {}, diffuse {}, primary {})\n",
         pane.width,
         pane.height,
         pane.mode.name(),
         first,
-        latencies.len(),
-        1e3 * latencies[latencies.len() / 2],
-        1e3 * latencies[latencies.len() - 1],
+        trials.max(1),
         pane.invalidation.specular,
         pane.invalidation.diffuse,
         pane.invalidation.primary,

@@ -39,6 +39,8 @@ pub struct PaneFrame {
     pub gather_secs: f64,
     /// What the last change threw away in this pane.
     pub invalidation: Invalidation,
+    /// A one-ray preview of a change, shown until the first full pass lands.
+    pub preview: bool,
 }
 
 /// What the UI reads back.
@@ -77,6 +79,9 @@ pub struct Worker {
 struct Pane {
     mode: Occlusion,
     renderer: Renderer,
+    /// What the pane shows: the last resolve, or a preview after a change.
+    shown: Option<crate::render::Image>,
+    preview: bool,
     variance: PassVariance,
     coverage: Vec<bool>,
     invalidation: Invalidation,
@@ -231,6 +236,35 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
             first_update = None;
             history.clear();
             apply(&mut panes, base, &p);
+            // A one-ray look at the change first, pane by pane: the artist sees the
+            // new β or ρ at full resolution while the full pass runs.
+            for i in 0..panes.len() {
+                if cancel.load(Ordering::Relaxed) {
+                    break;
+                }
+                if let Some(img) = panes[i].renderer.preview(1, Some(cancel)) {
+                    if cancel.load(Ordering::Relaxed) {
+                        break;
+                    }
+                    panes[i].shown = Some(img);
+                    panes[i].preview = true;
+                    let secs = changed_at.elapsed().as_secs_f64();
+                    if i == 0 {
+                        first_update.get_or_insert(secs);
+                    }
+                    publish(
+                        lock,
+                        generation,
+                        &panes,
+                        &p,
+                        secs,
+                        first_update,
+                        &history,
+                        None,
+                    );
+                    repaint();
+                }
+            }
         }
         // One pass for each pane, in turn, publishing after each.
         for i in 0..panes.len() {
@@ -247,6 +281,8 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
             }
             let passes = pane.renderer.passes_done();
             let image = pane.renderer.resolve().clone();
+            pane.shown = Some(image.clone());
+            pane.preview = false;
             if pane.coverage.len() != image.pixels.len() {
                 let cov = pane.renderer.coverage();
                 pane.coverage = cov.pixels.iter().map(|c| c.x > 0.999).collect();
@@ -302,6 +338,8 @@ fn apply(panes: &mut Vec<Pane>, scene: &Scene, p: &Params) {
                 kept.push(Pane {
                     mode,
                     renderer: Renderer::new(s, look, p.settings.clone()),
+                    shown: None,
+                    preview: false,
                     variance: PassVariance::default(),
                     coverage: Vec::new(),
                     invalidation: Invalidation {
@@ -335,10 +373,14 @@ fn publish(
         .map(|pane| {
             let r = &pane.renderer;
             let exposure = p.settings.exposure_stops;
-            // The renderer's cached image: resolve ran just before publishing.
-            let image = r.image().cloned().unwrap_or_else(|| {
-                crate::render::Image::new(r.scene.camera.width, r.scene.camera.height)
-            });
+            let blank;
+            let image = match &pane.shown {
+                Some(img) => img,
+                None => {
+                    blank = crate::render::Image::new(r.scene.camera.width, r.scene.camera.height);
+                    &blank
+                }
+            };
             let rgba = image
                 .to_srgb8(exposure, true)
                 .chunks_exact(3)
@@ -356,6 +398,7 @@ fn publish(
                 gather_rays: r.stats().rays.gather(),
                 gather_secs: r.stats().secs("gather").unwrap_or(0.0),
                 invalidation: pane.invalidation,
+                preview: pane.preview,
             }
         })
         .collect();

@@ -471,6 +471,57 @@ impl Renderer {
         outcome
     }
 
+    /// A quick look after a change: one pass with at most `rays` rays per shading
+    /// point that is behind, into a scratch copy of the sums, resolved and returned.
+    /// The renderer's own sums, pass counts and image are left as they were, so the
+    /// passes that follow (and the final image) are exactly those of a render that
+    /// never previewed. None outside cone-shell beauty or when nothing is behind.
+    pub fn preview(
+        &mut self,
+        rays: u32,
+        cancel: Option<&std::sync::atomic::AtomicBool>,
+    ) -> Option<Image> {
+        self.ensure_layout();
+        let gathering = self.stats.plan.aov == Aov::Beauty
+            && self.stats.plan.model == crate::shading::Model::ConeShell.name();
+        if !gathering || self.behind == 0 || self.sums.is_empty() {
+            return None;
+        }
+        let sums = self.sums.clone();
+        let node_sums = self
+            .layout
+            .as_ref()
+            .map(|l| [l.lobes[0].sums.clone(), l.lobes[1].sums.clone()]);
+        let saved = (
+            self.pass_goal,
+            self.behind,
+            self.passes_done,
+            self.stats.passes,
+            self.image.take(),
+            self.settings.clone(),
+        );
+        let s = &mut self.settings;
+        s.diffuse_rays = s.diffuse_rays.min(rays);
+        s.specular_rays = s.specular_rays.min(rays);
+        s.skin_rays = s.skin_rays.min(rays);
+        self.run_pass_cancellable(cancel);
+        let image = self.resolve().clone();
+        self.sums = sums;
+        if let (Some(layout), Some([d, sp])) = (self.layout.as_mut(), node_sums) {
+            layout.lobes[0].sums = d;
+            layout.lobes[1].sums = sp;
+        }
+        (
+            self.pass_goal,
+            self.behind,
+            self.passes_done,
+            self.stats.passes,
+            self.image,
+            self.settings,
+        ) = saved;
+        Some(image)
+    }
+
     /// Renders the frame's output (the plan's AOV) and returns it, linear: runs the
     /// planned passes that have not run yet, then resolves.
     pub fn render(&mut self) -> &Image {
