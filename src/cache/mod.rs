@@ -117,6 +117,21 @@ impl LobeNodes {
     }
 }
 
+/// Where one hit reads one lobe of the cache: up to four node indices and their
+/// weights (a zero weight is an unused tap).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Taps {
+    pub index: [u32; 4],
+    pub weight: [f32; 4],
+}
+
+impl Taps {
+    pub const NONE: Taps = Taps {
+        index: [u32::MAX; 4],
+        weight: [0.0; 4],
+    };
+}
+
 /// The strands the primary pass saw, sorted by id, each with the t of its hits
 /// (strand i's hits are `t[first[i] .. first[i + 1]]`).
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -334,16 +349,46 @@ impl CacheLayout {
     /// a sample yet. Nodes still empty (just laid out) are left out and the rest
     /// renormalised.
     pub fn read(&self, strand: u32, lobe: CacheLobe, t: f32) -> Option<Vec3> {
-        let nodes = self.strand(strand)?.lobes[lobe.index()]?;
-        let cache = &self.lobes[lobe.index()];
-        let sums = &cache.sums;
-        let mut total = Vec3::ZERO;
-        let mut weight = 0.0;
-        for (slot, w) in nodes.set.weights(t) {
+        self.read_taps(lobe, &self.taps(strand, lobe, t))
+    }
+
+    /// Where a hit at t on `strand` reads `lobe` (resolved once per layout, so the
+    /// per-pass resolve only gathers sums). `Taps::NONE` when not cached or when t
+    /// reads a node that was not laid out.
+    pub fn taps(&self, strand: u32, lobe: CacheLobe, t: f32) -> Taps {
+        let Some(nodes) = self.strand(strand).and_then(|s| s.lobes[lobe.index()]) else {
+            return Taps::NONE;
+        };
+        let slots = &self.lobes[lobe.index()].slots;
+        let mut taps = Taps::NONE;
+        for (k, (slot, w)) in nodes.set.weights(t).into_iter().enumerate() {
             if w == 0.0 {
                 continue;
             }
-            let s = &sums[nodes.index(slot, &cache.slots)?];
+            match nodes.index(slot, slots) {
+                Some(i) => {
+                    taps.index[k] = i as u32;
+                    taps.weight[k] = w;
+                }
+                None => return Taps::NONE,
+            }
+        }
+        taps
+    }
+
+    /// The cached radiance at `taps`: nodes with no sample yet are left out and the
+    /// rest renormalised; None when nothing is there to read.
+    #[inline]
+    pub fn read_taps(&self, lobe: CacheLobe, taps: &Taps) -> Option<Vec3> {
+        let sums = &self.lobes[lobe.index()].sums;
+        let mut total = Vec3::ZERO;
+        let mut weight = 0.0;
+        for k in 0..4 {
+            let w = taps.weight[k];
+            if w == 0.0 {
+                continue;
+            }
+            let s = sums.get(taps.index[k] as usize)?;
             if s.passes > 0 {
                 total += w * s.mean();
                 weight += w;

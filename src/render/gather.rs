@@ -14,7 +14,7 @@ use super::image::Image;
 use super::primary::{Fragment, FragmentKind, PrimaryFrame};
 use super::RenderSettings;
 use crate::accel::SceneAccel;
-use crate::cache::{CacheLayout, CacheLobe};
+use crate::cache::{CacheLayout, CacheLobe, Taps};
 use crate::rng::Rng;
 use crate::scene::Scene;
 use crate::shading::cone_shell::{ConeShell, Lobe};
@@ -436,6 +436,24 @@ impl HitPoint<'_> {
     }
 }
 
+/// Where every fragment reads each lobe of the cache (computed once per layout).
+pub fn fragment_taps(frame: &PrimaryFrame, layout: &CacheLayout) -> Vec<[Taps; 2]> {
+    frame
+        .fragments
+        .par_iter()
+        .map(|f| match f.kind {
+            FragmentKind::Strand => {
+                let (s, t) = (f.surface.strand, f.surface.strand_t);
+                [
+                    layout.taps(s, CacheLobe::Diffuse, t),
+                    layout.taps(s, CacheLobe::Specular, t),
+                ]
+            }
+            _ => [Taps::NONE; 2],
+        })
+        .collect()
+}
+
 /// Pixels from the running sums: k_d·tint·D + k_s·S on hair (D and S read from the
 /// cache where the strand's lobe is cached, else from the hit's own sums),
 /// albedo·E on skin, the environment behind.
@@ -444,17 +462,24 @@ pub fn resolve(
     look: &Look,
     frame: &PrimaryFrame,
     layout: &CacheLayout,
+    taps: &[[Taps; 2]],
     sums: &[FragmentSums],
 ) -> Image {
     let pixels: Vec<Vec3> = (0..frame.pixel_count())
         .into_par_iter()
+        .with_min_len(64)
         .map(|i| {
             let start = frame.first[i] as usize;
+            let end = frame.first[i + 1] as usize;
             frame
                 .pixel(i)
                 .iter()
-                .zip(&sums[start..])
-                .map(|(f, s)| fragment_radiance(scene, look, layout, f, s) * f.weight)
+                .zip(&sums[start..end])
+                .zip(&taps[start..end])
+                .map(|((f, s), t)| {
+                    let read = |lobe: CacheLobe| layout.read_taps(lobe, &t[lobe as usize]);
+                    radiance(scene, look, f, s, read) * f.weight
+                })
                 .sum()
         })
         .collect();
@@ -465,7 +490,7 @@ pub fn resolve(
     }
 }
 
-/// Radiance of one fragment towards the camera.
+/// Radiance of one fragment towards the camera, reading the cache at the hit.
 pub fn fragment_radiance(
     scene: &Scene,
     look: &Look,
@@ -473,24 +498,30 @@ pub fn fragment_radiance(
     f: &Fragment,
     s: &FragmentSums,
 ) -> Vec3 {
+    let read = |lobe| layout.read(f.surface.strand, lobe, f.surface.strand_t);
+    radiance(scene, look, f, s, read)
+}
+
+#[inline]
+fn radiance(
+    scene: &Scene,
+    look: &Look,
+    f: &Fragment,
+    s: &FragmentSums,
+    read: impl Fn(CacheLobe) -> Option<Vec3>,
+) -> Vec3 {
     match f.kind {
         FragmentKind::Background => scene.environment.radiance(f.view_dir),
         FragmentKind::Skin => look.skin_color * s.diffuse.mean(),
         FragmentKind::Strand => {
-            let strand = f.surface.strand;
-            let t = f.surface.strand_t;
-            let read = |lobe: CacheLobe, direct: &LobeSum| {
-                layout
-                    .read(strand, lobe, t)
-                    .unwrap_or_else(|| direct.mean())
-            };
-            let tint = scene.fur.colors[strand as usize];
+            let tint = scene.fur.colors[f.surface.strand as usize];
             let specular = if look.specular > 0.0 {
-                look.specular * read(CacheLobe::Specular, &s.specular)
+                look.specular * read(CacheLobe::Specular).unwrap_or_else(|| s.specular.mean())
             } else {
                 Vec3::ZERO
             };
-            look.hair_color * tint * read(CacheLobe::Diffuse, &s.diffuse) + specular
+            look.hair_color * tint * read(CacheLobe::Diffuse).unwrap_or_else(|| s.diffuse.mean())
+                + specular
         }
     }
 }

@@ -112,6 +112,8 @@ pub struct Renderer {
     accel: SceneAccel,
     primary: Option<PrimaryFrame>,
     layout: Option<CacheLayout>,
+    /// Where each fragment reads the cache (follows `layout`).
+    taps: Vec<[crate::cache::Taps; 2]>,
     sums: Vec<gather::FragmentSums>,
     /// The pass count every active shading point is brought to.
     pass_goal: u32,
@@ -190,6 +192,7 @@ impl Renderer {
             accel,
             primary: None,
             layout: None,
+            taps: Vec::new(),
             sums: Vec::new(),
             pass_goal: 0,
             behind: 0,
@@ -251,6 +254,7 @@ impl Renderer {
             effective_cache(&self.look, &self.settings),
         );
         self.stats.plan.cache = Some(layout.summary());
+        self.taps = gather::fragment_taps(frame, &layout);
         self.stats.time("cache layout", t.elapsed().as_secs_f64());
         self.layout = Some(layout);
     }
@@ -336,6 +340,7 @@ impl Renderer {
     fn reset_primary(&mut self) {
         self.primary = None;
         self.layout = None;
+        self.taps.clear();
         self.sums.clear();
         self.pass_goal = 0;
         self.behind = 0;
@@ -373,6 +378,7 @@ impl Renderer {
                 }
             }
         }
+        self.taps = gather::fragment_taps(frame, &layout);
         self.stats.time("cache layout", t.elapsed().as_secs_f64());
         self.layout = Some(layout);
         carried
@@ -426,6 +432,7 @@ impl Renderer {
             passes_done,
             image,
             stats,
+            ..
         } = self;
         let (Some(frame), Some(layout)) = (primary.as_ref(), layout.as_mut()) else {
             return None;
@@ -541,6 +548,7 @@ impl Renderer {
             accel,
             primary,
             layout,
+            taps,
             sums,
             image,
             stats,
@@ -559,7 +567,13 @@ impl Renderer {
                         if sums.len() != frame.fragments.len() {
                             *sums = vec![gather::FragmentSums::default(); frame.fragments.len()];
                         }
-                        (gather::resolve(scene, look, frame, layout, sums), "resolve")
+                        if taps.len() != frame.fragments.len() {
+                            *taps = gather::fragment_taps(frame, layout);
+                        }
+                        (
+                            gather::resolve(scene, look, frame, layout, taps, sums),
+                            "resolve",
+                        )
                     }
                     crate::shading::Model::KajiyaKay => (
                         aov::point_lit_beauty(scene, look, frame, glam::Vec3::ZERO),
