@@ -127,7 +127,10 @@ fn a_pane_matches_the_headless_render_of_the_same_preset() {
         .chunks_exact(3)
         .flat_map(|c| [c[0], c[1], c[2], 255])
         .collect();
-    assert!(rgba == pane.rgba, "the viewer's pane differs from `render`");
+    assert!(
+        rgba == *pane.rgba,
+        "the viewer's pane differs from `render`"
+    );
     // And it shows fur, not a blank pane.
     let distinct: std::collections::HashSet<&[u8]> = pane.rgba.chunks(4).collect();
     assert!(distinct.len() > 500);

@@ -398,11 +398,11 @@ pub fn bench_beta_change(preset: Preset, trials: u32) -> Result<String, String> 
     let wait = |generation: u64, passes: u32| -> Result<f64, String> {
         let t = Instant::now();
         loop {
-            let s = worker.snapshot();
-            if let Some(e) = s.error {
+            let (g, done, error) = worker.progress();
+            if let Some(e) = error {
                 return Err(e);
             }
-            if s.generation == generation && s.panes.first().is_some_and(|p| p.passes >= passes) {
+            if g == generation && done.is_some_and(|p| p >= passes) {
                 return Ok(t.elapsed().as_secs_f64());
             }
             if t.elapsed().as_secs_f64() > 600.0 {

@@ -31,8 +31,8 @@ pub struct PaneFrame {
     pub mode: Occlusion,
     pub width: usize,
     pub height: usize,
-    /// sRGB, exposure applied, 4 bytes a pixel.
-    pub rgba: Vec<u8>,
+    /// sRGB, exposure applied, 4 bytes a pixel (shared: the UI reads it every frame).
+    pub rgba: Arc<Vec<u8>>,
     pub passes: u32,
     pub estimated_error: Option<f64>,
     pub gather_rays: u64,
@@ -144,6 +144,21 @@ impl Worker {
     pub fn snapshot(&self) -> Snapshot {
         let (lock, _) = &*self.shared;
         lock.lock().map(|s| s.latest.clone()).unwrap_or_default()
+    }
+
+    /// The generation of the latest frames and pane 0's passes, without copying
+    /// frames (for polling).
+    pub fn progress(&self) -> (u64, Option<u32>, Option<String>) {
+        let (lock, _) = &*self.shared;
+        lock.lock()
+            .map(|s| {
+                (
+                    s.latest.generation,
+                    s.latest.panes.first().map(|p| p.passes),
+                    s.latest.error.clone(),
+                )
+            })
+            .unwrap_or((0, None, None))
     }
 
     pub fn generation(&self) -> u64 {
@@ -381,11 +396,13 @@ fn publish(
                     &blank
                 }
             };
-            let rgba = image
-                .to_srgb8(exposure, true)
-                .chunks_exact(3)
-                .flat_map(|c| [c[0], c[1], c[2], 255])
-                .collect();
+            let rgba = Arc::new(
+                image
+                    .to_srgb8(exposure, true)
+                    .chunks_exact(3)
+                    .flat_map(|c| [c[0], c[1], c[2], 255])
+                    .collect(),
+            );
             PaneFrame {
                 mode: pane.mode,
                 width: image.width as usize,
