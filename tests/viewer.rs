@@ -159,3 +159,24 @@ fn opening_a_preset_leaves_it_unchanged() {
         app.saved
     );
 }
+
+#[test]
+fn a_colour_change_after_convergence_shows_at_once_without_new_rays() {
+    let mut h = harness(false);
+    settle(&mut h, 3);
+    let before = h.state().snapshot.panes[0].clone();
+    h.get_by_role_and_label(Role::Slider, "k_s specular")
+        .set_value_accesskit(0.5);
+    h.run_steps(2);
+    assert!(
+        h.state_mut().wait_for_passes(3, 60.0),
+        "the converged pane never showed the new colour"
+    );
+    let after = &h.state().snapshot.panes[0];
+    assert!(after.invalidation.image && !after.invalidation.specular);
+    assert_eq!(
+        after.gather_rays, before.gather_rays,
+        "a colour regathers nothing"
+    );
+    assert!(after.rgba != before.rgba);
+}

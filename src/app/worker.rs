@@ -79,9 +79,9 @@ pub struct Worker {
 struct Pane {
     mode: Occlusion,
     renderer: Renderer,
-    /// What the pane shows: the last resolve, or a preview after a change.
-    shown: Option<crate::render::Image>,
-    preview: bool,
+    /// A one-ray preview after a change, shown instead of the renderer's own image
+    /// until the first full pass lands.
+    preview: Option<crate::render::Image>,
     variance: PassVariance,
     coverage: Vec<bool>,
     invalidation: Invalidation,
@@ -251,18 +251,29 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
             first_update = None;
             history.clear();
             apply(&mut panes, base, &p);
-            // A one-ray look at the change first, pane by pane: the artist sees the
-            // new β or ρ at full resolution while the full pass runs.
+            // Show the change at once, pane by pane: a re-resolve when no sums were
+            // reset (a colour), else a one-ray look at the new β or ρ at full
+            // resolution while the full pass runs.
             for i in 0..panes.len() {
                 if cancel.load(Ordering::Relaxed) {
                     break;
                 }
-                if let Some(img) = panes[i].renderer.preview(1, Some(cancel)) {
-                    if cancel.load(Ordering::Relaxed) {
-                        break;
-                    }
-                    panes[i].shown = Some(img);
-                    panes[i].preview = true;
+                let pane = &mut panes[i];
+                pane.preview = pane.renderer.preview(1, Some(cancel));
+                if cancel.load(Ordering::Relaxed) {
+                    break;
+                }
+                let shows = if pane.preview.is_some() {
+                    true
+                } else if pane.renderer.passes_done() > 0 {
+                    // The sums survived the change: resolving them is the update.
+                    pane.renderer.resolve();
+                    true
+                } else {
+                    // New visibility (camera, new pane): nothing to show before a pass.
+                    false
+                };
+                if shows {
                     let secs = changed_at.elapsed().as_secs_f64();
                     if i == 0 {
                         first_update.get_or_insert(secs);
@@ -296,8 +307,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
             }
             let passes = pane.renderer.passes_done();
             let image = pane.renderer.resolve().clone();
-            pane.shown = Some(image.clone());
-            pane.preview = false;
+            pane.preview = None;
             if pane.coverage.len() != image.pixels.len() {
                 let cov = pane.renderer.coverage();
                 pane.coverage = cov.pixels.iter().map(|c| c.x > 0.999).collect();
@@ -339,10 +349,8 @@ fn apply(panes: &mut Vec<Pane>, scene: &Scene, p: &Params) {
                     pane.coverage.clear();
                 }
                 pane.invalidation = pane.renderer.update(look, p.settings.clone());
-                if pane.invalidation.diffuse
-                    || pane.invalidation.specular
-                    || pane.invalidation.layout
-                {
+                // Pass-to-pass differences across a change are not noise.
+                if pane.invalidation.image {
                     pane.variance.reset();
                 }
                 kept.push(pane);
@@ -353,8 +361,7 @@ fn apply(panes: &mut Vec<Pane>, scene: &Scene, p: &Params) {
                 kept.push(Pane {
                     mode,
                     renderer: Renderer::new(s, look, p.settings.clone()),
-                    shown: None,
-                    preview: false,
+                    preview: None,
                     variance: PassVariance::default(),
                     coverage: Vec::new(),
                     invalidation: Invalidation {
@@ -389,7 +396,7 @@ fn publish(
             let r = &pane.renderer;
             let exposure = p.settings.exposure_stops;
             let blank;
-            let image = match &pane.shown {
+            let image = match pane.preview.as_ref().or(r.image()) {
                 Some(img) => img,
                 None => {
                     blank = crate::render::Image::new(r.scene.camera.width, r.scene.camera.height);
@@ -415,7 +422,7 @@ fn publish(
                 gather_rays: r.stats().rays.gather(),
                 gather_secs: r.stats().secs("gather").unwrap_or(0.0),
                 invalidation: pane.invalidation,
-                preview: pane.preview,
+                preview: pane.preview.is_some(),
             }
         })
         .collect();
