@@ -546,10 +546,7 @@ fn compare_cache(p: &Preset, reference_passes: u32, output: &std::path::Path) ->
         println!("{line}");
         table += &format!("\n{line}\n");
     }
-    let table_path = output.with_extension("md");
-    furgather::io::write_atomically(&table_path, table.as_bytes())
-        .map_err(|e| Error::Usage(format!("{}: {e}", table_path.display())))?;
-    println!("wrote {}", table_path.display());
+    write_table(output, &table)?;
     let panes = study
         .images
         .iter()
@@ -626,15 +623,21 @@ fn compare_modes(p: &Preset, modes: &str, output: &std::path::Path) -> Result<()
             mode.name()
         );
     }
-    let table_path = output.with_extension("md");
-    furgather::io::write_atomically(&table_path, table.as_bytes())
-        .map_err(|e| Error::Usage(format!("{}: {e}", table_path.display())))?;
-    println!("wrote {}", table_path.display());
+    write_table(output, &table)?;
     let panes = results
         .into_iter()
         .map(|(mode, _, _, img)| (mode.name(), img))
         .collect();
     write_labelled_sheet(panes, p, output)?;
+    Ok(())
+}
+
+/// Writes a study's markdown table beside its sheet (`sheet.png` → `sheet.md`).
+fn write_table(sheet: &std::path::Path, table: &str) -> Result<(), Error> {
+    let path = sheet.with_extension("md");
+    furgather::io::write_atomically(&path, table.as_bytes())
+        .map_err(|e| Error::Usage(format!("{}: {e}", path.display())))?;
+    println!("wrote {}", path.display());
     Ok(())
 }
 

@@ -281,33 +281,6 @@ impl Default for RenderSection {
     }
 }
 
-/// The reflection cache (MODEL.md §5): densities in cache samples per pixel of a
-/// strand's projected length.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct CacheSection {
-    pub enabled: bool,
-    pub diffuse_density: f32,
-    pub specular_density: f32,
-    /// Strands shorter than this on screen (pixels) are shaded at every hit.
-    pub min_pixel_length: f32,
-    /// Fixed nested lattices; false places nodes per frame (to show the popping).
-    pub lattice: bool,
-}
-
-impl Default for CacheSection {
-    fn default() -> Self {
-        let c = CacheSettings::default();
-        Self {
-            enabled: c.enabled,
-            diffuse_density: c.diffuse_density,
-            specular_density: c.specular_density,
-            min_pixel_length: c.min_pixel_length,
-            lattice: c.lattice,
-        }
-    }
-}
-
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct PresetFile {
@@ -319,7 +292,8 @@ pub struct PresetFile {
     pub lights: Vec<LightSection>,
     pub emissive: Vec<EmissiveSection>,
     pub look: LookSection,
-    pub cache: CacheSection,
+    /// The reflection cache section is the renderer's own settings, field for field.
+    pub cache: CacheSettings,
     pub render: RenderSection,
 }
 
@@ -708,13 +682,7 @@ impl Preset {
             seed: r.seed,
             gather_seed: r.seed,
             exposure_stops: r.exposure_stops,
-            cache: CacheSettings {
-                enabled: self.file.cache.enabled,
-                diffuse_density: self.file.cache.diffuse_density,
-                specular_density: self.file.cache.specular_density,
-                min_pixel_length: self.file.cache.min_pixel_length,
-                lattice: self.file.cache.lattice,
-            },
+            cache: self.file.cache,
             ..RenderSettings::default()
         }
     }

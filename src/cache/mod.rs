@@ -17,8 +17,10 @@ use crate::shading::gather::LobeSum;
 pub use lattice::{NodeSet, MAX_LEVEL};
 
 /// What the artist sets: densities in cache samples per pixel of a strand's
-/// projected length, per lobe; 0 turns a lobe's cache off.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// projected length, per lobe; 0 turns a lobe's cache off. Also the preset's
+/// `[cache]` section.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct CacheSettings {
     pub enabled: bool,
     pub diffuse_density: f32,

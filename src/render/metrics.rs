@@ -91,10 +91,6 @@ impl PassVariance {
         }
         (den > 0.0).then(|| (num / den).sqrt())
     }
-
-    pub fn passes_seen(&self) -> u32 {
-        self.n
-    }
 }
 
 #[cfg(test)]

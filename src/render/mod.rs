@@ -143,7 +143,7 @@ pub struct Invalidation {
 
 /// The cache settings a frame actually lays out: no specular nodes when k_s = 0,
 /// none at all outside cone-shell beauty.
-fn effective_cache(look: &Look, settings: &RenderSettings) -> Option<CacheSettings> {
+pub(crate) fn effective_cache(look: &Look, settings: &RenderSettings) -> Option<CacheSettings> {
     let gathering = settings.aov == Aov::Beauty && look.model == crate::shading::Model::ConeShell;
     let mut c = settings.cache;
     if !gathering || !c.enabled {
@@ -229,12 +229,6 @@ impl Renderer {
             stats.time("primary", t.elapsed().as_secs_f64());
             frame
         })
-    }
-
-    /// The cache layout of this frame (laid out on first use after the primary pass).
-    pub fn layout(&mut self) -> &CacheLayout {
-        self.ensure_layout();
-        self.layout.get_or_insert_with(CacheLayout::default)
     }
 
     fn ensure_layout(&mut self) {

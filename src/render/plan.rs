@@ -102,23 +102,19 @@ impl Plan {
             skin_occlusion_rays: gathering && skin_triangles > 0 && look.occlusion.traces_skin(),
             hair_occlusion_rays: gathering && !scene.fur.is_empty() && look.occlusion.traces_hair(),
             density_rho: look.density_rho,
-            cache_mode: {
-                let c = &settings.cache;
-                if !gathering || !c.enabled {
-                    "off".into()
-                } else {
-                    format!(
-                        "{}, diffuse {}/px, specular {}/px, strands under {} px shaded per hit",
-                        if c.lattice {
-                            "nested lattices"
-                        } else {
-                            "per-frame nodes (lattice off)"
-                        },
-                        c.diffuse_density,
-                        if specular { c.specular_density } else { 0.0 },
-                        c.min_pixel_length
-                    )
-                }
+            cache_mode: match super::effective_cache(look, settings) {
+                None => "off".into(),
+                Some(c) => format!(
+                    "{}, diffuse {}/px, specular {}/px, strands under {} px shaded per hit",
+                    if c.lattice {
+                        "nested lattices"
+                    } else {
+                        "per-frame nodes (lattice off)"
+                    },
+                    c.diffuse_density,
+                    c.specular_density,
+                    c.min_pixel_length
+                ),
             },
             cache: None,
         }
