@@ -210,7 +210,7 @@ fn a_preview_after_a_change_leaves_the_render_bit_identical() {
     r.render();
     r.set_look(l);
     let before = r.stats().rays.specular;
-    let preview = r.preview(1, None).expect("a reset lobe is behind");
+    let preview = r.preview(1, [6, 3], None).expect("a reset lobe is behind");
     assert!(r.stats().rays.specular > before, "the preview gathers");
     assert_eq!(r.passes_done(), 0);
     assert!(preview.pixels.iter().all(|p| p.is_finite()));

@@ -12,7 +12,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use crate::preset::{Preset, PresetFile};
-use crate::shading::Occlusion;
+use crate::shading::{Look, Occlusion};
 use worker::{Params, Snapshot, Worker};
 
 /// True when a window can be opened (an X11 or Wayland display is set).
@@ -95,7 +95,7 @@ pub struct ViewerApp {
     pub max_passes: u32,
     pub message: String,
     worker: Worker,
-    textures: Vec<(Occlusion, u32, egui::TextureHandle)>,
+    textures: Vec<(Occlusion, u64, egui::TextureHandle)>,
     pub snapshot: Snapshot,
     screenshot: Option<ScreenshotState>,
     /// Seconds the last UI frames took (CPU side of `ui`), newest last.
@@ -226,14 +226,14 @@ impl ViewerApp {
         self.textures
             .retain(|(m, _, _)| panes.iter().any(|p| p.mode == *m));
         for pane in panes {
-            let fresh = |t: &&mut (Occlusion, u32, egui::TextureHandle)| t.0 == pane.mode;
+            let fresh = |t: &&mut (Occlusion, u64, egui::TextureHandle)| t.0 == pane.mode;
             let image =
                 || egui::ColorImage::from_rgba_unmultiplied([pane.width, pane.height], &pane.rgba);
             match self.textures.iter_mut().find(fresh) {
-                Some(t) if t.1 == pane.passes && t.2.size() == [pane.width, pane.height] => {}
+                Some(t) if t.1 == pane.version && t.2.size() == [pane.width, pane.height] => {}
                 Some(t) => {
                     t.2.set(image(), egui::TextureOptions::LINEAR);
-                    t.1 = pane.passes;
+                    t.1 = pane.version;
                 }
                 None => {
                     let tex = ctx.load_texture(
@@ -241,7 +241,7 @@ impl ViewerApp {
                         image(),
                         egui::TextureOptions::LINEAR,
                     );
-                    self.textures.push((pane.mode, pane.passes, tex));
+                    self.textures.push((pane.mode, pane.version, tex));
                 }
             }
         }
@@ -412,37 +412,52 @@ pub fn bench_beta_change(preset: Preset, trials: u32) -> Result<String, String> 
         }
     };
     let first = wait(worker.generation(), 2)?;
-    let (mut preview, mut full) = (Vec::new(), Vec::new());
-    for k in 0..trials.max(1) {
-        params.look.blur_specular_rad = (8.0 + 3.0 * (k % 5) as f32).to_radians();
-        let t = Instant::now();
-        worker.post(&params);
-        wait(worker.generation(), 0)?;
-        preview.push(t.elapsed().as_secs_f64());
-        wait(worker.generation(), 1)?;
-        full.push(t.elapsed().as_secs_f64());
-        wait(worker.generation(), 2)?;
-    }
-    let snapshot = worker.snapshot();
-    let pane = snapshot.panes.first().ok_or("no pane rendered")?;
     let stat = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         (1e3 * v[v.len() / 2], 1e3 * v[v.len() - 1])
     };
-    let (p_med, p_max) = stat(preview);
-    let (f_med, f_max) = stat(full);
-    Ok(format!(
-        "viewer, {}x{} px, occlusion {}: first image after {:.3} s (BVHs, primary, one pass)\n\
-         beta_s change -> first updated full-resolution image (one-ray preview): median {p_med:.1} ms, max {p_max:.1} ms\n\
-         beta_s change -> first full pass: median {f_med:.1} ms, max {f_max:.1} ms, over {} changes \
-         (invalidated: specular {}, diffuse {}, primary {})\n",
-        pane.width,
-        pane.height,
-        pane.mode.name(),
-        first,
-        trials.max(1),
-        pane.invalidation.specular,
-        pane.invalidation.diffuse,
-        pane.invalidation.primary,
-    ))
+    let mut report = String::new();
+    type SetBlur = fn(&mut Look, f32);
+    let lobes: [(&str, SetBlur); 2] = [
+        ("beta_s", |l, deg| l.blur_specular_rad = deg.to_radians()),
+        ("beta_d", |l, deg| {
+            l.blur_diffuse_rad = (60.0 + deg).to_radians()
+        }),
+    ];
+    for (name, set) in lobes {
+        let (mut preview, mut full) = (Vec::new(), Vec::new());
+        for k in 0..trials.max(1) {
+            set(&mut params.look, 8.0 + 3.0 * (k % 5) as f32);
+            let t = Instant::now();
+            worker.post(&params);
+            wait(worker.generation(), 0)?;
+            preview.push(t.elapsed().as_secs_f64());
+            wait(worker.generation(), 1)?;
+            full.push(t.elapsed().as_secs_f64());
+            wait(worker.generation(), 2)?;
+        }
+        let snapshot = worker.snapshot();
+        let pane = snapshot.panes.first().ok_or("no pane rendered")?;
+        if report.is_empty() {
+            report = format!(
+                "viewer, {}x{} px, occlusion {}: first image after {first:.3} s (BVHs, primary, one pass)\n",
+                pane.width,
+                pane.height,
+                pane.mode.name(),
+            );
+        }
+        let (p_med, p_max) = stat(preview);
+        let (f_med, f_max) = stat(full);
+        let inv = pane.invalidation;
+        report += &format!(
+            "{name} change -> first updated full-resolution image (one-ray preview): median {p_med:.1} ms, max {p_max:.1} ms\n\
+             {name} change -> first full pass: median {f_med:.1} ms, max {f_max:.1} ms, over {} changes \
+             (invalidated: specular {}, diffuse {}, primary {})\n",
+            trials.max(1),
+            inv.specular,
+            inv.diffuse,
+            inv.primary,
+        );
+    }
+    Ok(report)
 }

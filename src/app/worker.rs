@@ -13,6 +13,12 @@ use crate::render::{Invalidation, RenderSettings, Renderer};
 use crate::scene::{Camera, Scene};
 use crate::shading::{Look, Occlusion};
 
+/// The preview after a change gathers one ray at every n-th cache node along a
+/// strand (diffuse, specular) and interpolates between: diffuse radiance varies
+/// slowly along a strand, specular less so. On default.toml this brings the first
+/// updated image from ~170 ms to under 100 ms (`bench --viewer`).
+const PREVIEW_NODE_STRIDE: [usize; 2] = [6, 3];
+
 /// Everything a pane's image depends on, as the UI last set it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Params {
@@ -33,6 +39,8 @@ pub struct PaneFrame {
     pub height: usize,
     /// sRGB, exposure applied, 4 bytes a pixel (shared: the UI reads it every frame).
     pub rgba: Arc<Vec<u8>>,
+    /// Changes whenever `rgba` shows a different image: what the UI re-uploads on.
+    pub version: u64,
     pub passes: u32,
     pub estimated_error: Option<f64>,
     pub gather_rays: u64,
@@ -85,6 +93,12 @@ struct Pane {
     variance: PassVariance,
     coverage: Vec<bool>,
     invalidation: Invalidation,
+    /// Bumped whenever the image the pane shows changes.
+    version: u64,
+    /// The image last published, encoded, and the version it shows: a pane whose
+    /// image did not change is not encoded again, and a pane whose image a change
+    /// has just dropped keeps showing its last one until the new one is ready.
+    shown: Option<(u64, Arc<Vec<u8>>, Option<f64>)>,
 }
 
 impl Worker {
@@ -241,7 +255,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
             }
         }
         let Some(base) = scene.as_ref() else {
-            publish(lock, generation, &[], &p, 0.0, None, &[], error.clone());
+            publish(lock, generation, &mut [], &p, 0.0, None, &[], error.clone());
             applied = generation;
             continue;
         };
@@ -259,7 +273,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                     break;
                 }
                 let pane = &mut panes[i];
-                pane.preview = pane.renderer.preview(1, Some(cancel));
+                pane.preview = pane.renderer.preview(1, PREVIEW_NODE_STRIDE, Some(cancel));
                 if cancel.load(Ordering::Relaxed) {
                     break;
                 }
@@ -274,6 +288,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                     false
                 };
                 if shows {
+                    pane.version += 1;
                     let secs = changed_at.elapsed().as_secs_f64();
                     if i == 0 {
                         first_update.get_or_insert(secs);
@@ -281,7 +296,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                     publish(
                         lock,
                         generation,
-                        &panes,
+                        &mut panes,
                         &p,
                         secs,
                         first_update,
@@ -308,6 +323,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
             let passes = pane.renderer.passes_done();
             let image = pane.renderer.resolve().clone();
             pane.preview = None;
+            pane.version += 1;
             if pane.coverage.len() != image.pixels.len() {
                 let cov = pane.renderer.coverage();
                 pane.coverage = cov.pixels.iter().map(|c| c.x > 0.999).collect();
@@ -323,7 +339,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
             publish(
                 lock,
                 generation,
-                &panes,
+                &mut panes,
                 &p,
                 secs,
                 first_update,
@@ -364,6 +380,8 @@ fn apply(panes: &mut Vec<Pane>, scene: &Scene, p: &Params) {
                     preview: None,
                     variance: PassVariance::default(),
                     coverage: Vec::new(),
+                    version: 0,
+                    shown: None,
                     invalidation: Invalidation {
                         primary: true,
                         layout: true,
@@ -383,7 +401,7 @@ fn apply(panes: &mut Vec<Pane>, scene: &Scene, p: &Params) {
 fn publish(
     lock: &Mutex<Shared>,
     generation: u64,
-    panes: &[Pane],
+    panes: &mut [Pane],
     p: &Params,
     elapsed_secs: f64,
     update_latency_secs: Option<f64>,
@@ -391,34 +409,42 @@ fn publish(
     error: Option<String>,
 ) {
     let frames: Vec<PaneFrame> = panes
-        .iter()
+        .iter_mut()
         .map(|pane| {
             let r = &pane.renderer;
+            let (width, height) = (r.scene.camera.width, r.scene.camera.height);
             let exposure = p.settings.exposure_stops;
-            let blank;
-            let image = match pane.preview.as_ref().or(r.image()) {
-                Some(img) => img,
-                None => {
-                    blank = crate::render::Image::new(r.scene.camera.width, r.scene.camera.height);
-                    &blank
+            let stale = pane.shown.as_ref().is_none_or(|s| s.0 != pane.version);
+            let image = pane.preview.as_ref().or(r.image());
+            let fits = |rgba: &Arc<Vec<u8>>| rgba.len() == 4 * (width * height) as usize;
+            match (&pane.shown, image) {
+                (_, Some(image)) if stale => {
+                    let rgba = image
+                        .to_srgb8(exposure, true)
+                        .chunks_exact(3)
+                        .flat_map(|c| [c[0], c[1], c[2], 255])
+                        .collect();
+                    let error = pane
+                        .variance
+                        .relative_error(|k| pane.coverage.get(k).copied().unwrap_or(false));
+                    pane.shown = Some((pane.version, Arc::new(rgba), error));
                 }
-            };
-            let rgba = Arc::new(
-                image
-                    .to_srgb8(exposure, true)
-                    .chunks_exact(3)
-                    .flat_map(|c| [c[0], c[1], c[2], 255])
-                    .collect(),
-            );
+                (Some(shown), _) if fits(&shown.1) => {}
+                _ => {
+                    let blank = crate::render::Image::new(width, height).to_srgb8(0.0, true);
+                    let rgba = blank.chunks_exact(3).flat_map(|c| [c[0], c[1], c[2], 255]);
+                    pane.shown = Some((pane.version, Arc::new(rgba.collect()), None));
+                }
+            }
+            let (version, rgba, estimated_error) = pane.shown.clone().unwrap_or_default();
             PaneFrame {
                 mode: pane.mode,
-                width: image.width as usize,
-                height: image.height as usize,
+                width: width as usize,
+                height: height as usize,
                 rgba,
+                version,
                 passes: r.passes_done(),
-                estimated_error: pane
-                    .variance
-                    .relative_error(|k| pane.coverage.get(k).copied().unwrap_or(false)),
+                estimated_error,
                 gather_rays: r.stats().rays.gather(),
                 gather_secs: r.stats().secs("gather").unwrap_or(0.0),
                 invalidation: pane.invalidation,

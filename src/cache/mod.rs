@@ -428,6 +428,62 @@ impl CacheLayout {
         carried
     }
 
+    /// Which nodes of `lobe` a coarse preview gathers: along each strand's stored
+    /// nodes, every `stride`-th and the last, so every strand keeps at least one and
+    /// the gaps between them are at most `stride` − 1 nodes wide.
+    pub fn coarse_nodes(&self, lobe: CacheLobe, stride: usize) -> Vec<bool> {
+        let stride = stride.max(1);
+        let mut keep = vec![false; self.lobes[lobe.index()].nodes.len()];
+        for nodes in self.strands.iter().filter_map(|e| e.lobes[lobe.index()]) {
+            let (first, count) = (nodes.first as usize, nodes.count as usize);
+            for k in (0..count).step_by(stride) {
+                keep[first + k] = true;
+            }
+            if count > 0 {
+                keep[first + count - 1] = true;
+            }
+        }
+        keep
+    }
+
+    /// After a coarse preview: every node of `lobe` the preview left out (`gathered`
+    /// false) that holds no sample takes the linear interpolation, by lattice slot,
+    /// of the nearest gathered nodes on either side along its strand. Marked as one
+    /// pass so reads use it; only ever applied to scratch sums.
+    pub fn fill_from_coarse(&mut self, lobe: CacheLobe, gathered: &[bool]) {
+        let cache = &mut self.lobes[lobe.index()];
+        for nodes in self.strands.iter().filter_map(|e| e.lobes[lobe.index()]) {
+            let (first, end) = (nodes.first as usize, (nodes.first + nodes.count) as usize);
+            let mut left: Option<usize> = None;
+            for i in first..end {
+                if gathered[i] {
+                    left = Some(i);
+                    continue;
+                }
+                if cache.sums[i].passes > 0 {
+                    continue;
+                }
+                let right = (i + 1..end).find(|&j| gathered[j]);
+                let value = |j: usize| (cache.sums[j].passes > 0).then(|| cache.sums[j].mean());
+                let slot = |j: usize| cache.slots[j] as f32;
+                let radiance = match (left.and_then(value), right.and_then(value)) {
+                    (Some(a), Some(b)) => {
+                        let (l, r) = (left.unwrap_or(i), right.unwrap_or(i));
+                        let f = (slot(i) - slot(l)) / (slot(r) - slot(l)).max(1.0);
+                        a + (b - a) * f.clamp(0.0, 1.0)
+                    }
+                    (Some(a), None) | (None, Some(a)) => a,
+                    (None, None) => continue,
+                };
+                cache.sums[i] = LobeSum {
+                    weight: 1.0,
+                    radiance,
+                    passes: 1,
+                };
+            }
+        }
+    }
+
     /// Forgets every sum of `lobe` (a look change that invalidates it).
     pub fn reset(&mut self, lobe: CacheLobe) {
         for s in &mut self.lobes[lobe.index()].sums {
@@ -680,5 +736,55 @@ mod tests {
             None,
             "no such strand"
         );
+    }
+
+    #[test]
+    fn a_coarse_preview_keeps_every_strands_ends_and_fills_the_gaps_linearly() {
+        let (fur, rays) = scene(1.0);
+        let mut layout = CacheLayout::build(&fur, &rays, &whole(), Some(CacheSettings::default()));
+        let count = layout.lobes[0].nodes.len();
+        assert!(count > 8, "enough nodes to stride over: {count}");
+        for stride in [1, 2, 3, 6, count + 5] {
+            let keep = layout.coarse_nodes(CacheLobe::Diffuse, stride);
+            let kept: Vec<usize> = (0..count).filter(|&i| keep[i]).collect();
+            assert_eq!(kept[0], 0);
+            assert_eq!(*kept.last().unwrap(), count - 1, "the last node is kept");
+            assert!(kept.windows(2).all(|w| w[1] - w[0] <= stride.max(1)));
+            // Kept nodes hold a linear function of the slot; the rest are empty.
+            let lobe = &mut layout.lobes[0];
+            for ((s, &k), &slot) in lobe.sums.iter_mut().zip(&keep).zip(&lobe.slots) {
+                *s = LobeSum::default();
+                if k {
+                    s.add(4.0, Vec3::splat(2.0 + 0.5 * slot as f32));
+                    s.passes = 1;
+                }
+            }
+            layout.fill_from_coarse(CacheLobe::Diffuse, &keep);
+            let lobe = &layout.lobes[0];
+            for i in 0..count {
+                let want = 2.0 + 0.5 * lobe.slots[i] as f32;
+                let got = lobe.sums[i].mean().x;
+                assert!(
+                    (got - want).abs() < 1e-4,
+                    "stride {stride} node {i}: {got} vs {want}"
+                );
+                assert_eq!(lobe.sums[i].passes, 1);
+            }
+        }
+    }
+
+    #[test]
+    fn a_coarse_fill_leaves_nodes_that_hold_samples_alone() {
+        let (fur, rays) = scene(1.0);
+        let mut layout = CacheLayout::build(&fur, &rays, &whole(), Some(CacheSettings::default()));
+        let keep = layout.coarse_nodes(CacheLobe::Diffuse, 4);
+        let lobe = &mut layout.lobes[0];
+        for s in lobe.sums.iter_mut() {
+            s.add(1.0, Vec3::splat(7.0));
+            s.passes = 3;
+        }
+        let before = lobe.sums.clone();
+        layout.fill_from_coarse(CacheLobe::Diffuse, &keep);
+        assert_eq!(layout.lobes[0].sums, before);
     }
 }

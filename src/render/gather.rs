@@ -105,21 +105,6 @@ impl Lighting<'_> {
     }
 }
 
-/// Splits `sums` into one slice per pixel, following the frame's fragment lists.
-fn per_pixel_slices<'a>(
-    frame: &PrimaryFrame,
-    mut rest: &'a mut [FragmentSums],
-) -> Vec<&'a mut [FragmentSums]> {
-    let mut out = Vec::with_capacity(frame.pixel_count());
-    for i in 0..frame.pixel_count() {
-        let len = (frame.first[i + 1] - frame.first[i]) as usize;
-        let (a, b) = rest.split_at_mut(len);
-        out.push(a);
-        rest = b;
-    }
-    out
-}
-
 /// What one pass did: rays by kind, and how far behind the goal the shading points
 /// still are (a cancelled pass, or points reset by a look change, catch up first).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -217,17 +202,60 @@ pub fn run_pass(
     frame: &PrimaryFrame,
     layout: &mut CacheLayout,
     sums: &mut [FragmentSums],
+    shaded: &[u32],
 ) -> PassOutcome {
-    let hits = run_hits(ctx, frame, layout, sums);
-    let nodes = run_nodes(ctx, layout);
+    let hits = run_hits(ctx, frame, layout, sums, shaded);
+    let nodes = run_nodes(ctx, layout, [None, None]);
     hits.merge(nodes)
 }
+
+/// A pass for a quick look: every hit as in `run_pass`, but only every `stride[lobe]`-th
+/// cache node along each strand (`CacheLayout::coarse_nodes`); the nodes left out
+/// interpolate their gathered neighbours. Meant for scratch sums only.
+pub fn run_coarse_pass(
+    ctx: &PassContext,
+    frame: &PrimaryFrame,
+    layout: &mut CacheLayout,
+    sums: &mut [FragmentSums],
+    shaded: &[u32],
+    stride: [usize; 2],
+) -> PassOutcome {
+    let hits = run_hits(ctx, frame, layout, sums, shaded);
+    let masks = CacheLobe::BOTH.map(|lobe| layout.coarse_nodes(lobe, stride[lobe as usize]));
+    let nodes = run_nodes(ctx, layout, [Some(&masks[0]), Some(&masks[1])]);
+    for lobe in CacheLobe::BOTH {
+        layout.fill_from_coarse(lobe, &masks[lobe as usize]);
+    }
+    hits.merge(nodes)
+}
+
+/// The fragments a pass shades at the hit (`run_hits`): skin hits, and strand hits
+/// with a lobe their strand does not cache. Listing them once per layout spares
+/// every pass a walk over all fragments, most of which only read the cache.
+pub fn shaded_hits(frame: &PrimaryFrame, layout: &CacheLayout) -> Vec<u32> {
+    let shaded = |f: &Fragment| match f.kind {
+        FragmentKind::Background => false,
+        FragmentKind::Skin => true,
+        FragmentKind::Strand => CacheLobe::BOTH
+            .iter()
+            .any(|&lobe| !layout.is_cached(f.surface.strand, lobe)),
+    };
+    (0..frame.fragments.len() as u32)
+        .into_par_iter()
+        .filter(|&i| shaded(&frame.fragments[i as usize]))
+        .collect()
+}
+
+/// Fragments per work item of `run_hits`: fixed, so the split never depends on
+/// the thread count.
+const HIT_CHUNK: usize = 4096;
 
 fn run_hits(
     ctx: &PassContext,
     frame: &PrimaryFrame,
     layout: &CacheLayout,
     sums: &mut [FragmentSums],
+    shaded: &[u32],
 ) -> PassOutcome {
     let lighting = ctx.lighting();
     let extent = ctx.scene.extent();
@@ -236,17 +264,17 @@ fn run_hits(
         ctx.specular_rays(),
         ctx.settings.skin_rays,
     );
-    let slices = per_pixel_slices(frame, sums);
-    slices
-        .into_par_iter()
+    sums.par_chunks_mut(HIT_CHUNK)
         .enumerate()
-        .map(|(i, pixel_sums)| {
+        .map_init(Vec::new, |scratch, (c, chunk)| {
             let mut out = PassOutcome::empty();
-            let cancelled = ctx.cancelled();
-            let mut scratch = Vec::new();
-            let base = frame.first[i] as u64;
-            for (k, (f, s)) in frame.pixel(i).iter().zip(pixel_sums.iter_mut()).enumerate() {
-                let item = base + k as u64;
+            let base = c * HIT_CHUNK;
+            let lo = shaded.partition_point(|&h| (h as usize) < base);
+            let hi = shaded.partition_point(|&h| (h as usize) < base + chunk.len());
+            for &h in &shaded[lo..hi] {
+                let (f, s) = (&frame.fragments[h as usize], &mut chunk[h as usize - base]);
+                let item = h as u64;
+                let cancelled = ctx.cancelled();
                 let point = HitPoint {
                     f,
                     lighting: &lighting,
@@ -276,7 +304,7 @@ fn run_hits(
                             if sum.passes < ctx.goal && !cancelled {
                                 let mut rng =
                                     point_rng(ctx.settings.gather_seed, item, tag, sum.passes);
-                                point.gather_strand(ctx, lobe, n, sum, &mut rng, &mut scratch);
+                                point.gather_strand(ctx, lobe, n, sum, &mut rng, scratch);
                                 match lobe {
                                     Lobe::Diffuse => out.rays.diffuse += n as u64,
                                     Lobe::Specular => out.rays.specular += n as u64,
@@ -293,7 +321,7 @@ fn run_hits(
                         if sum.passes < ctx.goal && !cancelled {
                             let mut rng =
                                 point_rng(ctx.settings.gather_seed, item, TAG_SKIN, sum.passes);
-                            point.gather_skin(rays.2, sum, &mut rng, &mut scratch);
+                            point.gather_skin(rays.2, sum, &mut rng, scratch);
                             out.rays.skin += rays.2 as u64;
                         }
                         out.count(sum.passes, ctx.goal);
@@ -305,7 +333,12 @@ fn run_hits(
         .reduce(PassOutcome::empty, PassOutcome::merge)
 }
 
-fn run_nodes(ctx: &PassContext, layout: &mut CacheLayout) -> PassOutcome {
+/// Gathers the cache nodes below the goal; with a mask, only those it marks.
+fn run_nodes(
+    ctx: &PassContext,
+    layout: &mut CacheLayout,
+    masks: [Option<&[bool]>; 2],
+) -> PassOutcome {
     let lighting = ctx.lighting();
     let extent = ctx.scene.extent();
     let mut total = PassOutcome::empty();
@@ -327,13 +360,18 @@ fn run_nodes(ctx: &PassContext, layout: &mut CacheLayout) -> PassOutcome {
         }
         let tag = TAG_NODE[cache_lobe as usize];
         let cache = layout.lobe_mut(cache_lobe);
+        let mask = masks[cache_lobe as usize];
         let out = cache
             .nodes
             .par_iter()
             .zip(cache.sums.par_iter_mut())
+            .enumerate()
             .with_min_len(64)
-            .map(|(node, sum)| {
+            .map_init(Vec::new, |scratch, (i, (node, sum))| {
                 let mut out = PassOutcome::empty();
+                if mask.is_some_and(|m| !m[i]) {
+                    return out;
+                }
                 if sum.passes < ctx.goal && !ctx.cancelled() {
                     let mut rng = point_rng(
                         ctx.settings.gather_seed,
@@ -348,13 +386,12 @@ fn run_nodes(ctx: &PassContext, layout: &mut CacheLayout) -> PassOutcome {
                         normal: ctx.scene.fur.root_normals[node.strand as usize],
                     };
                     let shell = ConeShell::new(lobe, node.tangent, node.eye, blur);
-                    let mut scratch = Vec::new();
                     gather_lobe(
                         &shell,
                         &ctx.settings.sampler,
                         n,
                         &mut rng,
-                        &mut scratch,
+                        scratch,
                         |d| lighting.incident(origin, d, coat),
                         sum,
                     );
@@ -464,6 +501,7 @@ pub fn resolve(
     layout: &CacheLayout,
     taps: &[[Taps; 2]],
     sums: &[FragmentSums],
+    background: &[Vec3],
 ) -> Image {
     let pixels: Vec<Vec3> = (0..frame.pixel_count())
         .into_par_iter()
@@ -471,16 +509,18 @@ pub fn resolve(
         .map(|i| {
             let start = frame.first[i] as usize;
             let end = frame.first[i + 1] as usize;
-            frame
+            let shaded: Vec3 = frame
                 .pixel(i)
                 .iter()
                 .zip(&sums[start..end])
                 .zip(&taps[start..end])
+                .filter(|((f, _), _)| f.kind != FragmentKind::Background)
                 .map(|((f, s), t)| {
                     let read = |lobe: CacheLobe| layout.read_taps(lobe, &t[lobe as usize]);
                     radiance(scene, look, f, s, read) * f.weight
                 })
-                .sum()
+                .sum();
+            background[i] + shaded
         })
         .collect();
     Image {
@@ -488,6 +528,23 @@ pub fn resolve(
         height: frame.height,
         pixels,
     }
+}
+
+/// Per pixel, the weighted environment seen by its background fragments: it depends
+/// on visibility alone, so `resolve` reads it instead of looking the map up again.
+pub fn background(scene: &Scene, frame: &PrimaryFrame) -> Vec<Vec3> {
+    (0..frame.pixel_count())
+        .into_par_iter()
+        .with_min_len(64)
+        .map(|i| {
+            frame
+                .pixel(i)
+                .iter()
+                .filter(|f| f.kind == FragmentKind::Background)
+                .map(|f| scene.environment.radiance(f.view_dir) * f.weight)
+                .sum()
+        })
+        .collect()
 }
 
 /// Radiance of one fragment towards the camera, reading the cache at the hit.

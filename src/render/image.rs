@@ -30,6 +30,36 @@ pub fn srgb_encode(x: f32) -> f32 {
     }
 }
 
+/// The 8-bit code of a linear value: round(255 · srgb_encode(x)).
+fn srgb_code(x: f32) -> u8 {
+    (srgb_encode(x) * 255.0 + 0.5) as u8
+}
+
+/// For each code c ≥ 1, the least linear value in [0, 1] whose code is at least c,
+/// found by bisection on the f32 values themselves (non-negative floats order like
+/// their bits), so looking a value up in it gives exactly `srgb_code`'s answer
+/// without a `powf` per channel.
+fn srgb_thresholds() -> &'static [f32; 255] {
+    static TABLE: std::sync::OnceLock<[f32; 255]> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let mut table = [0.0f32; 255];
+        for (k, slot) in table.iter_mut().enumerate() {
+            let c = k as u8 + 1;
+            let (mut lo, mut hi) = (0u32, 1.0f32.to_bits());
+            while lo < hi {
+                let mid = lo + (hi - lo) / 2;
+                if srgb_code(f32::from_bits(mid)) >= c {
+                    hi = mid;
+                } else {
+                    lo = mid + 1;
+                }
+            }
+            *slot = f32::from_bits(lo);
+        }
+        table
+    })
+}
+
 impl Image {
     pub fn new(width: u32, height: u32) -> Self {
         Self {
@@ -43,6 +73,7 @@ impl Image {
     /// they can never hide in a picture).
     pub fn to_srgb8(&self, exposure_stops: f32, encode: bool) -> Vec<u8> {
         let scale = exposure_stops.exp2();
+        let thresholds = srgb_thresholds();
         let mut out = Vec::with_capacity(self.pixels.len() * 3);
         for p in &self.pixels {
             let c = if p.is_finite() {
@@ -51,12 +82,12 @@ impl Image {
                 Vec3::new(1.0, 0.0, 1.0)
             };
             for v in c.to_array() {
-                let e = if encode {
-                    srgb_encode(v)
+                let v = v.clamp(0.0, 1.0);
+                out.push(if encode {
+                    thresholds.partition_point(|&t| t <= v) as u8
                 } else {
-                    v.clamp(0.0, 1.0)
-                };
-                out.push((e * 255.0 + 0.5) as u8);
+                    (v * 255.0 + 0.5) as u8
+                });
             }
         }
         out
@@ -125,5 +156,29 @@ mod tests {
         assert_eq!(srgb_encode(0.0), 0.0);
         assert!((srgb_encode(1.0) - 1.0).abs() < 1e-6);
         assert!((srgb_encode(0.18) - 0.4614).abs() < 1e-3);
+    }
+
+    #[test]
+    fn srgb_table_gives_the_formulas_code() {
+        // Random values, values crowded near black, and both sides of every threshold.
+        let mut rng = crate::rng::Rng::new(3);
+        let t = srgb_thresholds();
+        for k in 0..200_000 {
+            let x = if k % 2 == 0 {
+                rng.next_f32()
+            } else {
+                rng.next_f32().powi(6)
+            };
+            assert_eq!(
+                t.partition_point(|&b| b <= x) as u8,
+                srgb_code(x),
+                "x = {x}"
+            );
+        }
+        for &b in t.iter() {
+            let below = f32::from_bits(b.to_bits() - 1);
+            assert_eq!(srgb_code(b), t.partition_point(|&c| c <= b) as u8);
+            assert_eq!(srgb_code(below), t.partition_point(|&c| c <= below) as u8);
+        }
     }
 }

@@ -114,6 +114,9 @@ pub struct Renderer {
     layout: Option<CacheLayout>,
     /// Where each fragment reads the cache (follows `layout`).
     taps: Vec<[crate::cache::Taps; 2]>,
+    /// The fragments shaded at the hit rather than read from the cache (follows
+    /// `layout`).
+    shaded: Vec<u32>,
     sums: Vec<gather::FragmentSums>,
     /// The pass count every active shading point is brought to.
     pass_goal: u32,
@@ -122,6 +125,13 @@ pub struct Renderer {
     passes_done: u32,
     image: Option<Image>,
     stats: Stats,
+    /// Per pixel, the environment its background fragments see (follows `primary`).
+    background: Vec<glam::Vec3>,
+    /// Buffers a preview saves the sums into, kept between previews.
+    preview_saved: (
+        Vec<gather::FragmentSums>,
+        [Vec<crate::shading::gather::LobeSum>; 2],
+    ),
 }
 
 /// Which stages a change threw away (DESIGN.md: invalidation by stage).
@@ -193,12 +203,15 @@ impl Renderer {
             primary: None,
             layout: None,
             taps: Vec::new(),
+            shaded: Vec::new(),
             sums: Vec::new(),
             pass_goal: 0,
             behind: 0,
             passes_done: 0,
             image: None,
             stats,
+            preview_saved: Default::default(),
+            background: Vec::new(),
         }
     }
 
@@ -249,6 +262,7 @@ impl Renderer {
         );
         self.stats.plan.cache = Some(layout.summary());
         self.taps = gather::fragment_taps(frame, &layout);
+        self.shaded = gather::shaded_hits(frame, &layout);
         self.stats.time("cache layout", t.elapsed().as_secs_f64());
         self.layout = Some(layout);
     }
@@ -335,7 +349,9 @@ impl Renderer {
         self.primary = None;
         self.layout = None;
         self.taps.clear();
+        self.shaded.clear();
         self.sums.clear();
+        self.background.clear();
         self.pass_goal = 0;
         self.behind = 0;
         self.passes_done = 0;
@@ -373,6 +389,7 @@ impl Renderer {
             }
         }
         self.taps = gather::fragment_taps(frame, &layout);
+        self.shaded = gather::shaded_hits(frame, &layout);
         self.stats.time("cache layout", t.elapsed().as_secs_f64());
         self.layout = Some(layout);
         carried
@@ -410,6 +427,16 @@ impl Renderer {
         &mut self,
         cancel: Option<&std::sync::atomic::AtomicBool>,
     ) -> Option<gather::PassOutcome> {
+        self.gather_pass(cancel, None)
+    }
+
+    /// One pass; with strides (per lobe), only every stride-th cache node along a strand is
+    /// gathered and the rest interpolated (a preview).
+    fn gather_pass(
+        &mut self,
+        cancel: Option<&std::sync::atomic::AtomicBool>,
+        node_stride: Option<[usize; 2]>,
+    ) -> Option<gather::PassOutcome> {
         self.ensure_layout();
         let gathering = self.stats.plan.aov == Aov::Beauty
             && self.stats.plan.model == crate::shading::Model::ConeShell.name();
@@ -421,6 +448,7 @@ impl Renderer {
             primary,
             layout,
             sums,
+            shaded,
             pass_goal,
             behind,
             passes_done,
@@ -450,7 +478,10 @@ impl Renderer {
                 cancel,
             };
             let t = Instant::now();
-            let out = gather::run_pass(&ctx, frame, layout, sums);
+            let out = match node_stride {
+                Some(stride) => gather::run_coarse_pass(&ctx, frame, layout, sums, shaded, stride),
+                None => gather::run_pass(&ctx, frame, layout, sums, shaded),
+            };
             stats.rays.diffuse += out.rays.diffuse;
             stats.rays.specular += out.rays.specular;
             stats.rays.skin += out.rays.skin;
@@ -473,13 +504,16 @@ impl Renderer {
     }
 
     /// A quick look after a change: one pass with at most `rays` rays per shading
-    /// point that is behind, into a scratch copy of the sums, resolved and returned.
+    /// point that is behind, gathering only every `node_stride[lobe]`-th cache node along a
+    /// strand (the others interpolate them), into a scratch copy of the sums,
+    /// resolved and returned.
     /// The renderer's own sums, pass counts and image are left as they were, so the
     /// passes that follow (and the final image) are exactly those of a render that
     /// never previewed. None outside cone-shell beauty or when nothing is behind.
     pub fn preview(
         &mut self,
         rays: u32,
+        node_stride: [usize; 2],
         cancel: Option<&std::sync::atomic::AtomicBool>,
     ) -> Option<Image> {
         self.ensure_layout();
@@ -488,11 +522,17 @@ impl Renderer {
         if !gathering || self.behind == 0 || self.sums.is_empty() {
             return None;
         }
-        let sums = self.sums.clone();
-        let node_sums = self
-            .layout
-            .as_ref()
-            .map(|l| [l.lobes[0].sums.clone(), l.lobes[1].sums.clone()]);
+        // A pass writes only the sums of the hits shaded at the hit and of the cache
+        // nodes: those are saved, into buffers kept from the last preview (a fresh
+        // copy would spend most of its time faulting pages in).
+        let mut saved_sums = std::mem::take(&mut self.preview_saved.0);
+        saved_sums.clear();
+        saved_sums.extend(self.shaded.iter().map(|&h| self.sums[h as usize]));
+        let mut saved_nodes = std::mem::take(&mut self.preview_saved.1);
+        if let Some(l) = self.layout.as_ref() {
+            saved_nodes[0].clone_from(&l.lobes[0].sums);
+            saved_nodes[1].clone_from(&l.lobes[1].sums);
+        }
         let saved = (
             self.pass_goal,
             self.behind,
@@ -505,13 +545,16 @@ impl Renderer {
         s.diffuse_rays = s.diffuse_rays.min(rays);
         s.specular_rays = s.specular_rays.min(rays);
         s.skin_rays = s.skin_rays.min(rays);
-        self.run_pass_cancellable(cancel);
+        self.gather_pass(cancel, Some(node_stride));
         let image = self.resolve().clone();
-        self.sums = sums;
-        if let (Some(layout), Some([d, sp])) = (self.layout.as_mut(), node_sums) {
-            layout.lobes[0].sums = d;
-            layout.lobes[1].sums = sp;
+        for (&h, s) in self.shaded.iter().zip(&saved_sums) {
+            self.sums[h as usize] = *s;
         }
+        if let Some(layout) = self.layout.as_mut() {
+            std::mem::swap(&mut layout.lobes[0].sums, &mut saved_nodes[0]);
+            std::mem::swap(&mut layout.lobes[1].sums, &mut saved_nodes[1]);
+        }
+        self.preview_saved = (saved_sums, saved_nodes);
         (
             self.pass_goal,
             self.behind,
@@ -546,6 +589,7 @@ impl Renderer {
             sums,
             image,
             stats,
+            background,
             ..
         } = self;
         image.get_or_insert_with(|| {
@@ -564,8 +608,11 @@ impl Renderer {
                         if taps.len() != frame.fragments.len() {
                             *taps = gather::fragment_taps(frame, layout);
                         }
+                        if background.len() != frame.pixel_count() {
+                            *background = gather::background(scene, frame);
+                        }
                         (
-                            gather::resolve(scene, look, frame, layout, taps, sums),
+                            gather::resolve(scene, look, frame, layout, taps, sums, background),
                             "resolve",
                         )
                     }
