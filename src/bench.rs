@@ -111,6 +111,43 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
             one_secs / all_secs
         );
     }
+    // Coverage: the rasteriser needs only the skin BVH.
+    let skin_accel = SceneAccel::build(&scene.fur, scene.skin.as_ref(), false, true);
+    for overlap in crate::render::coverage::Overlap::ALL {
+        let (cov_secs, (frame, c)) = best_of(repeat, || {
+            crate::render::coverage::rasterise(&scene, &skin_accel, overlap)
+        });
+        let _ = writeln!(
+            out,
+            "  coverage ({:<5})  {:>9.3} ms   {:.2} M hair fragments/s ({} segments on screen, {} candidate pixels, {} hair fragments, {} skin rays, {} fragments in all); x{:.1} the speed of {spp}-spp rays",
+            overlap.name(),
+            cov_secs * 1e3,
+            c.hair_fragments as f64 / cov_secs / 1e6,
+            c.segments,
+            c.candidates,
+            c.hair_fragments,
+            c.rays,
+            frame.fragments.len(),
+            all_secs / cov_secs
+        );
+        if threads > 1 && overlap == crate::render::coverage::Overlap::Masks {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(1)
+                .build()
+                .map_err(|e| Error::Usage(format!("cannot start a 1-thread pool: {e}")))?;
+            let (one_secs, _) = pool.install(|| {
+                best_of(repeat, || {
+                    crate::render::coverage::rasterise(&scene, &skin_accel, overlap)
+                })
+            });
+            let _ = writeln!(
+                out,
+                "  coverage, 1 thr  {:>9.3} ms   {threads}-thread speed-up x{:.2}",
+                one_secs * 1e3,
+                one_secs / cov_secs
+            );
+        }
+    }
     // Gather: one progressive pass over the primary fragments, as the preset sets it.
     let mut renderer = crate::render::Renderer::new(scene, preset.look(), settings_for_gather);
     renderer.primary();

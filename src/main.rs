@@ -33,6 +33,12 @@ struct SizeArgs {
     /// Override the preset's number of progressive gather passes.
     #[arg(long)]
     passes: Option<u32>,
+    /// Primary visibility: ray-traced samples or analytic strand coverage.
+    #[arg(long, value_parser = ["rays", "coverage"])]
+    primary: Option<String>,
+    /// How coverage composites overlapping strands: sub-pixel masks or alpha.
+    #[arg(long, value_parser = ["masks", "alpha"])]
+    overlap: Option<String>,
 }
 
 #[derive(clap::Args, Clone)]
@@ -121,6 +127,17 @@ enum Command {
         /// Passes of the cache study's reference (two independent halves).
         #[arg(long, default_value_t = 64)]
         reference_passes: u32,
+        /// Instead: primary visibility, ray-traced samples at a ladder of samples
+        /// per pixel against analytic coverage, all point-lit (no gather noise),
+        /// scored against a many-sample ray-traced reference, with time per frame.
+        #[arg(long)]
+        visibility: bool,
+        /// Samples per pixel of the visibility study's reference.
+        #[arg(long, default_value_t = 256)]
+        reference_spp: u32,
+        /// Samples per pixel the visibility study tries for rays.
+        #[arg(long, default_value = "1,2,4,8,16,32")]
+        ladder: String,
         #[arg(short, long, default_value = "compare.png")]
         output: PathBuf,
         #[command(flatten)]
@@ -188,6 +205,20 @@ fn apply_size(preset: &mut Preset, size: &SizeArgs) -> Result<(), Error> {
     }
     if let Some(passes) = size.passes {
         preset.file.render.passes = passes;
+    }
+    if let Some(m) = size
+        .primary
+        .as_deref()
+        .and_then(furgather::render::PrimaryMethod::parse)
+    {
+        preset.file.render.primary = m;
+    }
+    if let Some(o) = size
+        .overlap
+        .as_deref()
+        .and_then(furgather::render::coverage::Overlap::parse)
+    {
+        preset.file.render.overlap = o;
     }
     preset.validate()?;
     Ok(())
@@ -284,6 +315,19 @@ fn run(cli: Cli) -> Result<(), Error> {
                 println!("wrote {}", path.display());
             }
             Ok(())
+        }
+        Command::Compare {
+            preset,
+            visibility: true,
+            reference_spp,
+            ladder,
+            output,
+            size,
+            ..
+        } => {
+            let mut p = furgather::load_preset(preset.as_deref())?;
+            apply_size(&mut p, &size)?;
+            compare_visibility(&p, reference_spp, &ladder, &output)
         }
         Command::Compare {
             preset,
@@ -633,6 +677,94 @@ fn compare_modes(p: &Preset, modes: &str, output: &std::path::Path) -> Result<()
 }
 
 /// Writes a study's markdown table beside its sheet (`sheet.png` → `sheet.md`).
+fn compare_visibility(
+    p: &Preset,
+    reference_spp: u32,
+    ladder: &str,
+    output: &std::path::Path,
+) -> Result<(), Error> {
+    if !(32..=1 << 14).contains(&reference_spp) {
+        return Err(Error::Usage(format!(
+            "--reference-spp {reference_spp}: need 32..=16384"
+        )));
+    }
+    let ladder: Vec<u32> = ladder
+        .split(',')
+        .map(|x| {
+            x.trim()
+                .parse::<u32>()
+                .ok()
+                .filter(|n| (1..=1024).contains(n))
+        })
+        .collect::<Option<_>>()
+        .ok_or_else(|| {
+            Error::Usage(format!(
+                "--ladder {ladder}: need comma-separated samples per pixel in 1..=1024"
+            ))
+        })?;
+    let (scene, _) = load_scene(p)?;
+    let study = furgather::render::primary_study::visibility_study(
+        &scene,
+        &p.look(),
+        &p.render_settings(),
+        reference_spp,
+        &ladder,
+    );
+    println!(
+        "reference: rays, {} samples/pixel, point-lit Kajiya-Kay; its own rRMSE {:.4} (from two halves); hair BVH build {:.3} s (rays only)",
+        study.reference_spp, study.reference_noise, study.hair_bvh_secs
+    );
+    println!(
+        "{:<18} {:>9} {:>10} {:>10} {:>9}",
+        "primary", "wall s", "primary s", "fragments", "rRMSE"
+    );
+    let mut table = format!(
+        "reference: rays, {} spp (own rRMSE {:.4}); hair BVH build {:.3} s, needed by rays only\n\n\
+         | primary | wall s (primary + shading) | primary s | fragments | rRMSE vs reference |\n|---|---|---|---|---|\n",
+        study.reference_spp, study.reference_noise, study.hair_bvh_secs
+    );
+    for r in &study.rows {
+        println!(
+            "{:<18} {:>9.3} {:>10.3} {:>10} {:>9.4}",
+            r.label, r.wall_secs, r.primary_secs, r.fragments, r.rrmse
+        );
+        table += &format!(
+            "| {} | {:.3} | {:.3} | {} | {:.4} |\n",
+            r.label, r.wall_secs, r.primary_secs, r.fragments, r.rrmse
+        );
+    }
+    for r in study
+        .rows
+        .iter()
+        .filter(|r| r.label.starts_with("coverage"))
+    {
+        let line = match study.rays_rrmse_at(r.wall_secs) {
+            Some(e) => format!(
+                "{} at {:.3} s: rRMSE {:.4}; rays at the same time: {:.4} ({:.1}x the error)",
+                r.label,
+                r.wall_secs,
+                r.rrmse,
+                e,
+                e / r.rrmse.max(1e-12)
+            ),
+            None => format!(
+                "{} at {:.3} s: rRMSE {:.4}; outside the rays ladder's times",
+                r.label, r.wall_secs, r.rrmse
+            ),
+        };
+        println!("{line}");
+        table += &format!("\n{line}\n");
+    }
+    write_table(output, &table)?;
+    let panes = study
+        .images
+        .iter()
+        .filter(|(n, _)| n == "reference" || n == "rays 4 spp" || n.starts_with("coverage"))
+        .map(|(n, img)| (n.as_str(), img.clone()))
+        .collect();
+    write_labelled_sheet(panes, p, output)
+}
+
 fn write_table(sheet: &std::path::Path, table: &str) -> Result<(), Error> {
     let path = sheet.with_extension("md");
     furgather::io::write_atomically(&path, table.as_bytes())

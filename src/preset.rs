@@ -249,6 +249,10 @@ fn one() -> f32 {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RenderSection {
+    /// "rays" (stratified ray-traced samples) or "coverage" (analytic strand coverage).
+    pub primary: crate::render::PrimaryMethod,
+    /// How coverage composites overlapping fragments: "masks" or "alpha".
+    pub overlap: crate::render::coverage::Overlap,
     pub samples_per_pixel: u32,
     pub passes: u32,
     pub diffuse_rays: u32,
@@ -267,6 +271,8 @@ impl Default for RenderSection {
     fn default() -> Self {
         let r = RenderSettings::default();
         Self {
+            primary: r.primary,
+            overlap: r.overlap,
             samples_per_pixel: r.samples_per_pixel,
             passes: r.passes,
             diffuse_rays: r.diffuse_rays,
@@ -668,6 +674,8 @@ impl Preset {
     pub fn render_settings(&self) -> RenderSettings {
         let r = &self.file.render;
         RenderSettings {
+            primary: r.primary,
+            overlap: r.overlap,
             samples_per_pixel: r.samples_per_pixel,
             passes: r.passes,
             diffuse_rays: r.diffuse_rays,

@@ -169,6 +169,18 @@ pub struct SurfaceHit {
     pub radius: f32,
 }
 
+impl SurfaceHit {
+    /// No surface: what a background fragment carries.
+    pub const NONE: SurfaceHit = SurfaceHit {
+        position: Vec3::ZERO,
+        normal: Vec3::ZERO,
+        tangent: Vec3::ZERO,
+        strand: u32::MAX,
+        strand_t: 0.0,
+        radius: 0.0,
+    };
+}
+
 fn build_params() -> BvhBuildParams {
     // Measured on paper.toml: very fast to slow builds trace within 10% of each
     // other (closest-hit traversal through dense fur dominates), so build fast.
@@ -354,6 +366,13 @@ impl SceneAccel {
                 .hair
                 .as_ref()
                 .is_some_and(|h| h.occluded(origin, dir, tmin, tmax))
+    }
+
+    /// Nearest skin hit, ignoring hair.
+    pub fn skin_closest(&self, origin: Vec3, dir: Vec3) -> Option<Hit> {
+        self.skin
+            .as_ref()
+            .and_then(|s| s.closest(origin, dir, 0.0, f32::INFINITY))
     }
 
     pub fn skin_occluded(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {

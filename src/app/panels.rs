@@ -144,8 +144,32 @@ pub fn cache_ui(ui: &mut egui::Ui, preset: &mut Preset) {
 
 /// Rays per pass.
 pub fn rays_ui(ui: &mut egui::Ui, preset: &mut Preset) {
-    ui.strong("rays per pass");
+    use crate::render::coverage::Overlap;
+    use crate::render::PrimaryMethod;
     let r = &mut preset.file.render;
+    ui.strong("primary visibility");
+    egui::ComboBox::from_label("primary")
+        .selected_text(r.primary.name())
+        .show_ui(ui, |ui| {
+            for m in PrimaryMethod::ALL {
+                ui.selectable_value(&mut r.primary, m, m.name());
+            }
+        });
+    match r.primary {
+        PrimaryMethod::Rays => {
+            ui.add(egui::Slider::new(&mut r.samples_per_pixel, 1..=64).text("samples / pixel"));
+        }
+        PrimaryMethod::Coverage => {
+            egui::ComboBox::from_label("overlap")
+                .selected_text(r.overlap.name())
+                .show_ui(ui, |ui| {
+                    for o in Overlap::ALL {
+                        ui.selectable_value(&mut r.overlap, o, o.name());
+                    }
+                });
+        }
+    }
+    ui.strong("rays per pass");
     ui.add(egui::Slider::new(&mut r.diffuse_rays, 0..=64).text("diffuse rays / pass"));
     ui.add(egui::Slider::new(&mut r.specular_rays, 0..=64).text("specular rays / pass"));
     ui.add(egui::Slider::new(&mut r.skin_rays, 0..=64).text("skin rays / pass"));

@@ -4,12 +4,14 @@
 pub mod animation;
 pub mod aov;
 pub mod cache_study;
+pub mod coverage;
 pub mod fit;
 pub mod gather;
 pub mod image;
 pub mod metrics;
 pub mod plan;
 pub mod primary;
+pub mod primary_study;
 pub mod sheet;
 pub mod stats;
 
@@ -63,8 +65,39 @@ impl Aov {
     }
 }
 
+/// How the primary pass finds what each pixel sees.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum PrimaryMethod {
+    /// Stratified ray-traced sub-pixel samples (the reference).
+    #[default]
+    Rays,
+    /// Analytic strand coverage, composited (`coverage`).
+    Coverage,
+}
+
+impl PrimaryMethod {
+    pub const ALL: [PrimaryMethod; 2] = [PrimaryMethod::Rays, PrimaryMethod::Coverage];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            PrimaryMethod::Rays => "rays",
+            PrimaryMethod::Coverage => "coverage",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|m| m.name() == s)
+    }
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderSettings {
+    /// Primary visibility: ray-traced samples or analytic coverage.
+    pub primary: PrimaryMethod,
+    /// How coverage fragments overlapping in a pixel are composited.
+    pub overlap: coverage::Overlap,
+    /// Ray-traced sub-pixel samples (primary = rays).
     pub samples_per_pixel: u32,
     /// Progressive passes a render runs; each adds the rays below to every hit.
     pub passes: u32,
@@ -87,6 +120,8 @@ pub struct RenderSettings {
 impl Default for RenderSettings {
     fn default() -> Self {
         Self {
+            primary: PrimaryMethod::Rays,
+            overlap: coverage::Overlap::Masks,
             samples_per_pixel: 4,
             passes: 4,
             diffuse_rays: 4,
@@ -183,6 +218,7 @@ impl Renderer {
             rays: Default::default(),
             passes: 0,
             plan,
+            coverage: None,
         };
         if stats.plan.object_bvh {
             let t = Instant::now();
@@ -237,8 +273,20 @@ impl Renderer {
             (&self.scene, &self.accel, &self.settings, &mut self.stats);
         self.primary.get_or_insert_with(|| {
             let t = Instant::now();
-            let frame = primary::trace(scene, accel, settings.samples_per_pixel, settings.seed);
-            stats.rays.primary += frame.fragments.len() as u64;
+            let frame = match settings.primary {
+                PrimaryMethod::Rays => {
+                    let frame =
+                        primary::trace(scene, accel, settings.samples_per_pixel, settings.seed);
+                    stats.rays.primary += frame.fragments.len() as u64;
+                    frame
+                }
+                PrimaryMethod::Coverage => {
+                    let (frame, c) = coverage::rasterise(scene, accel, settings.overlap);
+                    stats.rays.primary += c.rays;
+                    stats.coverage = Some(c);
+                    frame
+                }
+            };
             stats.time("primary", t.elapsed().as_secs_f64());
             frame
         })
@@ -283,7 +331,9 @@ impl Renderer {
         let (old_look, old_settings) = (&self.look, &self.settings);
         let mut inv = Invalidation {
             primary: settings.samples_per_pixel != old_settings.samples_per_pixel
-                || settings.seed != old_settings.seed,
+                || settings.seed != old_settings.seed
+                || settings.primary != old_settings.primary
+                || settings.overlap != old_settings.overlap,
             ..Default::default()
         };
         let both = look.occlusion != old_look.occlusion
@@ -304,6 +354,7 @@ impl Renderer {
         self.look = look;
         self.settings = settings;
         self.stats.plan = Plan::new(&self.scene, &self.look, &self.settings);
+        self.build_missing_bvhs();
         if inv.primary {
             self.reset_primary();
             return Invalidation {
@@ -335,6 +386,16 @@ impl Renderer {
             self.image = None;
         }
         inv
+    }
+
+    /// A change of settings may need a BVH the first plan left out (rays after
+    /// coverage, true-hair occlusion): build it now, once.
+    fn build_missing_bvhs(&mut self) {
+        if self.stats.plan.hair_bvh && self.accel.hair.is_none() && !self.scene.fur.is_empty() {
+            let t = Instant::now();
+            self.accel.hair = Some(crate::accel::HairBvh::build(&self.scene.fur));
+            self.stats.time("hair bvh", t.elapsed().as_secs_f64());
+        }
     }
 
     /// Moves the camera: primary visibility and everything after it are redone; the
@@ -408,6 +469,11 @@ impl Renderer {
     /// rays): the mask studies use to score only the pixels the object covers.
     pub fn coverage(&mut self) -> Image {
         aov::coverage(self.primary())
+    }
+
+    /// Fragments of the primary frame (0 before the primary pass).
+    pub fn fragment_count(&self) -> usize {
+        self.primary.as_ref().map_or(0, |f| f.fragments.len())
     }
 
     /// Passes every active shading point has received.

@@ -13,11 +13,14 @@ use crate::shading::{Look, Model};
 pub struct Plan {
     pub width: u32,
     pub height: u32,
+    /// "rays" or "coverage (masks|alpha)".
+    pub primary: String,
     pub samples_per_pixel: u32,
     pub strands: usize,
     pub segments: usize,
     pub skin_triangles: usize,
-    /// BVH over strand segments: only when there is fur.
+    /// BVH over strand segments: only when there is fur and something traces it
+    /// (ray-traced primary visibility, true-hair occlusion, ambient occlusion).
     pub hair_bvh: bool,
     /// BVH over skin triangles: only when there is skin.
     pub skin_bvh: bool,
@@ -66,11 +69,20 @@ impl Plan {
         Plan {
             width: scene.camera.width,
             height: scene.camera.height,
+            primary: match settings.primary {
+                super::PrimaryMethod::Rays => "rays".into(),
+                super::PrimaryMethod::Coverage => {
+                    format!("coverage ({})", settings.overlap.name())
+                }
+            },
             samples_per_pixel: settings.samples_per_pixel,
             strands: scene.fur.strand_count(),
             segments: scene.fur.segment_count(),
             skin_triangles,
-            hair_bvh: !scene.fur.is_empty(),
+            hair_bvh: !scene.fur.is_empty()
+                && (settings.primary == super::PrimaryMethod::Rays
+                    || settings.aov == Aov::Ao
+                    || (gathering && look.occlusion.traces_hair())),
             skin_bvh: skin_triangles > 0,
             object_bvh: gathering && emitters > 0,
             environment: scene.environment.describe(),
@@ -125,11 +137,19 @@ impl std::fmt::Display for Plan {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let yes_no = |b: bool| if b { "build" } else { "skip" };
         writeln!(f, "plan:")?;
-        writeln!(
-            f,
-            "  image        {}x{}, {} samples/pixel",
-            self.width, self.height, self.samples_per_pixel
-        )?;
+        if self.primary == "rays" {
+            writeln!(
+                f,
+                "  image        {}x{}, primary rays, {} samples/pixel",
+                self.width, self.height, self.samples_per_pixel
+            )?;
+        } else {
+            writeln!(
+                f,
+                "  image        {}x{}, primary {}",
+                self.width, self.height, self.primary
+            )?;
+        }
         writeln!(
             f,
             "  hair BVH     {} ({} strands, {} segments)",

@@ -86,14 +86,7 @@ pub fn trace(scene: &Scene, accel: &SceneAccel, spp: u32, seed: u64) -> PrimaryF
                             weight,
                             distance: f32::INFINITY,
                             view_dir: dir,
-                            surface: SurfaceHit {
-                                position: Vec3::ZERO,
-                                normal: Vec3::ZERO,
-                                tangent: Vec3::ZERO,
-                                strand: u32::MAX,
-                                strand_t: 0.0,
-                                radius: 0.0,
-                            },
+                            surface: SurfaceHit::NONE,
                         },
                     };
                     row.push(frag);

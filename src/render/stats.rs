@@ -33,6 +33,8 @@ pub struct Stats {
     pub timings_secs: Vec<(String, f64)>,
     pub rays: RayCounts,
     pub passes: u32,
+    /// What the coverage rasteriser did (primary = coverage).
+    pub coverage: Option<super::coverage::CoverageStats>,
 }
 
 impl Stats {

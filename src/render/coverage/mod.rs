@@ -1,0 +1,489 @@
+//! Primary visibility by analytic strand coverage (DESIGN.md step 2, the second
+//! method). Every strand segment is projected to a tapered quad (`footprint`), the
+//! exact area it covers of each pixel is computed by clipping, and a pixel's
+//! fragments are composited front to back into the same weighted fragments the ray
+//! tracer produces, so shading, the cache, AOVs and the viewer read them unchanged.
+//! Skin and background take what the hair leaves, from one ray through the pixel
+//! centre (which also culls hair behind the skin).
+//!
+//! The image is cut into bands of rows; segments are binned to the bands their
+//! footprint touches, and each band is rasterised and resolved on its own, so the
+//! work is parallel and the result the same for any thread count. Memory: the bins
+//! (8 bytes per segment and band it touches), one band's candidates at a time per
+//! thread, and at most `MAX_FRAGMENTS` hair fragments per pixel in the output.
+
+pub mod footprint;
+
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::primary::{Fragment, FragmentKind, PrimaryFrame};
+use crate::accel::{SceneAccel, SurfaceHit};
+use crate::scene::Scene;
+pub use footprint::Footprint;
+
+/// How the fragments of one pixel are composited where they overlap.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Overlap {
+    /// Each fragment keeps its exact coverage times the share of its 64-position
+    /// mask that nearer fragments have not taken (A-buffer): neighbouring strands
+    /// that tile a pixel add up instead of hiding each other.
+    #[default]
+    Masks,
+    /// Coverage as opacity, composited front to back: assumes fragments overlap as
+    /// if at random, so side-by-side strands leave too much showing through.
+    Alpha,
+}
+
+impl Overlap {
+    pub const ALL: [Overlap; 2] = [Overlap::Masks, Overlap::Alpha];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Overlap::Masks => "masks",
+            Overlap::Alpha => "alpha",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|o| o.name() == s)
+    }
+}
+
+/// Rows per band: small enough that bands outnumber threads many times over.
+const BAND_ROWS: u32 = 8;
+/// Hair fragments kept per pixel; further ones (rare: the pixel is nearly always
+/// opaque long before) leave their share to what lies behind.
+pub const MAX_FRAGMENTS: usize = 24;
+/// Accumulated coverage at which a pixel counts as opaque.
+const OPAQUE: f32 = 1.0 - 1e-4;
+
+/// What the rasteriser did, for the plan and the benchmark.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct CoverageStats {
+    /// Segments with a footprint on the image.
+    pub segments: u64,
+    /// (segment, pixel) pairs whose coverage was computed.
+    pub candidates: u64,
+    /// Hair fragments written.
+    pub hair_fragments: u64,
+    /// Rays through pixel centres (skin and background).
+    pub rays: u64,
+    /// Pixels that reached `MAX_FRAGMENTS` before turning opaque.
+    pub capped_pixels: u64,
+}
+
+/// A pixel one segment's footprint may cover, before compositing.
+#[derive(Clone, Copy, Debug)]
+struct Candidate {
+    pixel: u32,
+    depth: f32,
+    /// Index into the band's `Shape`s; the top bit (`INSIDE`) marks a pixel the
+    /// footprint covers whole.
+    shape: u32,
+    /// Fraction along the segment (in 3D) nearest the pixel centre.
+    s: f32,
+}
+
+const INSIDE: u32 = 1 << 31;
+
+/// One segment's footprint, kept for the pixels compositing reaches.
+struct Shape {
+    footprint: Footprint,
+    edges: footprint::Edges,
+    /// Index in `Fur::points` of the segment's first point.
+    point: u32,
+}
+
+/// The projection of one segment.
+struct Projected {
+    footprint: Footprint,
+    /// Screen end points and, per end, 1/depth (interpolates linearly on screen).
+    p0: Vec2,
+    p1: Vec2,
+    inv_z0: f32,
+    inv_z1: f32,
+}
+
+fn project(scene: &Scene, rays: &crate::scene::camera::CameraRays, i: usize) -> Option<Projected> {
+    let fur = &scene.fur;
+    let (a, b) = (fur.points[i], fur.points[i + 1]);
+    let (z0, z1) = (rays.view_depth(a), rays.view_depth(b));
+    // Segments reaching behind the camera are left out rather than clipped: fur
+    // never straddles the eye in a look-development framing.
+    if !(z0 > 1e-6 && z1 > 1e-6) {
+        return None;
+    }
+    let (p0, p1) = (rays.project(a)?, rays.project(b)?);
+    let (p0, p1) = (Vec2::new(p0.0, p0.1), Vec2::new(p1.0, p1.1));
+    let w0 = fur.radii[i] * rays.focal_px / z0;
+    let w1 = fur.radii[i + 1] * rays.focal_px / z1;
+    let footprint = Footprint::segment(p0, w0, p1, w1)?;
+    Some(Projected {
+        footprint,
+        p0,
+        p1,
+        inv_z0: 1.0 / z0,
+        inv_z1: 1.0 / z1,
+    })
+}
+
+/// Rasterises the fur and composites it over one centre ray per pixel.
+pub fn rasterise(
+    scene: &Scene,
+    accel: &SceneAccel,
+    overlap: Overlap,
+) -> (PrimaryFrame, CoverageStats) {
+    let rays = scene.camera.rays();
+    let (w, h) = (rays.width, rays.height);
+    let bands = h.div_ceil(BAND_ROWS) as usize;
+    let fur = &scene.fur;
+
+    // Bin: (band, segment) for every band a footprint's rows touch, sorted, so each
+    // band reads its segments in one fixed order.
+    let skin_bounds = screen_bounds(scene.skin.as_ref(), &rays);
+    let (mut bins, projected_segments) = (0..fur.strand_count())
+        .into_par_iter()
+        .fold(
+            || (Vec::new(), 0u64),
+            |(mut bins, mut n): (Vec<(u32, u32)>, u64), s| {
+                let range = fur.point_range(s);
+                for i in range.start..range.end.saturating_sub(1) {
+                    let Some(p) = project(scene, &rays, i) else {
+                        continue;
+                    };
+                    let (lo, hi) = p.footprint.bounds();
+                    if hi.x < 0.0 || hi.y < 0.0 || lo.x >= w as f32 || lo.y >= h as f32 {
+                        continue;
+                    }
+                    n += 1;
+                    let first = (lo.y.max(0.0) as u32) / BAND_ROWS;
+                    let last = (hi.y.min(h as f32 - 1.0) as u32) / BAND_ROWS;
+                    for band in first..=last {
+                        bins.push((band, i as u32));
+                    }
+                }
+                (bins, n)
+            },
+        )
+        .reduce(
+            || (Vec::new(), 0),
+            |(mut a, na), (b, nb)| {
+                a.extend(b);
+                (a, na + nb)
+            },
+        );
+    // The fold's chunks depend on the thread count; sorting makes the order not.
+    bins.par_sort_unstable();
+    let mut starts = vec![0usize; bands + 1];
+    for &(band, _) in &bins {
+        starts[band as usize + 1] += 1;
+    }
+    for b in 0..bands {
+        starts[b + 1] += starts[b];
+    }
+
+    let outputs: Vec<(Vec<u32>, Vec<Fragment>, CoverageStats)> = (0..bands)
+        .into_par_iter()
+        .map(|band| {
+            let segs = bins[starts[band]..starts[band + 1]].iter().map(|b| b.1);
+            rasterise_band(scene, accel, &rays, skin_bounds, band as u32, segs, overlap)
+        })
+        .collect();
+
+    let mut first = Vec::with_capacity((w * h) as usize + 1);
+    let total: usize = outputs.iter().map(|o| o.1.len()).sum();
+    let mut fragments = Vec::with_capacity(total);
+    let mut stats = CoverageStats {
+        segments: projected_segments,
+        ..Default::default()
+    };
+    first.push(0u32);
+    for (counts, frags, s) in outputs {
+        for c in counts {
+            let next = first[first.len() - 1] + c;
+            first.push(next);
+        }
+        fragments.extend(frags);
+        stats.candidates += s.candidates;
+        stats.hair_fragments += s.hair_fragments;
+        stats.rays += s.rays;
+        stats.capped_pixels += s.capped_pixels;
+    }
+    (
+        PrimaryFrame {
+            width: w,
+            height: h,
+            first,
+            fragments,
+        },
+        stats,
+    )
+}
+
+fn rasterise_band(
+    scene: &Scene,
+    accel: &SceneAccel,
+    rays: &crate::scene::camera::CameraRays,
+    skin_bounds: (Vec2, Vec2),
+    band: u32,
+    segs: impl Iterator<Item = u32>,
+    overlap: Overlap,
+) -> (Vec<u32>, Vec<Fragment>, CoverageStats) {
+    let fur = &scene.fur;
+    let w = rays.width;
+    let y0 = band * BAND_ROWS;
+    let y1 = (y0 + BAND_ROWS).min(rays.height);
+    let pixels = ((y1 - y0) * w) as usize;
+    let mut stats = CoverageStats::default();
+
+    // Skin first: its depth culls the hair behind it. Only pixels inside the skin's
+    // projected bounds can see it.
+    let centre: Vec<(Vec3, Option<crate::accel::Hit>)> = (0..pixels)
+        .map(|k| {
+            let (x, y) = (k as u32 % w, y0 + k as u32 / w);
+            let dir = rays.direction(x as f32 + 0.5, y as f32 + 0.5);
+            let (lo, hi) = skin_bounds;
+            let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+            if c.cmplt(lo).any() || c.cmpgt(hi).any() {
+                return (dir, None);
+            }
+            stats.rays += 1;
+            (dir, accel.skin_closest(rays.origin, dir))
+        })
+        .collect();
+
+    // Candidates: every pixel a footprint may touch, with its depth; exact area and
+    // mask wait until compositing reaches them (most lie behind opaque fur).
+    let mut shapes: Vec<Shape> = Vec::new();
+    let mut cands: Vec<Candidate> = Vec::new();
+    for i in segs {
+        let i = i as usize;
+        let Some(p) = project(scene, rays, i) else {
+            continue;
+        };
+        let (lo, hi) = p.footprint.bounds();
+        let xa = lo.x.floor().max(0.0) as u32;
+        let xb = (hi.x.floor() as i64).min(w as i64 - 1);
+        let ya = (lo.y.floor().max(y0 as f32)) as u32;
+        let yb = (hi.y.floor() as i64).min(y1 as i64 - 1);
+        if xb < xa as i64 || yb < ya as i64 {
+            continue;
+        }
+        let axis = p.p1 - p.p0;
+        let len2 = axis.length_squared();
+        let edges = p.footprint.edges();
+        let shape = shapes.len() as u32;
+        let (a, b) = (fur.points[i], fur.points[i + 1]);
+        for y in ya..=yb as u32 {
+            for x in xa..=xb as u32 {
+                let inside = match edges.side(x as i32, y as i32) {
+                    footprint::PixelSide::Outside => continue,
+                    footprint::PixelSide::Inside => true,
+                    footprint::PixelSide::Boundary => false,
+                };
+                let k = ((y - y0) * w + x) as usize;
+                // Where along the segment the pixel centre lies: on screen, then in
+                // 3D by perspective (1/z is linear on screen).
+                let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                let u = ((c - p.p0).dot(axis) / len2).clamp(0.0, 1.0);
+                let inv_z = p.inv_z0 + u * (p.inv_z1 - p.inv_z0);
+                let s = (u * p.inv_z1 / inv_z).clamp(0.0, 1.0);
+                let depth = (a.lerp(b, s) - rays.origin).length();
+                if centre[k].1.as_ref().is_some_and(|skin| depth > skin.t()) {
+                    continue;
+                }
+                cands.push(Candidate {
+                    pixel: k as u32,
+                    depth,
+                    shape: shape | (inside as u32) << 31,
+                    s,
+                });
+            }
+        }
+        shapes.push(Shape {
+            footprint: p.footprint,
+            edges,
+            point: i as u32,
+        });
+    }
+    stats.candidates = cands.len() as u64;
+
+    // By pixel (counting sort), then front to back within each pixel; ties go by
+    // segment, so the order never depends on threads.
+    let mut first = vec![0u32; pixels + 1];
+    for c in &cands {
+        first[c.pixel as usize + 1] += 1;
+    }
+    for k in 0..pixels {
+        first[k + 1] += first[k];
+    }
+    let mut sorted = vec![
+        Candidate {
+            pixel: 0,
+            depth: 0.0,
+            shape: 0,
+            s: 0.0
+        };
+        cands.len()
+    ];
+    let mut fill = first.clone();
+    for c in &cands {
+        let slot = &mut fill[c.pixel as usize];
+        sorted[*slot as usize] = *c;
+        *slot += 1;
+    }
+    drop(cands);
+
+    let mut counts = vec![0u32; pixels];
+    let mut out = Vec::with_capacity(pixels * 2);
+    for (k, count) in counts.iter_mut().enumerate() {
+        let start = out.len();
+        let (x, y) = ((k as u32 % w) as i32, (y0 + k as u32 / w) as i32);
+        let list = &mut sorted[first[k] as usize..first[k + 1] as usize];
+        list.sort_unstable_by_key(|c| (c.depth.to_bits(), c.shape & !INSIDE));
+        let mut total = 0.0f32;
+        let mut taken = 0u64;
+        let mut kept = 0;
+        for c in list.iter() {
+            // Once the mask is full, every fragment behind sees nothing free.
+            if total >= OPAQUE || kept == MAX_FRAGMENTS || taken == u64::MAX {
+                break;
+            }
+            let shape = &shapes[(c.shape & !INSIDE) as usize];
+            let (coverage, mask) = if c.shape & INSIDE != 0 {
+                (1.0, u64::MAX)
+            } else {
+                let coverage = shape.edges.area_in_pixel(&shape.footprint, x, y);
+                if coverage <= 0.0 {
+                    continue;
+                }
+                let mask = match overlap {
+                    Overlap::Masks => shape.edges.mask_in_pixel(x, y),
+                    Overlap::Alpha => 0,
+                };
+                (coverage, mask)
+            };
+            let free = match overlap {
+                Overlap::Masks if mask != 0 => {
+                    let f = (mask & !taken).count_ones() as f32 / mask.count_ones() as f32;
+                    taken |= mask;
+                    f
+                }
+                // Thinner than the mask resolves: it sees what the mask leaves free.
+                Overlap::Masks => 1.0 - taken.count_ones() as f32 / 64.0,
+                Overlap::Alpha => 1.0 - total,
+            };
+            let weight = (coverage * free).min(1.0 - total);
+            if weight <= 1e-7 {
+                continue;
+            }
+            total += weight;
+            kept += 1;
+            out.push(hair_fragment(scene, rays, shape.point, c.s, weight));
+        }
+        if kept == MAX_FRAGMENTS && total < OPAQUE {
+            stats.capped_pixels += 1;
+        }
+        stats.hair_fragments += kept as u64;
+        let rest = 1.0 - total;
+        if rest > 1e-6 {
+            let (dir, hit) = &centre[k];
+            out.push(match hit {
+                Some(hit) => Fragment {
+                    kind: FragmentKind::Skin,
+                    weight: rest,
+                    distance: hit.t(),
+                    view_dir: *dir,
+                    surface: accel.surface(hit, rays.origin, *dir, fur, scene.skin.as_ref()),
+                },
+                None => Fragment {
+                    kind: FragmentKind::Background,
+                    weight: rest,
+                    distance: f32::INFINITY,
+                    view_dir: *dir,
+                    surface: SurfaceHit::NONE,
+                },
+            });
+        }
+        *count = (out.len() - start) as u32;
+    }
+    (counts, out, stats)
+}
+
+/// Where on the image the skin can appear: its bounding box's projection, padded
+/// by a pixel (everything when a corner is behind the camera; nothing without skin).
+fn screen_bounds(
+    skin: Option<&crate::scene::TriMesh>,
+    rays: &crate::scene::camera::CameraRays,
+) -> (Vec2, Vec2) {
+    let Some(mesh) = skin.filter(|m| !m.positions.is_empty()) else {
+        return (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+    };
+    let (mut lo3, mut hi3) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    for p in &mesh.positions {
+        lo3 = lo3.min(*p);
+        hi3 = hi3.max(*p);
+    }
+    let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+    for k in 0..8 {
+        let corner = Vec3::new(
+            if k & 1 == 0 { lo3.x } else { hi3.x },
+            if k & 2 == 0 { lo3.y } else { hi3.y },
+            if k & 4 == 0 { lo3.z } else { hi3.z },
+        );
+        match rays.project(corner) {
+            Some((x, y)) if rays.view_depth(corner) > 0.0 => {
+                lo = lo.min(Vec2::new(x, y));
+                hi = hi.max(Vec2::new(x, y));
+            }
+            _ => return (Vec2::splat(f32::NEG_INFINITY), Vec2::splat(f32::INFINITY)),
+        }
+    }
+    (lo - Vec2::ONE, hi + Vec2::ONE)
+}
+
+/// The fragment a candidate becomes: the point on the strand's camera-facing side
+/// nearest the pixel centre, facing the camera (as cache nodes are gathered).
+fn hair_fragment(
+    scene: &Scene,
+    rays: &crate::scene::camera::CameraRays,
+    point: u32,
+    s: f32,
+    weight: f32,
+) -> Fragment {
+    let fur = &scene.fur;
+    let i = point as usize;
+    let (a, b) = (fur.points[i], fur.points[i + 1]);
+    let tangent = (b - a).try_normalize().unwrap_or(Vec3::Y);
+    let axis_point = a.lerp(b, s);
+    let radius = fur.radii[i] + s * (fur.radii[i + 1] - fur.radii[i]);
+    let to_eye = rays.origin - axis_point;
+    let normal = (to_eye - tangent * to_eye.dot(tangent))
+        .try_normalize()
+        .unwrap_or_else(|| tangent.any_orthonormal_vector());
+    let position = axis_point + normal * radius;
+    let view = position - rays.origin;
+    let distance = view.length();
+    Fragment {
+        kind: FragmentKind::Strand,
+        weight,
+        distance,
+        view_dir: view / distance,
+        surface: SurfaceHit {
+            position,
+            normal,
+            tangent,
+            strand: strand_of_point(fur, point),
+            strand_t: fur.arc_t[i] + s * (fur.arc_t[i + 1] - fur.arc_t[i]),
+            radius,
+        },
+    }
+}
+
+/// The strand owning point `point` (binary search over the strands' first points).
+fn strand_of_point(fur: &crate::scene::Fur, point: u32) -> u32 {
+    (fur.first_point.partition_point(|&f| f <= point) - 1) as u32
+}

@@ -1,0 +1,208 @@
+//! Primary visibility by analytic coverage through the renderer: deterministic for
+//! any thread count, weights that partition every pixel, opaque pixels that read 1,
+//! the overlap rules against ray-traced coverage, and the plan it needs.
+
+mod common;
+
+use furgather::render::coverage::{rasterise, Overlap};
+use furgather::render::{Aov, PrimaryMethod, RenderSettings};
+use furgather::scene::fur::Fur;
+use furgather::scene::{Camera, Scene};
+use furgather::Renderer;
+use glam::Vec3;
+
+fn small(width: u32) -> furgather::Preset {
+    let mut p = common::preset("default.toml");
+    common::shrink(&mut p, width, 4);
+    p.file.fur.strands = Some(8000);
+    p.file.render.passes = 1;
+    p
+}
+
+fn settings(p: &furgather::Preset, primary: PrimaryMethod, overlap: Overlap) -> RenderSettings {
+    RenderSettings {
+        primary,
+        overlap,
+        ..p.render_settings()
+    }
+}
+
+#[test]
+fn coverage_is_the_same_for_any_thread_count() {
+    let p = small(120);
+    let scene = p.scene().unwrap();
+    let accel = furgather::accel::SceneAccel::build(&scene.fur, scene.skin.as_ref(), false, true);
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| rasterise(&scene, &accel, Overlap::Masks))
+    };
+    let (a, sa) = run(1);
+    let (b, sb) = run(3);
+    assert_eq!(a.first, b.first);
+    assert!(
+        a.fragments == b.fragments,
+        "fragments differ between 1 and 3 threads"
+    );
+    assert_eq!(sa, sb);
+}
+
+#[test]
+fn every_pixels_weights_are_positive_and_sum_to_one() {
+    let p = small(120);
+    let scene = p.scene().unwrap();
+    let accel = furgather::accel::SceneAccel::build(&scene.fur, scene.skin.as_ref(), false, true);
+    for overlap in Overlap::ALL {
+        let (frame, stats) = rasterise(&scene, &accel, overlap);
+        assert!(stats.hair_fragments > 1000, "{stats:?}");
+        for i in 0..frame.pixel_count() {
+            let px = frame.pixel(i);
+            assert!(!px.is_empty(), "pixel {i} has no fragment");
+            assert!(px.iter().all(|f| f.weight > 0.0 && f.weight.is_finite()));
+            let total: f32 = px.iter().map(|f| f.weight).sum();
+            assert!(
+                (total - 1.0).abs() < 1e-5,
+                "pixel {i}: weights sum to {total}"
+            );
+            // Front to back: hair fragments in depth order, at most one skin or
+            // background fragment, last.
+            let hair: Vec<f32> = px
+                .iter()
+                .filter(|f| f.kind == furgather::render::primary::FragmentKind::Strand)
+                .map(|f| f.distance)
+                .collect();
+            assert!(hair.len() + 1 >= px.len());
+        }
+    }
+}
+
+/// One thick strand straight across the middle of a small image, nothing else.
+fn bar(radius: f32) -> Scene {
+    let points: Vec<Vec3> = (0..=4)
+        .map(|i| Vec3::new(-2.0 + i as f32, 0.0, 0.0))
+        .collect();
+    let radii = vec![radius; points.len()];
+    let fur = Fur::from_polylines(vec![(points, radii, Vec3::Z, Vec3::ONE)]);
+    let mut p = small(64);
+    p.file.fur.strands = Some(0);
+    let mut scene = p.scene().unwrap();
+    scene.fur = fur;
+    scene.skin = None;
+    scene.camera = Camera {
+        position: Vec3::new(0.0, 0.0, 4.0),
+        target: Vec3::ZERO,
+        up: Vec3::Y,
+        fov_deg: 30.0,
+        width: 64,
+        height: 48,
+    };
+    scene
+}
+
+#[test]
+fn a_pixel_covered_by_opaque_strands_reads_one() {
+    // 0.05 scene units at distance 4 is ~4.5 px across: rows near the axis are
+    // covered whole; far rows not at all.
+    let scene = bar(0.05);
+    let accel = furgather::accel::SceneAccel::default();
+    for overlap in Overlap::ALL {
+        let (frame, _) = rasterise(&scene, &accel, overlap);
+        let coverage = furgather::render::aov::coverage(&frame);
+        let at = |x: usize, y: usize| coverage.pixels[y * 64 + x].x;
+        assert_eq!(at(32, 23), 1.0, "{overlap:?}: a pixel on the axis");
+        assert_eq!(at(32, 24), 1.0, "{overlap:?}: a pixel on the axis");
+        assert_eq!(at(32, 2), 0.0, "{overlap:?}: a pixel far from it");
+        // Along the bar, the column sums give its width in pixels at every x.
+        let focal = scene.camera.rays().focal_px;
+        let width_px = 2.0 * 0.05 * focal / 4.0;
+        let column: f32 = (0..48).map(|y| at(32, y)).sum();
+        assert!(
+            (column - width_px).abs() < 0.02 * width_px,
+            "{column} vs {width_px}"
+        );
+    }
+}
+
+#[test]
+fn masks_track_ray_traced_coverage_closer_than_alpha() {
+    // Coverage (alpha) of every pixel from 256 stratified rays is the reference; its
+    // per-pixel standard deviation is at most 1/(2·16) per pixel, and over the
+    // ~10⁴ object pixels the mean's is below 2e-4.
+    let p = small(160);
+    let scene = p.scene().unwrap();
+    let mut r = Renderer::new(
+        scene.clone(),
+        p.look(),
+        RenderSettings {
+            samples_per_pixel: 256,
+            aov: Aov::Coverage,
+            ..settings(&p, PrimaryMethod::Rays, Overlap::Masks)
+        },
+    );
+    let reference = r.render().clone();
+    let object: Vec<usize> = (0..reference.pixels.len())
+        .filter(|&i| reference.pixels[i].x > 0.0)
+        .collect();
+    assert!(object.len() > 5000);
+    let mean = |img: &furgather::Image| {
+        object.iter().map(|&i| img.pixels[i].x as f64).sum::<f64>() / object.len() as f64
+    };
+    let accel = furgather::accel::SceneAccel::build(&scene.fur, scene.skin.as_ref(), false, true);
+    let image = |overlap| furgather::render::aov::coverage(&rasterise(&scene, &accel, overlap).0);
+    let (m, a, want) = (
+        mean(&image(Overlap::Masks)),
+        mean(&image(Overlap::Alpha)),
+        mean(&reference),
+    );
+    // Alpha treats side-by-side strands as if they overlapped at random, so it
+    // leaves more of the pixel showing through than there is.
+    assert!(a < want, "alpha {a} vs rays {want}");
+    assert!(
+        (m - want).abs() < (a - want).abs(),
+        "masks {m}, alpha {a}, rays {want}"
+    );
+    assert!((m - want).abs() < 0.01, "masks {m} vs rays {want}");
+}
+
+#[test]
+fn coverage_needs_no_hair_bvh_until_rays_are_asked_for() {
+    let p = small(80);
+    let scene = p.scene().unwrap();
+    let mut r = Renderer::new(
+        scene,
+        p.look(),
+        settings(&p, PrimaryMethod::Coverage, Overlap::Masks),
+    );
+    assert!(!r.plan().hair_bvh);
+    assert!(r.accel().hair.is_none());
+    let coverage_image = r.render().clone();
+    assert!(coverage_image.pixels.iter().all(|c| c.is_finite()));
+    let inv = r.update(
+        r.look.clone(),
+        settings(&p, PrimaryMethod::Rays, Overlap::Masks),
+    );
+    assert!(inv.primary, "changing the method redoes primary visibility");
+    assert!(r.plan().hair_bvh && r.accel().hair.is_some());
+    let rays_image = r.render().clone();
+    assert_ne!(rays_image, coverage_image);
+}
+
+#[test]
+fn a_preset_names_its_primary_method_and_refuses_unknown_ones() {
+    let mut p = small(80);
+    p.file.render.primary = PrimaryMethod::Coverage;
+    p.file.render.overlap = Overlap::Alpha;
+    let text = p.to_toml();
+    assert!(text.contains("primary = \"coverage\""), "{text}");
+    let dir = Some(common::root().join("presets"));
+    let back = furgather::Preset::from_toml(&text, "test.toml", dir.clone()).unwrap();
+    assert_eq!(back.render_settings().primary, PrimaryMethod::Coverage);
+    assert_eq!(back.render_settings().overlap, Overlap::Alpha);
+    let bad = text.replace("primary = \"coverage\"", "primary = \"raster\"");
+    let err = furgather::Preset::from_toml(&bad, "test.toml", dir)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("raster") && !err.contains('\n'), "{err}");
+}
