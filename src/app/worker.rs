@@ -17,7 +17,33 @@ use crate::shading::{Look, Occlusion};
 /// strand (diffuse, specular) and interpolates between: diffuse radiance varies
 /// slowly along a strand, specular less so. On default.toml this brings the first
 /// updated image from ~170 ms to under 100 ms (`bench --viewer`).
-const PREVIEW_NODE_STRIDE: [usize; 2] = [6, 3];
+const PREVIEW_NODE_STRIDE: [usize; 2] = [8, 4];
+/// What the preview's node gathers may take, at the speed the pane's passes ran:
+/// bigger scenes (or a busier machine) widen the strides to keep to it.
+const PREVIEW_GATHER_SECS: f64 = 0.03;
+
+/// The strides of a pane's preview: the base strides, widened in proportion when
+/// the nodes the change reset would take longer than `PREVIEW_GATHER_SECS` to
+/// gather at this renderer's measured seconds per gather ray.
+fn preview_strides(r: &Renderer, inv: &Invalidation) -> [usize; 2] {
+    let stats = r.stats();
+    let rays = stats.rays.gather();
+    let (Some(secs), Some(cache)) = (stats.secs("gather"), r.plan().cache) else {
+        return PREVIEW_NODE_STRIDE;
+    };
+    if rays == 0 {
+        return PREVIEW_NODE_STRIDE;
+    }
+    let reset = [
+        if inv.diffuse { cache.diffuse_nodes } else { 0 },
+        if inv.specular { cache.specular_nodes } else { 0 },
+    ];
+    let gathers: f64 = (0..2)
+        .map(|l| reset[l] as f64 / PREVIEW_NODE_STRIDE[l] as f64)
+        .sum();
+    let widen = (gathers * secs / rays as f64 / PREVIEW_GATHER_SECS).max(1.0);
+    PREVIEW_NODE_STRIDE.map(|b| ((b as f64 * widen).ceil() as usize).min(64))
+}
 
 /// Everything a pane's image depends on, as the UI last set it.
 #[derive(Clone, Debug, PartialEq)]
@@ -273,7 +299,8 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                     break;
                 }
                 let pane = &mut panes[i];
-                pane.preview = pane.renderer.preview(1, PREVIEW_NODE_STRIDE, Some(cancel));
+                let strides = preview_strides(&pane.renderer, &pane.invalidation);
+                pane.preview = pane.renderer.preview(1, strides, Some(cancel));
                 if cancel.load(Ordering::Relaxed) {
                     break;
                 }

@@ -255,6 +255,15 @@ fn rasterise_band(
         })
         .collect();
 
+    // The farthest skin each run of TILE columns shows (infinite where a pixel sees
+    // none): a segment nearer nowhere than that is behind the skin everywhere.
+    const TILE: usize = 8;
+    let mut skin_far = vec![f32::NEG_INFINITY; (w as usize).div_ceil(TILE)];
+    for (k, (_, hit)) in centre.iter().enumerate() {
+        let far = &mut skin_far[(k % w as usize) / TILE];
+        *far = far.max(hit.as_ref().map_or(f32::INFINITY, |h| h.t()));
+    }
+
     // Candidates: every pixel a footprint may touch, with its depth; exact area and
     // mask wait until compositing reaches them (most lie behind opaque fur).
     let mut shapes: Vec<Shape> = Vec::new();
@@ -272,11 +281,16 @@ fn rasterise_band(
         if xb < xa as i64 || yb < ya as i64 {
             continue;
         }
+        let (a, b) = (fur.points[i], fur.points[i + 1]);
+        let nearest = distance_to_segment(rays.origin, a, b) - fur.radii[i].max(fur.radii[i + 1]);
+        let tiles = &skin_far[xa as usize / TILE..=xb as usize / TILE];
+        if tiles.iter().all(|&far| far < nearest) {
+            continue;
+        }
         let axis = p.p1 - p.p0;
         let len2 = axis.length_squared();
         let edges = p.footprint.edges();
         let shape = shapes.len() as u32;
-        let (a, b) = (fur.points[i], fur.points[i + 1]);
         for y in ya..=yb as u32 {
             for x in xa..=xb as u32 {
                 let inside = match edges.side(x as i32, y as i32) {
@@ -411,6 +425,13 @@ fn rasterise_band(
         *count = (out.len() - start) as u32;
     }
     (counts, out, stats)
+}
+
+/// Distance from `p` to the segment from `a` to `b`.
+fn distance_to_segment(p: Vec3, a: Vec3, b: Vec3) -> f32 {
+    let ab = b - a;
+    let t = ((p - a).dot(ab) / ab.length_squared().max(f32::MIN_POSITIVE)).clamp(0.0, 1.0);
+    (a + ab * t - p).length()
 }
 
 /// Where on the image the skin can appear: its bounding box's projection, padded
