@@ -17,7 +17,7 @@ use crate::shading::{Look, Occlusion};
 /// strand (diffuse, specular) and interpolates between: diffuse radiance varies
 /// slowly along a strand, specular less so. On default.toml this brings the first
 /// updated image from ~170 ms to under 100 ms (`bench --viewer`).
-const PREVIEW_NODE_STRIDE: [usize; 2] = [8, 4];
+const PREVIEW_NODE_STRIDE: [usize; 2] = [6, 3];
 /// What the preview's node gathers may take, at the speed the pane's passes ran:
 /// bigger scenes (or a busier machine) widen the strides to keep to it.
 const PREVIEW_GATHER_SECS: f64 = 0.03;
@@ -36,7 +36,11 @@ fn preview_strides(r: &Renderer, inv: &Invalidation) -> [usize; 2] {
     }
     let reset = [
         if inv.diffuse { cache.diffuse_nodes } else { 0 },
-        if inv.specular { cache.specular_nodes } else { 0 },
+        if inv.specular {
+            cache.specular_nodes
+        } else {
+            0
+        },
     ];
     let gathers: f64 = (0..2)
         .map(|l| reset[l] as f64 / PREVIEW_NODE_STRIDE[l] as f64)
