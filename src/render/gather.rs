@@ -209,9 +209,10 @@ pub fn run_pass(
     hits.merge(nodes)
 }
 
-/// A pass for a quick look: every hit as in `run_pass`, but only every `stride[lobe]`-th
-/// cache node along each strand (`CacheLayout::coarse_nodes`); the nodes left out
-/// interpolate their gathered neighbours. Meant for scratch sums only.
+/// A pass for a quick look: as `run_pass`, but only every `stride[lobe]`-th cache
+/// node along each strand (`CacheLayout::coarse_nodes`; the nodes left out
+/// interpolate their gathered neighbours) and one skin hit per pixel (the others
+/// copy it). Meant for scratch sums only.
 pub fn run_coarse_pass(
     ctx: &PassContext,
     frame: &PrimaryFrame,
@@ -220,13 +221,48 @@ pub fn run_coarse_pass(
     shaded: &[u32],
     stride: [usize; 2],
 ) -> PassOutcome {
-    let hits = run_hits(ctx, frame, layout, sums, shaded);
+    let (gathered, copies) = coarse_skin_hits(frame, shaded);
+    let hits = run_hits(ctx, frame, layout, sums, &gathered);
+    for (to, from) in copies {
+        let (to, from) = (to as usize, from as usize);
+        if sums[to].diffuse.passes < sums[from].diffuse.passes {
+            sums[to].diffuse = sums[from].diffuse;
+        }
+    }
     let masks = CacheLobe::BOTH.map(|lobe| layout.coarse_nodes(lobe, stride[lobe as usize]));
     let nodes = run_nodes(ctx, layout, [Some(&masks[0]), Some(&masks[1])]);
     for lobe in CacheLobe::BOTH {
         layout.fill_from_coarse(lobe, &masks[lobe as usize]);
     }
     hits.merge(nodes)
+}
+
+/// For a coarse pass: the shaded hits less every skin hit but the first of its
+/// pixel, and (skipped, first) pairs, so the skipped hits can take the first one's
+/// sums — skin irradiance barely changes within a pixel.
+fn coarse_skin_hits(frame: &PrimaryFrame, shaded: &[u32]) -> (Vec<u32>, Vec<(u32, u32)>) {
+    let mut gathered = Vec::with_capacity(shaded.len());
+    let mut copies = Vec::new();
+    let mut pixel = 0usize;
+    let mut first_skin: Option<u32> = None;
+    for &h in shaded {
+        while frame.first[pixel + 1] <= h {
+            pixel += 1;
+            first_skin = None;
+        }
+        if frame.fragments[h as usize].kind != FragmentKind::Skin {
+            gathered.push(h);
+            continue;
+        }
+        match first_skin {
+            Some(g) => copies.push((h, g)),
+            None => {
+                first_skin = Some(h);
+                gathered.push(h);
+            }
+        }
+    }
+    (gathered, copies)
 }
 
 /// The fragments a pass shades at the hit (`run_hits`): skin hits, and strand hits
@@ -580,5 +616,34 @@ fn radiance(
             look.hair_color * tint * read(CacheLobe::Diffuse).unwrap_or_else(|| s.diffuse.mean())
                 + specular
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_coarse_pass_gathers_one_skin_hit_per_pixel() {
+        let fragment = |kind| Fragment {
+            kind,
+            weight: 0.25,
+            distance: 1.0,
+            view_dir: Vec3::Z,
+            surface: crate::accel::SurfaceHit::NONE,
+        };
+        use FragmentKind::{Background, Skin, Strand};
+        let kinds = [Skin, Strand, Skin, Background, Skin, Skin];
+        let frame = PrimaryFrame {
+            width: 3,
+            height: 1,
+            // Pixel 0: fragments 0..3, pixel 1: 3..4, pixel 2: 4..6.
+            first: vec![0, 3, 4, 6],
+            fragments: kinds.iter().map(|&k| fragment(k)).collect(),
+        };
+        let shaded = [0, 1, 2, 4, 5];
+        let (gathered, copies) = coarse_skin_hits(&frame, &shaded);
+        assert_eq!(gathered, vec![0, 1, 4]);
+        assert_eq!(copies, vec![(2, 0), (5, 4)]);
     }
 }
