@@ -27,7 +27,7 @@ pub fn side_by_side(images: &[Image], gap_px: u32) -> Image {
 }
 
 /// 5×7 glyphs, one row per byte (bit 4 is the left column), for the characters that
-/// pane labels use.
+/// pane labels use: letters, digits, '-', '(', ')', '.'; anything else is a space.
 fn glyph(c: char) -> [u8; 7] {
     match c.to_ascii_lowercase() {
         'a' => [
@@ -111,6 +111,45 @@ fn glyph(c: char) -> [u8; 7] {
         '-' => [
             0b00000, 0b00000, 0b00000, 0b11111, 0b00000, 0b00000, 0b00000,
         ],
+        '0' => [
+            0b01110, 0b10001, 0b10011, 0b10101, 0b11001, 0b10001, 0b01110,
+        ],
+        '1' => [
+            0b00100, 0b01100, 0b00100, 0b00100, 0b00100, 0b00100, 0b01110,
+        ],
+        '2' => [
+            0b01110, 0b10001, 0b00001, 0b00010, 0b00100, 0b01000, 0b11111,
+        ],
+        '3' => [
+            0b11111, 0b00010, 0b00100, 0b00010, 0b00001, 0b10001, 0b01110,
+        ],
+        '4' => [
+            0b00010, 0b00110, 0b01010, 0b10010, 0b11111, 0b00010, 0b00010,
+        ],
+        '5' => [
+            0b11111, 0b10000, 0b11110, 0b00001, 0b00001, 0b10001, 0b01110,
+        ],
+        '6' => [
+            0b00110, 0b01000, 0b10000, 0b11110, 0b10001, 0b10001, 0b01110,
+        ],
+        '7' => [
+            0b11111, 0b00001, 0b00010, 0b00100, 0b01000, 0b01000, 0b01000,
+        ],
+        '8' => [
+            0b01110, 0b10001, 0b10001, 0b01110, 0b10001, 0b10001, 0b01110,
+        ],
+        '9' => [
+            0b01110, 0b10001, 0b10001, 0b01111, 0b00001, 0b00010, 0b01100,
+        ],
+        '(' => [
+            0b00010, 0b00100, 0b01000, 0b01000, 0b01000, 0b00100, 0b00010,
+        ],
+        ')' => [
+            0b01000, 0b00100, 0b00010, 0b00010, 0b00010, 0b00100, 0b01000,
+        ],
+        '.' => [
+            0b00000, 0b00000, 0b00000, 0b00000, 0b00000, 0b01100, 0b01100,
+        ],
         _ => [0; 7],
     }
 }
@@ -168,5 +207,20 @@ mod tests {
             Vec3::splat(0.02),
             "padding below the shorter pane"
         );
+    }
+
+    #[test]
+    fn every_label_character_has_its_own_glyph() {
+        // What study labels print: "rays 4 spp", "coverage (masks)", "rho 0.25".
+        let chars: Vec<char> = ('a'..='z').chain('0'..='9').chain("-().".chars()).collect();
+        for &c in &chars {
+            assert!(glyph(c).iter().any(|&row| row != 0), "{c:?} has no glyph");
+        }
+        for (i, &a) in chars.iter().enumerate() {
+            for &b in &chars[i + 1..] {
+                assert_ne!(glyph(a), glyph(b), "{a:?} and {b:?} look the same");
+            }
+        }
+        assert_eq!(glyph(' '), [0; 7]);
     }
 }
