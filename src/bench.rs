@@ -93,11 +93,18 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
         rays,
         100.0 * hits as f64 / rays as f64
     );
-    if threads > 1 {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .map_err(|e| Error::Usage(format!("cannot start a 1-thread pool: {e}")))?;
+    // One pool for every 1-thread figure, built only when there is a comparison to make.
+    let one_thread = if threads > 1 {
+        Some(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(1)
+                .build()
+                .map_err(|e| Error::Usage(format!("cannot start a 1-thread pool: {e}")))?,
+        )
+    } else {
+        None
+    };
+    if let Some(pool) = &one_thread {
         let (one_secs, _) = pool.install(|| {
             best_of(repeat, || {
                 primary::trace(&scene, &accel, spp, settings.seed)
@@ -130,11 +137,7 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
             frame.fragments.len(),
             all_secs / cov_secs
         );
-        if threads > 1 && overlap == crate::render::coverage::Overlap::Masks {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(1)
-                .build()
-                .map_err(|e| Error::Usage(format!("cannot start a 1-thread pool: {e}")))?;
+        if let (Some(pool), crate::render::coverage::Overlap::Masks) = (&one_thread, overlap) {
             let (one_secs, _) = pool.install(|| {
                 best_of(repeat, || {
                     crate::render::coverage::rasterise(&scene, &skin_accel, overlap)

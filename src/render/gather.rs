@@ -265,6 +265,12 @@ fn coarse_skin_hits(frame: &PrimaryFrame, shaded: &[u32]) -> (Vec<u32>, Vec<(u32
     (gathered, copies)
 }
 
+/// Where every fragment reads the cache, and which fragments are shaded at the hit:
+/// both follow the layout, so they are made together.
+pub fn fragment_reads(frame: &PrimaryFrame, layout: &CacheLayout) -> (Vec<[Taps; 2]>, Vec<u32>) {
+    (fragment_taps(frame, layout), shaded_hits(frame, layout))
+}
+
 /// The fragments a pass shades at the hit (`run_hits`): skin hits, and strand hits
 /// with a lobe their strand does not cache. Listing them once per layout spares
 /// every pass a walk over all fragments, most of which only read the cache.

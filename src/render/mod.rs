@@ -309,8 +309,7 @@ impl Renderer {
             effective_cache(&self.look, &self.settings),
         );
         self.stats.plan.cache = Some(layout.summary());
-        self.taps = gather::fragment_taps(frame, &layout);
-        self.shaded = gather::shaded_hits(frame, &layout);
+        (self.taps, self.shaded) = gather::fragment_reads(frame, &layout);
         self.stats.time("cache layout", t.elapsed().as_secs_f64());
         self.layout = Some(layout);
     }
@@ -449,8 +448,7 @@ impl Renderer {
                 }
             }
         }
-        self.taps = gather::fragment_taps(frame, &layout);
-        self.shaded = gather::shaded_hits(frame, &layout);
+        (self.taps, self.shaded) = gather::fragment_reads(frame, &layout);
         self.stats.time("cache layout", t.elapsed().as_secs_f64());
         self.layout = Some(layout);
         carried
