@@ -151,23 +151,43 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
             );
         }
     }
-    // Gather: one progressive pass over the primary fragments, as the preset sets it.
+    // Gather: one progressive pass over the primary fragments per occlusion mode,
+    // as the preset sets the rest, over one shared primary pass and cache layout.
     let mut renderer = crate::render::Renderer::new(scene, preset.look(), settings_for_gather);
     renderer.primary();
-    let t = Instant::now();
-    renderer.run_pass();
-    let gather_secs = t.elapsed().as_secs_f64();
-    let g = renderer.stats().rays.gather();
+    let pixels = (w as f64) * (h as f64);
+    for occlusion in crate::shading::Occlusion::ALL {
+        let mut look = renderer.look.clone();
+        look.occlusion = occlusion;
+        renderer.set_look(look);
+        let before = renderer.stats().rays.clone();
+        let t = Instant::now();
+        renderer.run_pass();
+        let gather_secs = t.elapsed().as_secs_f64();
+        let after = renderer.stats().rays.clone();
+        let g = after.gather() - before.gather();
+        let _ = writeln!(
+            out,
+            "  gather pass      {:>9.3} ms   {:.2} M gather rays/s, occlusion {:<10} ({} rays: {} diffuse, {} specular, {} skin)",
+            gather_secs * 1e3,
+            g as f64 / gather_secs / 1e6,
+            occlusion.name(),
+            g,
+            after.diffuse - before.diffuse,
+            after.specular - before.specular,
+            after.skin - before.skin,
+        );
+    }
+    let (resolve_secs, _) = best_of(repeat, || {
+        renderer.forget_image();
+        renderer.resolve().pixels.len()
+    });
     let _ = writeln!(
         out,
-        "  gather pass      {:>9.3} ms   {:.2} M gather rays/s ({} rays: {} diffuse, {} specular, {} skin; occlusion {})",
-        gather_secs * 1e3,
-        g as f64 / gather_secs / 1e6,
-        g,
-        renderer.stats().rays.diffuse,
-        renderer.stats().rays.specular,
-        renderer.stats().rays.skin,
-        renderer.plan().occlusion
+        "  resolve          {:>9.3} ms   {:.1} ns per pixel ({} fragments; cache reads or direct sums, skin, background)",
+        resolve_secs * 1e3,
+        resolve_secs / pixels * 1e9,
+        renderer.fragment_count()
     );
     Ok(out)
 }

@@ -11,6 +11,7 @@ pub mod cache;
 pub mod io;
 pub mod preset;
 pub mod render;
+pub mod report;
 pub mod rng;
 pub mod scene;
 pub mod shading;

@@ -5,6 +5,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
+mod report_cli;
+
 use clap::{Parser, Subcommand};
 use furgather::{Aov, Error, Preset, Renderer};
 
@@ -39,6 +41,9 @@ struct SizeArgs {
     /// How coverage composites overlapping strands: sub-pixel masks or alpha.
     #[arg(long, value_parser = ["masks", "alpha"])]
     overlap: Option<String>,
+    /// Override the preset's number of strands (grown fur only).
+    #[arg(long)]
+    strands: Option<u32>,
 }
 
 #[derive(clap::Args, Clone)]
@@ -156,6 +161,19 @@ enum Command {
         #[command(flatten)]
         size: SizeArgs,
     },
+    /// Error against run time: every configuration (samplers x cache x occlusion
+    /// modes x primary method) along a ladder of budgets, against a ray-traced
+    /// true-hair reference kept on disk; writes report.md, error_vs_time.csv and
+    /// .png and the images into OUTPUT.
+    Report {
+        preset: Option<PathBuf>,
+        #[arg(short, long, default_value = "report")]
+        output: PathBuf,
+        #[command(flatten)]
+        report: report_cli::ReportArgs,
+        #[command(flatten)]
+        size: SizeArgs,
+    },
     /// Write a preset's strands in Cem Yuksel's .hair format.
     ExportHair {
         preset: Option<PathBuf>,
@@ -182,6 +200,10 @@ enum Command {
         /// Instead: the viewer's β change → updated image latency (no window).
         #[arg(long)]
         viewer: bool,
+        /// Instead: time and peak memory of one coverage frame (primary, layout,
+        /// one pass) at each of these strand counts, each in its own process.
+        #[arg(long)]
+        scaling: Option<String>,
         #[command(flatten)]
         size: SizeArgs,
     },
@@ -205,6 +227,10 @@ fn apply_size(preset: &mut Preset, size: &SizeArgs) -> Result<(), Error> {
     }
     if let Some(passes) = size.passes {
         preset.file.render.passes = passes;
+    }
+    if let Some(n) = size.strands {
+        preset.file.fur.strands = Some(n);
+        preset.file.fur.density = None;
     }
     if let Some(m) = size
         .primary
@@ -455,12 +481,32 @@ fn run(cli: Cli) -> Result<(), Error> {
             println!("scene built in {secs:.3} s");
             Ok(())
         }
+        Command::Report {
+            preset,
+            output,
+            report,
+            size,
+        } => {
+            let mut p = furgather::load_preset(preset.as_deref())?;
+            apply_size(&mut p, &size)?;
+            report_cli::run(&p, &report, &output)
+        }
+        Command::Bench {
+            preset,
+            scaling: Some(counts),
+            size,
+            ..
+        } => {
+            let path = preset.unwrap_or_else(|| PathBuf::from("presets/paper.toml"));
+            bench_scaling(&path, &counts, &size)
+        }
         Command::Bench {
             preset,
             repeat,
             samplers,
             viewer: true,
             size,
+            ..
         } => {
             let mut p = match preset {
                 Some(path) => Preset::load(&path)?,
@@ -477,6 +523,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             samplers,
             viewer: false,
             size,
+            ..
         } => {
             let path = preset.unwrap_or_else(|| PathBuf::from("presets/paper.toml"));
             let mut p = Preset::load(&path)?;
@@ -489,6 +536,92 @@ fn run(cli: Cli) -> Result<(), Error> {
             Ok(())
         }
     }
+}
+
+/// Each strand count rendered by a child `furgather render` (coverage, one pass), so
+/// each peak memory figure is that count's alone; wall time is the child's whole
+/// run, fur generation and BVHs included.
+fn bench_scaling(preset: &std::path::Path, counts: &str, size: &SizeArgs) -> Result<(), Error> {
+    let counts: Vec<u32> = counts
+        .split(',')
+        .map(|c| c.trim().parse::<u32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| {
+            Error::Usage(format!(
+                "--scaling {counts}: need strand counts like 10000,100000"
+            ))
+        })?;
+    let exe = std::env::current_exe()
+        .map_err(|e| Error::Usage(format!("cannot find this program to run it again: {e}")))?;
+    let dir = tempfile_dir()?;
+    println!(
+        "scaling of {} (coverage, one gather pass), each count in its own process:",
+        preset.display()
+    );
+    let mut previous: Option<(u32, f64)> = None;
+    for n in counts {
+        let stats = dir.join(format!("stats_{n}.json"));
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.arg("render")
+            .arg(preset)
+            .args(["--primary", "coverage", "--passes", "1", "-o"])
+            .arg(dir.join("scaling.png"))
+            .arg("--stats")
+            .arg(&stats)
+            .args(["--strands", &n.to_string()]);
+        if let Some(w) = size.width {
+            cmd.args(["--width", &w.to_string()]);
+        }
+        if let Some(h) = size.height {
+            cmd.args(["--height", &h.to_string()]);
+        }
+        let t = Instant::now();
+        let out = cmd
+            .output()
+            .map_err(|e| Error::Usage(format!("cannot run {}: {e}", exe.display())))?;
+        let wall = t.elapsed().as_secs_f64();
+        if !out.status.success() {
+            return Err(Error::Usage(format!(
+                "{n} strands: {}",
+                String::from_utf8_lossy(&out.stderr).trim()
+            )));
+        }
+        let json: serde_json::Value = std::fs::read_to_string(&stats)
+            .ok()
+            .and_then(|s| serde_json::from_str(&s).ok())
+            .unwrap_or_default();
+        let stage = |name: &str| {
+            json["timings_secs"]
+                .as_array()
+                .and_then(|a| a.iter().find(|e| e[0] == name))
+                .and_then(|e| e[1].as_f64())
+                .unwrap_or(f64::NAN)
+        };
+        let peak = json["peak_memory_bytes"].as_f64().unwrap_or(f64::NAN) / (1u64 << 20) as f64;
+        let growth = previous.map_or(String::new(), |(m, t)| {
+            format!(
+                "; x{:.1} the time for x{:.1} the strands",
+                wall / t,
+                n as f64 / m as f64
+            )
+        });
+        println!(
+            "  {n:>8} strands  {wall:>7.2} s wall (primary {:.2} s, cache layout {:.2} s, gather {:.2} s)  peak {peak:>6.0} MiB{growth}",
+            stage("primary"),
+            stage("cache layout"),
+            stage("gather"),
+        );
+        previous = Some((n, wall));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
+fn tempfile_dir() -> Result<PathBuf, Error> {
+    let dir = std::env::temp_dir().join(format!("furgather-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| Error::Usage(format!("cannot create {}: {e}", dir.display())))?;
+    Ok(dir)
 }
 
 /// Writes an animation as a numbered PNG sequence and prints each frame's flicker.

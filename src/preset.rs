@@ -265,6 +265,8 @@ pub struct RenderSection {
     pub ao_samples: u32,
     pub seed: u64,
     pub exposure_stops: f32,
+    /// Send half the gather rays toward the environment's bright parts (MIS).
+    pub env_sampling: bool,
 }
 
 impl Default for RenderSection {
@@ -283,6 +285,7 @@ impl Default for RenderSection {
             ao_samples: r.ao_samples,
             seed: r.seed,
             exposure_stops: r.exposure_stops,
+            env_sampling: r.env_sampling,
         }
     }
 }
@@ -638,6 +641,39 @@ impl Preset {
         Ok(())
     }
 
+    /// Everything that decides what this preset renders: its saved text and the
+    /// bytes of every file it reads (a path that cannot be read stands for itself).
+    /// Studies key cached results on it.
+    pub fn content_bytes(&self) -> Vec<u8> {
+        let mut out = self.to_toml().into_bytes();
+        let f = &self.file;
+        let mut paths: Vec<&str> = Vec::new();
+        if f.environment.kind == "map" {
+            paths.extend(f.environment.map.as_deref());
+        }
+        if f.skin.shape == "mesh" {
+            paths.extend(f.skin.mesh.as_deref());
+        }
+        paths.extend(f.fur.hair_file.as_deref());
+        for e in &f.emissive {
+            if e.shape == "mesh" {
+                paths.extend(e.mesh.as_deref());
+            }
+        }
+        for rel in paths {
+            out.extend_from_slice(rel.as_bytes());
+            match self.embedded(rel) {
+                Some(bytes) => out.extend_from_slice(bytes),
+                None => {
+                    if let Ok(bytes) = std::fs::read(self.resolve(rel)) {
+                        out.extend_from_slice(&bytes);
+                    }
+                }
+            }
+        }
+        out
+    }
+
     fn resolve(&self, rel: &str) -> PathBuf {
         match &self.base_dir {
             Some(base) => base.join(rel),
@@ -690,6 +726,7 @@ impl Preset {
             seed: r.seed,
             gather_seed: r.seed,
             exposure_stops: r.exposure_stops,
+            env_sampling: r.env_sampling,
             cache: self.file.cache,
             ..RenderSettings::default()
         }

@@ -123,6 +123,8 @@ pub struct SceneAccel {
     pub hair: Option<HairBvh>,
     pub skin: Option<SkinBvh>,
     pub objects: Option<ObjectBvh>,
+    /// The environment's importance table (not a BVH, but built and kept alike).
+    pub env: Option<crate::scene::env_sampling::EnvSampler>,
     pub hair_build_secs: f64,
     pub skin_build_secs: f64,
 }

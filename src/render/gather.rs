@@ -18,7 +18,7 @@ use crate::cache::{CacheLayout, CacheLobe, Taps};
 use crate::rng::Rng;
 use crate::scene::Scene;
 use crate::shading::cone_shell::{ConeShell, Lobe};
-use crate::shading::gather::{gather_lobe, LobeSum};
+use crate::shading::gather::{gather_lobe_mis, LobeSum};
 use crate::shading::{occlusion, Look, Occlusion};
 
 /// Running sums of one fragment: diffuse (or skin irradiance) and specular.
@@ -62,6 +62,8 @@ impl std::ops::AddAssign for GatherRays {
 struct Lighting<'a> {
     scene: &'a Scene,
     accel: &'a SceneAccel,
+    /// Where hair lobes also sample the environment (the plan's choice).
+    env: Option<&'a crate::scene::env_sampling::EnvSampler>,
     occlusion: Occlusion,
     rho: f32,
 }
@@ -176,6 +178,11 @@ impl PassContext<'_> {
         Lighting {
             scene: self.scene,
             accel: self.accel,
+            env: self
+                .accel
+                .env
+                .as_ref()
+                .filter(|_| self.settings.env_sampling),
             occlusion: self.look.occlusion,
             rho: self.look.density_rho,
         }
@@ -428,9 +435,10 @@ fn run_nodes(
                         normal: ctx.scene.fur.root_normals[node.strand as usize],
                     };
                     let shell = ConeShell::new(lobe, node.tangent, node.eye, blur);
-                    gather_lobe(
+                    gather_lobe_mis(
                         &shell,
                         &ctx.settings.sampler,
+                        lighting.env,
                         n,
                         &mut rng,
                         scratch,
@@ -486,9 +494,10 @@ impl HitPoint<'_> {
         };
         let shell = ConeShell::new(lobe, f.surface.tangent, -f.view_dir, blur);
         let lighting = self.lighting;
-        gather_lobe(
+        gather_lobe_mis(
             &shell,
             &ctx.settings.sampler,
+            lighting.env,
             n,
             rng,
             scratch,

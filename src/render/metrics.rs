@@ -26,6 +26,25 @@ pub fn relative_rmse(image: &Image, reference: &Image, mask: impl Fn(usize) -> b
     }
 }
 
+/// Relative MSE of luminance over `mask`: the mean of (x − r)² / (r² + ε), with
+/// ε = 0.01 so dark pixels do not dominate (the usual relMSE of the denoising
+/// literature).
+pub fn relative_mse(image: &Image, reference: &Image, mask: impl Fn(usize) -> bool) -> f64 {
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for (i, (x, r)) in image.pixels.iter().zip(&reference.pixels).enumerate() {
+        if mask(i) {
+            let (lx, lr) = (luminance(*x), luminance(*r));
+            sum += (lx - lr) * (lx - lr) / (lr * lr + 0.01);
+            n += 1;
+        }
+    }
+    if n > 0 {
+        sum / n as f64
+    } else {
+        0.0
+    }
+}
+
 /// The render's own error estimate, from the spread of its passes: pass k's own
 /// estimate is k·I_k − (k − 1)·I_(k−1) (exact for plain means, and close for the
 /// self-normalised sums), and the variance of the mean of n passes is the sample
@@ -113,6 +132,14 @@ mod tests {
         }
         assert!((relative_rmse(&x, &r, |_| true) - 0.1).abs() < 1e-6);
         assert_eq!(relative_rmse(&r, &r, |_| true), 0.0);
+        // relMSE of a 10% error on luminance l is 0.01·l²/(l² + 0.01), per pixel.
+        let expected: f64 = [1.0f64, 2.0, 3.0, 4.0]
+            .iter()
+            .map(|l| 0.01 * l * l / (l * l + 0.01))
+            .sum::<f64>()
+            / 4.0;
+        assert!((relative_mse(&x, &r, |_| true) - expected).abs() < 1e-6);
+        assert_eq!(relative_mse(&r, &r, |_| true), 0.0);
     }
 
     /// Passes whose pixels are i.i.d. with known variance: the estimate must match

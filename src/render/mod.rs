@@ -115,6 +115,9 @@ pub struct RenderSettings {
     pub aov: Aov,
     /// The reflection cache's densities and lattice mode (DESIGN.md step 3).
     pub cache: CacheSettings,
+    /// Gather half the rays from the environment's own density (MIS with the
+    /// cone-shell's), where the environment is not constant.
+    pub env_sampling: bool,
 }
 
 impl Default for RenderSettings {
@@ -136,6 +139,7 @@ impl Default for RenderSettings {
             exposure_stops: 0.0,
             aov: Aov::Beauty,
             cache: CacheSettings::default(),
+            env_sampling: true,
         }
     }
 }
@@ -219,6 +223,7 @@ impl Renderer {
             passes: 0,
             plan,
             coverage: None,
+            peak_memory_bytes: None,
         };
         if stats.plan.object_bvh {
             let t = Instant::now();
@@ -227,6 +232,11 @@ impl Renderer {
         }
         if accel.hair.is_some() {
             stats.time("hair bvh", accel.hair_build_secs);
+        }
+        if stats.plan.env_sampling {
+            let t = Instant::now();
+            accel.env = crate::scene::env_sampling::EnvSampler::build(&scene.environment);
+            stats.time("env sampler", t.elapsed().as_secs_f64());
         }
         if accel.skin.is_some() {
             stats.time("skin bvh", accel.skin_build_secs);
@@ -338,6 +348,7 @@ impl Renderer {
         let both = look.occlusion != old_look.occlusion
             || look.density_rho != old_look.density_rho
             || settings.sampler != old_settings.sampler
+            || settings.env_sampling != old_settings.env_sampling
             || settings.gather_seed != old_settings.gather_seed;
         inv.diffuse = both || look.blur_diffuse_rad != old_look.blur_diffuse_rad;
         inv.specular = both || look.blur_specular_rad != old_look.blur_specular_rad;
@@ -394,6 +405,11 @@ impl Renderer {
             let t = Instant::now();
             self.accel.hair = Some(crate::accel::HairBvh::build(&self.scene.fur));
             self.stats.time("hair bvh", t.elapsed().as_secs_f64());
+        }
+        if self.stats.plan.env_sampling && self.accel.env.is_none() {
+            let t = Instant::now();
+            self.accel.env = crate::scene::env_sampling::EnvSampler::build(&self.scene.environment);
+            self.stats.time("env sampler", t.elapsed().as_secs_f64());
         }
     }
 
@@ -703,6 +719,11 @@ impl Renderer {
             stats.time(stage, t.elapsed().as_secs_f64());
             img
         })
+    }
+
+    /// Forgets the resolved image so the next `resolve` runs again (benchmarks).
+    pub fn forget_image(&mut self) {
+        self.image = None;
     }
 
     /// The image resolved last, if nothing has changed since.

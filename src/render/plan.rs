@@ -29,6 +29,9 @@ pub struct Plan {
     pub environment: String,
     /// Environment texture lookups happen only for a map or sky.
     pub env_lookups: bool,
+    /// Half of each lobe's gather rays drawn from the environment (MIS): only when
+    /// gathering under a map or sky with the setting on.
+    pub env_sampling: bool,
     pub aov: Aov,
     /// Ambient-occlusion rays per primary sample (0 unless the ao output is asked for).
     pub ao_rays_per_sample: u32,
@@ -87,6 +90,7 @@ impl Plan {
             object_bvh: gathering && emitters > 0,
             environment: scene.environment.describe(),
             env_lookups: !scene.environment.is_constant(),
+            env_sampling: gathering && settings.env_sampling && !scene.environment.is_constant(),
             aov: settings.aov,
             ao_rays_per_sample: if settings.aov == Aov::Ao {
                 settings.ao_samples
@@ -202,6 +206,12 @@ impl std::fmt::Display for Plan {
                         (false, false) => ", no occlusion rays",
                     }
                 )?;
+                if self.env_sampling {
+                    writeln!(
+                        f,
+                        "               half of each hair lobe's rays sampled from the environment (MIS)"
+                    )?;
+                }
                 writeln!(f, "  cache        {}", self.cache_mode)?;
                 if let Some(c) = &self.cache {
                     writeln!(

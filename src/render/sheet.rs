@@ -27,7 +27,7 @@ pub fn side_by_side(images: &[Image], gap_px: u32) -> Image {
 }
 
 /// 5×7 glyphs, one row per byte (bit 4 is the left column), for the characters that
-/// pane labels use: letters, digits, '-', '(', ')', '.'; anything else is a space.
+/// labels use: letters, digits, '-', '(', ')', '.', '/', '%'; anything else is a space.
 fn glyph(c: char) -> [u8; 7] {
     match c.to_ascii_lowercase() {
         'a' => [
@@ -150,15 +150,21 @@ fn glyph(c: char) -> [u8; 7] {
         '.' => [
             0b00000, 0b00000, 0b00000, 0b00000, 0b00000, 0b01100, 0b01100,
         ],
+        '/' => [
+            0b00001, 0b00010, 0b00010, 0b00100, 0b01000, 0b01000, 0b10000,
+        ],
+        '%' => [
+            0b11001, 0b11010, 0b00010, 0b00100, 0b01000, 0b01011, 0b10011,
+        ],
         _ => [0; 7],
     }
 }
 
 /// Writes `text` into the image's top-left corner, white on a dark box, at `scale`
 /// pixels per font pixel.
-pub fn label(img: &mut Image, text: &str, scale: u32) {
+pub fn label(img: &mut Image, s: &str, scale: u32) {
     let (cw, ch) = (6 * scale, 9 * scale);
-    let box_w = (text.chars().count() as u32 * cw + 2 * scale).min(img.width);
+    let box_w = (s.chars().count() as u32 * cw + 2 * scale).min(img.width);
     let box_h = ch.min(img.height);
     for y in 0..box_h {
         for x in 0..box_w {
@@ -166,7 +172,13 @@ pub fn label(img: &mut Image, text: &str, scale: u32) {
             *p *= 0.25;
         }
     }
-    for (i, c) in text.chars().enumerate() {
+    text(img, scale, scale, s, scale, Vec3::ONE);
+}
+
+/// Draws `s` with its top-left corner at (x0, y0), clipped to the image.
+pub fn text(img: &mut Image, x0: u32, y0: u32, s: &str, scale: u32, color: Vec3) {
+    let cw = 6 * scale;
+    for (i, c) in s.chars().enumerate() {
         let rows = glyph(c);
         for (ry, bits) in rows.iter().enumerate() {
             for rx in 0..5u32 {
@@ -175,10 +187,10 @@ pub fn label(img: &mut Image, text: &str, scale: u32) {
                 }
                 for sy in 0..scale {
                     for sx in 0..scale {
-                        let x = scale + i as u32 * cw + rx * scale + sx;
-                        let y = scale + ry as u32 * scale + sy;
+                        let x = x0 + i as u32 * cw + rx * scale + sx;
+                        let y = y0 + ry as u32 * scale + sy;
                         if x < img.width && y < img.height {
-                            img.pixels[(y * img.width + x) as usize] = Vec3::ONE;
+                            img.pixels[(y * img.width + x) as usize] = color;
                         }
                     }
                 }
@@ -212,7 +224,10 @@ mod tests {
     #[test]
     fn every_label_character_has_its_own_glyph() {
         // What study labels print: "rays 4 spp", "coverage (masks)", "rho 0.25".
-        let chars: Vec<char> = ('a'..='z').chain('0'..='9').chain("-().".chars()).collect();
+        let chars: Vec<char> = ('a'..='z')
+            .chain('0'..='9')
+            .chain("-()./%".chars())
+            .collect();
         for &c in &chars {
             assert!(glyph(c).iter().any(|&row| row != 0), "{c:?} has no glyph");
         }

@@ -35,6 +35,17 @@ pub struct Stats {
     pub passes: u32,
     /// What the coverage rasteriser did (primary = coverage).
     pub coverage: Option<super::coverage::CoverageStats>,
+    /// The process's peak resident memory so far (Linux; None elsewhere), filled in
+    /// when the stats are written.
+    pub peak_memory_bytes: Option<u64>,
+}
+
+/// Peak resident set size of this process (VmHWM), where the OS tells it.
+pub fn peak_memory_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
 }
 
 impl Stats {
@@ -54,7 +65,12 @@ impl Stats {
     }
 
     pub fn to_json(&self) -> String {
-        serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
+        let with_memory = Stats {
+            peak_memory_bytes: peak_memory_bytes(),
+            ..self.clone()
+        };
+        serde_json::to_string_pretty(&with_memory)
+            .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
     }
 
     pub fn summary(&self) -> String {
@@ -67,6 +83,9 @@ impl Stats {
             "rays: {} primary, {} ao, {} diffuse, {} specular, {} skin ({} passes)\n",
             r.primary, r.ao, r.diffuse, r.specular, r.skin, self.passes
         );
+        if let Some(b) = peak_memory_bytes() {
+            s += &format!("peak memory: {:.0} MiB\n", b as f64 / (1 << 20) as f64);
+        }
         s
     }
 }

@@ -3,6 +3,7 @@
 
 pub mod camera;
 pub mod env;
+pub mod env_sampling;
 pub mod fur;
 pub mod hair_file;
 pub mod mesh;

@@ -109,6 +109,41 @@ impl ConeShell {
         w.clamp(0.0, 1.0)
     }
 
+    /// ∫ w' dω over the shell: 2π ∫ taper(θ) sin θ dθ on [θmin, θmax], by 12-point
+    /// Gauss–Legendre (the integrand is a low-order trigonometric polynomial, so
+    /// this is exact to ~1e-12, and it avoids the closed form's cancellation at
+    /// small β). Zero for a ring of no width.
+    pub fn weight_integral(&self) -> f64 {
+        const X: [f64; 6] = [
+            0.125_233_408_511_468_9,
+            0.367_831_498_998_180_2,
+            0.587_317_954_286_617_4,
+            0.769_902_674_194_304_7,
+            0.904_117_256_370_474_9,
+            0.981_560_634_246_719_3,
+        ];
+        const W: [f64; 6] = [
+            0.249_147_045_813_402_8,
+            0.233_492_536_538_354_8,
+            0.203_167_426_723_065_9,
+            0.160_078_328_543_346_2,
+            0.106_939_325_995_318_4,
+            0.047_175_336_386_511_8,
+        ];
+        let (lo, hi) = self.bounds();
+        if self.z_span() <= 0.0 || hi <= lo {
+            return 0.0;
+        }
+        let (mid, half) = (0.5 * (lo + hi), 0.5 * (hi - lo));
+        let f = |theta: f64| self.taper(theta) * theta.sin();
+        let sum: f64 = X
+            .iter()
+            .zip(W)
+            .map(|(x, w)| w * (f(mid - half * x) + f(mid + half * x)))
+            .sum();
+        std::f64::consts::TAU * half * sum
+    }
+
     /// Weight of a direction (zero outside the shell).
     pub fn weight(&self, dir: Vec3) -> f32 {
         let d = dir.as_dvec3();

@@ -14,6 +14,7 @@ use glam::Vec3;
 use super::cone_shell::ConeShell;
 use super::sampling::Sampler;
 use crate::rng::Rng;
+use crate::scene::env_sampling::EnvSampler;
 
 /// Running sums of one lobe at one shading point.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -51,9 +52,66 @@ pub fn gather_lobe(
     n: u32,
     rng: &mut Rng,
     scratch: &mut Vec<(f32, f32)>,
+    incident: impl FnMut(Vec3) -> Vec3,
+    sum: &mut LobeSum,
+) {
+    gather_lobe_mis(shell, sampler, None, n, rng, scratch, incident, sum)
+}
+
+/// As `gather_lobe`, and with an environment sampler half the rays are drawn from
+/// it instead, each ray's weight w'/(n_s·p_s + n_e·p_e) (the balance heuristic over
+/// both techniques, solid-angle densities): the numerator is then an unbiased MIS
+/// estimate of ∫w'VL, and the denominator is ∫w' itself (`weight_integral`), not
+/// its estimate. Self-normalising here would undo what MIS buys: with a bright
+/// sun, the environment's rays go to the sun and estimate ∫w' poorly, and the
+/// noisy denominator both adds noise and biases the ratio (measured: +7% at 8
+/// rays). A small bright source is found by the environment's rays while the
+/// shell's keep the rest. A ring of zero width (no density) or a single ray keeps
+/// to the shell alone, self-normalised. A point sees the same choice every pass:
+/// n, the shell and the environment are fixed per point.
+#[allow(clippy::too_many_arguments)]
+pub fn gather_lobe_mis(
+    shell: &ConeShell,
+    sampler: &Sampler,
+    env: Option<&EnvSampler>,
+    n: u32,
+    rng: &mut Rng,
+    scratch: &mut Vec<(f32, f32)>,
     mut incident: impl FnMut(Vec3) -> Vec3,
     sum: &mut LobeSum,
 ) {
+    let integral = shell.weight_integral();
+    let env = env.filter(|_| n >= 2 && integral > 0.0);
+    if let Some(env) = env {
+        let n_env = n / 2;
+        let n_shell = n - n_env;
+        let (ns, ne) = (n_shell as f32, n_env as f32);
+        crate::rng::stratified_2d(n_shell, rng, scratch);
+        for &(x1, x2) in scratch.iter() {
+            let s = shell.sample(sampler, x1, x2);
+            if s.weight <= 0.0 || !(s.pdf > 0.0 && s.pdf.is_finite()) {
+                continue;
+            }
+            let w = s.weight / (ns * s.pdf + ne * env.pdf(s.dir));
+            sum.radiance += w * incident(s.dir);
+        }
+        crate::rng::stratified_2d(n_env, rng, scratch);
+        for &(x1, x2) in scratch.iter() {
+            let (dir, pe) = env.sample(x1, x2);
+            let weight = shell.weight(dir);
+            if weight <= 0.0 {
+                // Outside the shell: no weight, so no ray.
+                continue;
+            }
+            let w = weight / (ns * shell.pdf(sampler, dir) + ne * pe);
+            if w.is_finite() && w > 0.0 {
+                sum.radiance += w * incident(dir);
+            }
+        }
+        sum.weight += integral as f32;
+        sum.passes += 1;
+        return;
+    }
     // Stratified (ξ1, ξ2): a pass of n rays covers the shell evenly in both.
     crate::rng::stratified_2d(n, rng, scratch);
     for &(x1, x2) in scratch.iter() {
@@ -194,6 +252,157 @@ mod tests {
                     err.cmple(5.0 * se + Vec3::splat(2e-4)).all(),
                     "{lobe:?} β {beta_deg} {}: {mean} vs {exact} (se {se})",
                     sampler.name()
+                );
+            }
+        }
+    }
+
+    /// A sky with a small sun 200× brighter than the rest (the forest map's kind).
+    fn sunny(d: Vec3) -> Vec3 {
+        let sun = Vec3::new(0.3, 0.8, 0.52).normalize();
+        let base = Vec3::new(0.3, 0.35, 0.4) * (0.5 + 0.5 * d.y.max(0.0));
+        if d.dot(sun) > 0.995 {
+            base + Vec3::splat(200.0)
+        } else {
+            base
+        }
+    }
+
+    /// Batch means of `batches` independent n-ray gathers: (mean, standard error, variance of one batch).
+    fn batch_stats(batches: usize, mut one: impl FnMut() -> Vec3) -> (Vec3, Vec3, Vec3) {
+        let means: Vec<Vec3> = (0..batches).map(|_| one()).collect();
+        let mean = means.iter().copied().sum::<Vec3>() / batches as f32;
+        let var = means
+            .iter()
+            .map(|m| (*m - mean) * (*m - mean))
+            .sum::<Vec3>()
+            / (batches - 1) as f32;
+        (
+            mean,
+            (var / batches as f32).max(Vec3::splat(1e-12)).powf(0.5),
+            var,
+        )
+    }
+
+    /// Under MIS the denominator is exact and the numerator an estimate, so a white
+    /// furnace reads 1 in expectation: over 2000 gathers of 8 rays, within 5
+    /// standard errors, for wide and narrow lobes and every sampler.
+    #[test]
+    fn env_sampling_reads_one_in_a_white_furnace_on_average() {
+        let env = EnvSampler::from_fn(64, 32, sunny).unwrap();
+        let mut rng = Rng::new(12);
+        let mut scratch = Vec::new();
+        for k in 0..12 {
+            let t = random_unit(&mut rng);
+            let e = random_unit(&mut rng);
+            let beta = (2.0 + 7.5 * k as f32).to_radians();
+            let lobe = if k % 2 == 0 {
+                Lobe::Diffuse
+            } else {
+                Lobe::Specular
+            };
+            let shell = ConeShell::new(lobe, t, e, beta);
+            for sampler in SAMPLERS {
+                let (mean, se, _) = batch_stats(2000, || {
+                    let mut sum = LobeSum::default();
+                    gather_lobe_mis(
+                        &shell,
+                        &sampler,
+                        Some(&env),
+                        8,
+                        &mut rng,
+                        &mut scratch,
+                        |_| Vec3::ONE,
+                        &mut sum,
+                    );
+                    sum.mean()
+                });
+                assert!(
+                    (mean.x - 1.0).abs() < 5.0 * se.x + 1e-4,
+                    "β {} {}: {mean} (se {se})",
+                    beta.to_degrees(),
+                    sampler.name()
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_weight_integral_matches_quadrature() {
+        let mut rng = Rng::new(4);
+        for _ in 0..40 {
+            let t = random_unit(&mut rng);
+            let e = random_unit(&mut rng);
+            let beta = 1e-3 + rng.next_f32() * std::f32::consts::FRAC_PI_2;
+            let shell = ConeShell::new(Lobe::Diffuse, t, e, beta);
+            let (lo, hi) = shell.bounds();
+            let m = 20_000;
+            let quad: f64 = (0..m)
+                .map(|i| {
+                    let th = lo + (hi - lo) * (i as f64 + 0.5) / m as f64;
+                    shell.taper(th) * th.sin()
+                })
+                .sum::<f64>()
+                * (hi - lo)
+                / m as f64
+                * std::f64::consts::TAU;
+            let got = shell.weight_integral();
+            assert!((got / quad - 1.0).abs() < 1e-6, "β {beta}: {got} vs {quad}");
+        }
+    }
+
+    /// MIS with the environment is unbiased (quadrature, 5 standard errors) and,
+    /// under a small sun, far less noisy than the shell's own samples.
+    #[test]
+    fn env_sampling_is_unbiased_and_finds_the_sun() {
+        let env = EnvSampler::from_fn(256, 128, sunny).unwrap();
+        let mut rng = Rng::new(77);
+        let mut scratch = Vec::new();
+        let t = Vec3::new(0.9, 0.1, -0.3).normalize();
+        let e = Vec3::new(-0.2, 0.1, 0.97).normalize();
+        for (lobe, beta_deg) in [
+            (Lobe::Diffuse, 90f32),
+            (Lobe::Diffuse, 40.0),
+            (Lobe::Specular, 30.0),
+        ] {
+            let shell = ConeShell::new(lobe, t, e, beta_deg.to_radians());
+            let exact = quadrature(&shell, t, sunny);
+            for sampler in SAMPLERS {
+                // 8 rays a batch (a few passes' worth): with the exact denominator there
+                // is no ratio bias left to allow for, however few the rays.
+                let (batches, n) = (4000, 8);
+                let mut run = |env: Option<&EnvSampler>| {
+                    batch_stats(batches, || {
+                        let mut sum = LobeSum::default();
+                        gather_lobe_mis(
+                            &shell,
+                            &sampler,
+                            env,
+                            n,
+                            &mut rng,
+                            &mut scratch,
+                            sunny,
+                            &mut sum,
+                        );
+                        sum.mean()
+                    })
+                };
+                let (mean, se, var) = run(Some(&env));
+                let (_, _, var_shell) = run(None);
+                let err = (mean - exact).abs();
+                assert!(
+                    err.cmple(5.0 * se + Vec3::splat(1e-4)).all(),
+                    "{lobe:?} β {beta_deg} {}: {mean} vs {exact} (se {se})",
+                    sampler.name()
+                );
+                // With 4000 batches each variance is known to ~3%: a ratio under 0.5
+                // is no accident.
+                assert!(
+                    var.x < 0.5 * var_shell.x,
+                    "{lobe:?} β {beta_deg} {}: variance {} with the environment vs {} without",
+                    sampler.name(),
+                    var.x,
+                    var_shell.x
                 );
             }
         }
