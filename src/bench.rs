@@ -155,11 +155,29 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
     // as the preset sets the rest, over one shared primary pass and cache layout.
     let mut renderer = crate::render::Renderer::new(scene, preset.look(), settings_for_gather);
     renderer.primary();
+    // A first pass lays the cache out; each mode's pass below then regathers every
+    // shading point once (a mode change resets both lobes).
+    let t = Instant::now();
+    renderer.run_pass();
+    let _ = writeln!(
+        out,
+        "  first pass       {:>9.3} ms   cache layout and one pass, occlusion {}",
+        t.elapsed().as_secs_f64() * 1e3,
+        renderer.plan().occlusion
+    );
     let pixels = (w as f64) * (h as f64);
-    for occlusion in crate::shading::Occlusion::ALL {
-        let mut look = renderer.look.clone();
+    let modes = crate::shading::Occlusion::ALL.map(|o| (o, true));
+    // The same combined pass without environment sampling, for its cost per ray.
+    let base_look = renderer.look.clone();
+    for (occlusion, env_sampling) in modes
+        .into_iter()
+        .chain([(crate::shading::Occlusion::Combined, false)])
+    {
+        let mut look = base_look.clone();
         look.occlusion = occlusion;
-        renderer.set_look(look);
+        let mut settings = renderer.settings.clone();
+        settings.env_sampling = env_sampling;
+        renderer.update(look, settings);
         let before = renderer.stats().rays.clone();
         let t = Instant::now();
         renderer.run_pass();
@@ -168,10 +186,11 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
         let g = after.gather() - before.gather();
         let _ = writeln!(
             out,
-            "  gather pass      {:>9.3} ms   {:.2} M gather rays/s, occlusion {:<10} ({} rays: {} diffuse, {} specular, {} skin)",
+            "  gather pass      {:>9.3} ms   {:.2} M gather rays/s, occlusion {:<10}{} ({} rays: {} diffuse, {} specular, {} skin)",
             gather_secs * 1e3,
             g as f64 / gather_secs / 1e6,
             occlusion.name(),
+            if renderer.plan().env_sampling { ", env MIS" } else { "" },
             g,
             after.diffuse - before.diffuse,
             after.specular - before.specular,

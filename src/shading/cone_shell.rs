@@ -109,11 +109,32 @@ impl ConeShell {
         w.clamp(0.0, 1.0)
     }
 
-    /// ∫ w' dω over the shell: 2π ∫ taper(θ) sin θ dθ on [θmin, θmax], by 12-point
-    /// Gauss–Legendre (the integrand is a low-order trigonometric polynomial, so
-    /// this is exact to ~1e-12, and it avoids the closed form's cancellation at
-    /// small β). Zero for a ring of no width.
+    /// ∫ w' dω over the shell: 2π ∫ taper(θ) sin θ dθ on [θmin, θmax]. In closed
+    /// form, (1 − cos β)·∫ = [θ sin θm / 2 − cos(2θ − θm)/4 + cos β cos θ] between
+    /// the bounds; its terms cancel to O(β³), so below β = 0.05 (relative rounding
+    /// ~1e-12 there) it is integrated by 12-point Gauss–Legendre instead, exact for
+    /// this smooth integrand to far below that. Zero for a ring of no width.
     pub fn weight_integral(&self) -> f64 {
+        let (lo, hi) = self.bounds();
+        if self.z_span() <= 0.0 || hi <= lo {
+            return 0.0;
+        }
+        if self.beta < 0.05 {
+            return self.weight_integral_quadrature();
+        }
+        let (sin_m, cos_m) = (self.sin_mid, self.cos_mid);
+        let cos_b = self.beta.cos();
+        let f = |th: f64| {
+            let (s2, c2) = (2.0 * th).sin_cos();
+            // cos(2θ − θm) = cos 2θ cos θm + sin 2θ sin θm.
+            0.5 * th * sin_m - 0.25 * (c2 * cos_m + s2 * sin_m) + cos_b * th.cos()
+        };
+        std::f64::consts::TAU * (f(hi) - f(lo)) / (1.0 - cos_b)
+    }
+
+    /// `weight_integral` by Gauss–Legendre, for narrow shells (and the test that
+    /// checks the closed form).
+    pub fn weight_integral_quadrature(&self) -> f64 {
         const X: [f64; 6] = [
             0.125_233_408_511_468_9,
             0.367_831_498_998_180_2,

@@ -80,9 +80,12 @@ pub fn gather_lobe_mis(
     mut incident: impl FnMut(Vec3) -> Vec3,
     sum: &mut LobeSum,
 ) {
-    let integral = shell.weight_integral();
-    let env = env.filter(|_| n >= 2 && integral > 0.0);
-    if let Some(env) = env {
+    // The integral is needed (and paid for) only where the environment is sampled.
+    let mis = env
+        .filter(|_| n >= 2)
+        .map(|e| (e, shell.weight_integral()))
+        .filter(|(_, integral)| *integral > 0.0);
+    if let Some((env, integral)) = mis {
         let n_env = n / 2;
         let n_shell = n - n_env;
         let (ns, ne) = (n_shell as f32, n_env as f32);
@@ -333,8 +336,10 @@ mod tests {
         for _ in 0..40 {
             let t = random_unit(&mut rng);
             let e = random_unit(&mut rng);
-            let beta = 1e-3 + rng.next_f32() * std::f32::consts::FRAC_PI_2;
-            let shell = ConeShell::new(Lobe::Diffuse, t, e, beta);
+            // Both sides of the closed form's β = 0.05 switch, and the widest shells.
+            let beta = 1e-3 + rng.next_f32().powi(2) * std::f32::consts::FRAC_PI_2;
+            let lobe = if rng.next_f32() < 0.5 { Lobe::Diffuse } else { Lobe::Specular };
+            let shell = ConeShell::new(lobe, t, e, beta);
             let (lo, hi) = shell.bounds();
             let m = 20_000;
             let quad: f64 = (0..m)
@@ -348,6 +353,8 @@ mod tests {
                 * std::f64::consts::TAU;
             let got = shell.weight_integral();
             assert!((got / quad - 1.0).abs() < 1e-6, "β {beta}: {got} vs {quad}");
+            let gl = shell.weight_integral_quadrature();
+            assert!((got / gl - 1.0).abs() < 1e-9, "β {beta}: closed form {got} vs {gl}");
         }
     }
 
