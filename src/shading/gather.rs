@@ -338,7 +338,11 @@ mod tests {
             let e = random_unit(&mut rng);
             // Both sides of the closed form's β = 0.05 switch, and the widest shells.
             let beta = 1e-3 + rng.next_f32().powi(2) * std::f32::consts::FRAC_PI_2;
-            let lobe = if rng.next_f32() < 0.5 { Lobe::Diffuse } else { Lobe::Specular };
+            let lobe = if rng.next_f32() < 0.5 {
+                Lobe::Diffuse
+            } else {
+                Lobe::Specular
+            };
             let shell = ConeShell::new(lobe, t, e, beta);
             let (lo, hi) = shell.bounds();
             let m = 20_000;
@@ -354,7 +358,10 @@ mod tests {
             let got = shell.weight_integral();
             assert!((got / quad - 1.0).abs() < 1e-6, "β {beta}: {got} vs {quad}");
             let gl = shell.weight_integral_quadrature();
-            assert!((got / gl - 1.0).abs() < 1e-9, "β {beta}: closed form {got} vs {gl}");
+            assert!(
+                (got / gl - 1.0).abs() < 1e-9,
+                "β {beta}: closed form {got} vs {gl}"
+            );
         }
     }
 
