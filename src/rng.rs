@@ -94,14 +94,26 @@ pub fn stratified_2d(n: u32, rng: &mut Rng, out: &mut Vec<(f32, f32)>) {
         for i in 0..n {
             out.push(((i as f32 + rng.next_f32()) / n as f32, 0.0));
         }
-        // Shuffle the y strata (Fisher–Yates) so x and y are decorrelated.
-        let mut ys: Vec<u32> = (0..n).collect();
+        // Shuffle the y strata (Fisher–Yates) so x and y are decorrelated. Gathers
+        // call this per shading point and pass with a handful of rays, so small
+        // counts shuffle on the stack instead of allocating.
+        let mut small = [0u32; 32];
+        let mut large = Vec::new();
+        let ys: &mut [u32] = if n as usize <= small.len() {
+            &mut small[..n as usize]
+        } else {
+            large.resize(n as usize, 0);
+            &mut large
+        };
+        for (i, y) in ys.iter_mut().enumerate() {
+            *y = i as u32;
+        }
         for i in (1..n as usize).rev() {
             let j = rng.below(i as u32 + 1) as usize;
             ys.swap(i, j);
         }
-        for (o, y) in out.iter_mut().zip(ys) {
-            o.1 = (y as f32 + rng.next_f32()) / n as f32;
+        for (o, y) in out.iter_mut().zip(ys.iter()) {
+            o.1 = (*y as f32 + rng.next_f32()) / n as f32;
         }
     }
 }

@@ -353,10 +353,12 @@ fn run_hits(
                             if sum.passes < ctx.goal && !cancelled {
                                 let mut rng =
                                     point_rng(ctx.settings.gather_seed, item, tag, sum.passes);
-                                point.gather_strand(ctx, lobe, n, sum, &mut rng, scratch);
+                                let traced = point
+                                    .gather_strand(ctx, lobe, n, sum, &mut rng, scratch)
+                                    as u64;
                                 match lobe {
-                                    Lobe::Diffuse => out.rays.diffuse += n as u64,
-                                    Lobe::Specular => out.rays.specular += n as u64,
+                                    Lobe::Diffuse => out.rays.diffuse += traced,
+                                    Lobe::Specular => out.rays.specular += traced,
                                 }
                             }
                             out.count(sum.passes, ctx.goal);
@@ -435,7 +437,7 @@ fn run_nodes(
                         normal: ctx.scene.fur.root_normals[node.strand as usize],
                     };
                     let shell = ConeShell::new(lobe, node.tangent, node.eye, blur);
-                    gather_lobe_mis(
+                    let traced = gather_lobe_mis(
                         &shell,
                         &ctx.settings.sampler,
                         lighting.env,
@@ -444,10 +446,10 @@ fn run_nodes(
                         scratch,
                         |d| lighting.incident(origin, d, coat),
                         sum,
-                    );
+                    ) as u64;
                     match cache_lobe {
-                        CacheLobe::Diffuse => out.rays.diffuse += n as u64,
-                        CacheLobe::Specular => out.rays.specular += n as u64,
+                        CacheLobe::Diffuse => out.rays.diffuse += traced,
+                        CacheLobe::Specular => out.rays.specular += traced,
                     }
                     out.nodes[cache_lobe as usize] += 1;
                 }
@@ -481,7 +483,7 @@ impl HitPoint<'_> {
         sum: &mut LobeSum,
         rng: &mut Rng,
         scratch: &mut Vec<(f32, f32)>,
-    ) {
+    ) -> u32 {
         let f = self.f;
         let origin = self.origin();
         let coat = CoatPoint {
@@ -503,7 +505,7 @@ impl HitPoint<'_> {
             scratch,
             |d| lighting.incident(origin, d, coat),
             sum,
-        );
+        )
     }
 
     /// Lambert: cosine-weighted directions make every ray's weight equal.

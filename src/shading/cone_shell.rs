@@ -22,11 +22,15 @@ pub struct ConeShell {
     cos_mid: f64,
     sin_mid: f64,
     beta: f64,
-    /// cos θmax and cos θmin: z ranges over [z_lo, z_hi].
+    /// cos θmax: z ranges over [z_lo, z_lo + z_span].
     z_lo: f64,
-    z_hi: f64,
     /// sin²(β/2), the taper's denominator (1 − cos β)/2 without cancellation.
     half_beta_sin2: f64,
+    /// (θmin, θmax) as read back from z_hi, z_lo, and z_hi − z_lo without
+    /// cancellation: fixed per shell, and every sample, weight and density needs them
+    /// (four f64 transcendentals a call when they were derived each time).
+    bounds: (f64, f64),
+    z_span: f64,
 }
 
 /// One gather direction with its weights.
@@ -61,6 +65,10 @@ impl ConeShell {
         let theta_mid = sin_mid.atan2(cos_mid);
         let theta_min = (theta_mid - beta).max(0.0);
         let theta_max = (theta_mid + beta).min(std::f64::consts::PI);
+        let (z_lo, z_hi) = (theta_max.cos(), theta_min.cos());
+        let bounds = (z_hi.clamp(-1.0, 1.0).acos(), z_lo.clamp(-1.0, 1.0).acos());
+        let (a, b) = bounds;
+        let z_span = 2.0 * (0.5 * (a + b)).sin() * (0.5 * (b - a)).sin();
         Self {
             t,
             u,
@@ -69,9 +77,10 @@ impl ConeShell {
             cos_mid,
             sin_mid,
             beta,
-            z_lo: theta_max.cos(),
-            z_hi: theta_min.cos(),
+            z_lo,
             half_beta_sin2: (0.5 * beta).sin().powi(2),
+            bounds,
+            z_span,
         }
     }
 
@@ -81,16 +90,12 @@ impl ConeShell {
 
     /// (θmin, θmax).
     pub fn bounds(&self) -> (f64, f64) {
-        (
-            self.z_hi.clamp(-1.0, 1.0).acos(),
-            self.z_lo.clamp(-1.0, 1.0).acos(),
-        )
+        self.bounds
     }
 
     /// Height of the shell in z = cos θ, computed without cancellation.
     pub fn z_span(&self) -> f64 {
-        let (a, b) = self.bounds();
-        2.0 * (0.5 * (a + b)).sin() * (0.5 * (b - a)).sin()
+        self.z_span
     }
 
     /// Untapered weight cos(θ − θmid) = z cos θmid + sqrt(1 − z²) sin θmid.

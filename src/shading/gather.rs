@@ -46,6 +46,7 @@ impl LobeSum {
 }
 
 /// Adds n gather rays of `shell` to `sum`. `incident(dir)` returns V·L along dir.
+/// Returns the rays traced (directions of no weight are not).
 pub fn gather_lobe(
     shell: &ConeShell,
     sampler: &Sampler,
@@ -54,7 +55,7 @@ pub fn gather_lobe(
     scratch: &mut Vec<(f32, f32)>,
     incident: impl FnMut(Vec3) -> Vec3,
     sum: &mut LobeSum,
-) {
+) -> u32 {
     gather_lobe_mis(shell, sampler, None, n, rng, scratch, incident, sum)
 }
 
@@ -65,7 +66,10 @@ pub fn gather_lobe(
 /// its estimate. Self-normalising here would undo what MIS buys: with a bright
 /// sun, the environment's rays go to the sun and estimate ∫w' poorly, and the
 /// noisy denominator both adds noise and biases the ratio (measured: +7% at 8
-/// rays). A small bright source is found by the environment's rays while the
+/// rays). Narrow shells get the environment's rays too: on paper.toml 86% of them
+/// miss the 12° specular shell (and are not traced), yet keeping those shells to
+/// their own rays measured worse (noise 0.0761 against 0.0729 at 8 passes), since
+/// the ones that land find the sun's glints. A small bright source is found by the environment's rays while the
 /// shell's keep the rest. A ring of zero width (no density) or a single ray keeps
 /// to the shell alone, self-normalised. A point sees the same choice every pass:
 /// n, the shell and the environment are fixed per point.
@@ -79,7 +83,8 @@ pub fn gather_lobe_mis(
     scratch: &mut Vec<(f32, f32)>,
     mut incident: impl FnMut(Vec3) -> Vec3,
     sum: &mut LobeSum,
-) {
+) -> u32 {
+    let mut traced = 0;
     // The integral is needed (and paid for) only where the environment is sampled.
     let mis = env
         .filter(|_| n >= 2)
@@ -97,6 +102,7 @@ pub fn gather_lobe_mis(
             }
             let w = s.weight / (ns * s.pdf + ne * env.pdf(s.dir));
             sum.radiance += w * incident(s.dir);
+            traced += 1;
         }
         crate::rng::stratified_2d(n_env, rng, scratch);
         for &(x1, x2) in scratch.iter() {
@@ -109,11 +115,12 @@ pub fn gather_lobe_mis(
             let w = weight / (ns * shell.pdf(sampler, dir) + ne * pe);
             if w.is_finite() && w > 0.0 {
                 sum.radiance += w * incident(dir);
+                traced += 1;
             }
         }
         sum.weight += integral as f32;
         sum.passes += 1;
-        return;
+        return traced;
     }
     // Stratified (ξ1, ξ2): a pass of n rays covers the shell evenly in both.
     crate::rng::stratified_2d(n, rng, scratch);
@@ -124,8 +131,10 @@ pub fn gather_lobe_mis(
             continue;
         }
         sum.add(s.weight / s.q, incident(s.dir));
+        traced += 1;
     }
     sum.passes += 1;
+    traced
 }
 
 #[cfg(test)]
