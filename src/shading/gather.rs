@@ -69,9 +69,8 @@ pub fn gather_lobe(
 /// rays). Narrow shells get the environment's rays too: on paper.toml 86% of them
 /// miss the 12° specular shell (and are not traced), yet keeping those shells to
 /// their own rays measured worse (noise 0.0761 against 0.0729 at 8 passes), since
-/// the ones that land find the sun's glints. A small bright source is found by the environment's rays while the
-/// shell's keep the rest. A ring of zero width (no density) or a single ray keeps
-/// to the shell alone, self-normalised. A point sees the same choice every pass:
+/// the ones that land find the sun's glints. A ring of zero width (no density) or
+/// a single ray keeps to the shell alone, self-normalised. A point sees the same choice every pass:
 /// n, the shell and the environment are fixed per point.
 #[allow(clippy::too_many_arguments)]
 pub fn gather_lobe_mis(
