@@ -18,6 +18,10 @@ fn small() -> (furgather::Scene, Look, RenderSettings) {
     settings.cache.min_pixel_length = 1.0;
     settings.cache.diffuse_density = 0.5;
     settings.cache.specular_density = 1.0;
+    // Ray counts below are exact stage costs only when every ray is traced: with
+    // environment sampling, directions that fall outside a shell are not, and how
+    // many do depends on β.
+    settings.env_sampling = false;
     (p.scene().unwrap(), p.look(), settings)
 }
 
