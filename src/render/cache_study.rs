@@ -62,16 +62,7 @@ pub fn cache_study(
     };
     let (ref_a, _, _) = run(&reference_settings(1_000_003, half));
     let (ref_b, _, _) = run(&reference_settings(2_000_003, half));
-    let reference = Image {
-        width: ref_a.width,
-        height: ref_a.height,
-        pixels: ref_a
-            .pixels
-            .iter()
-            .zip(&ref_b.pixels)
-            .map(|(a, b)| 0.5 * (*a + *b))
-            .collect(),
-    };
+    let reference = Image::mean_of(&ref_a, &ref_b);
     let reference_noise = metrics::relative_rmse(&ref_a, &ref_b, mask);
 
     let mut rows = Vec::new();

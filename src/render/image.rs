@@ -121,9 +121,56 @@ impl Image {
         crate::io::write_atomically(path, bytes.get_ref()).map_err(|e| err(path, e.to_string()))
     }
 
+    /// The pixel-wise mean of two images of one size (two halves of a reference).
+    pub fn mean_of(a: &Image, b: &Image) -> Image {
+        Image {
+            width: a.width,
+            height: a.height,
+            pixels: a
+                .pixels
+                .iter()
+                .zip(&b.pixels)
+                .map(|(a, b)| 0.5 * (*a + *b))
+                .collect(),
+        }
+    }
+
     pub fn mean(&self) -> Vec3 {
         let sum: glam::DVec3 = self.pixels.iter().map(|p| p.as_dvec3()).sum();
         (sum / self.pixels.len().max(1) as f64).as_vec3()
+    }
+}
+
+/// A running sum of images in f64, so the mean of a thousand frames does not drift.
+#[derive(Clone, Debug, Default)]
+pub struct ImageSum {
+    sum: Vec<glam::DVec3>,
+    width: u32,
+    height: u32,
+    count: u32,
+}
+
+impl ImageSum {
+    /// Adds a frame; a frame of another size starts the sum over from it.
+    pub fn add(&mut self, img: &Image) {
+        if self.sum.len() != img.pixels.len() {
+            self.sum = vec![glam::DVec3::ZERO; img.pixels.len()];
+            (self.width, self.height, self.count) = (img.width, img.height, 0);
+        }
+        for (s, p) in self.sum.iter_mut().zip(&img.pixels) {
+            *s += p.as_dvec3();
+        }
+        self.count += 1;
+    }
+
+    /// The mean of the frames added (black before any).
+    pub fn mean(&self) -> Image {
+        let n = self.count.max(1) as f64;
+        Image {
+            width: self.width,
+            height: self.height,
+            pixels: self.sum.iter().map(|s| (*s / n).as_vec3()).collect(),
+        }
     }
 }
 
@@ -137,6 +184,23 @@ fn err(path: &Path, message: String) -> OutputError {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn image_sum_means_its_frames_and_restarts_on_a_new_size() {
+        let mut sum = ImageSum::default();
+        for v in [1.0, 2.0, 6.0] {
+            let mut img = Image::new(2, 1);
+            img.pixels.fill(Vec3::splat(v));
+            sum.add(&img);
+        }
+        assert_eq!(sum.mean().pixels, vec![Vec3::splat(3.0); 2]);
+        let mut other = Image::new(1, 1);
+        other.pixels[0] = Vec3::ONE;
+        sum.add(&other);
+        assert_eq!((sum.mean().width, sum.mean().pixels), (1, vec![Vec3::ONE]));
+        let halves = Image::mean_of(&sum.mean(), &Image::new(1, 1));
+        assert_eq!(halves.pixels, vec![Vec3::splat(0.5)]);
+    }
 
     #[test]
     fn exr_round_trip_keeps_linear_floats() {

@@ -85,12 +85,7 @@ pub fn visibility_study(
     let per_half = (frames / 2) as f32;
     a.pixels.iter_mut().for_each(|p| *p /= per_half);
     b.pixels.iter_mut().for_each(|p| *p /= per_half);
-    let mut reference = a.clone();
-    reference
-        .pixels
-        .iter_mut()
-        .zip(&b.pixels)
-        .for_each(|(r, q)| *r = 0.5 * (*r + *q));
+    let reference = Image::mean_of(&a, &b);
     // The object's pixels: where the reference's coverage is not nil.
     let (coverage, ..) = run(RenderSettings {
         samples_per_pixel: REFERENCE_FRAME_SPP,

@@ -10,6 +10,7 @@ use std::time::Instant;
 use glam::Vec3;
 
 use super::study::Configuration;
+use crate::render::image::ImageSum;
 use crate::render::{metrics, Image, PrimaryMethod, RenderSettings, Renderer};
 use crate::scene::Scene;
 use crate::shading::{Look, Occlusion};
@@ -104,56 +105,24 @@ pub fn render(
     };
     let start = Instant::now();
     let mut renderer = Renderer::new(scene.clone(), look.clone(), settings(0));
-    let (w, h) = (scene.camera.width, scene.camera.height);
-    let n = (w * h) as usize;
-    let mut halves = [vec![glam::DVec3::ZERO; n], vec![glam::DVec3::ZERO; n]];
-    let mut counts = [0u32; 2];
-    let mut coverage = vec![0.0f64; n];
+    let mut halves = [ImageSum::default(), ImageSum::default()];
+    let mut coverage = ImageSum::default();
     let frames = frames.max(2);
     for f in 0..frames {
         if f > 0 {
             renderer.update(look.clone(), settings(f));
         }
-        let img = renderer.render();
-        let half = (f % 2) as usize;
-        for (s, p) in halves[half].iter_mut().zip(&img.pixels) {
-            *s += p.as_dvec3();
-        }
-        counts[half] += 1;
-        for (c, p) in coverage.iter_mut().zip(renderer.coverage().pixels) {
-            *c += p.x as f64;
-        }
+        halves[(f % 2) as usize].add(renderer.render());
+        coverage.add(&renderer.coverage());
         progress(f + 1, start.elapsed().as_secs_f64());
     }
-    let to_image = |sum: &[glam::DVec3], k: u32| Image {
-        width: w,
-        height: h,
-        pixels: sum.iter().map(|s| (*s / k as f64).as_vec3()).collect(),
-    };
-    let half_a = to_image(&halves[0], counts[0]);
-    let half_b = to_image(&halves[1], counts[1]);
-    let image = Image {
-        width: w,
-        height: h,
-        pixels: half_a
-            .pixels
-            .iter()
-            .zip(&half_b.pixels)
-            .map(|(a, b)| 0.5 * (*a + *b))
-            .collect(),
-    };
+    let (half_a, half_b) = (halves[0].mean(), halves[1].mean());
+    let image = Image::mean_of(&half_a, &half_b);
     Reference {
         image,
         half_a,
         half_b,
-        coverage: Image {
-            width: w,
-            height: h,
-            pixels: coverage
-                .iter()
-                .map(|c| Vec3::splat((c / frames as f64) as f32))
-                .collect(),
-        },
+        coverage: coverage.mean(),
         frames,
         spp,
         secs: start.elapsed().as_secs_f64(),

@@ -10,6 +10,7 @@
 
 use std::time::Instant;
 
+use crate::render::image::ImageSum;
 use crate::render::{metrics, Image, PrimaryMethod, RenderSettings, Renderer};
 use crate::scene::Scene;
 use crate::shading::sampling::Sampler;
@@ -127,33 +128,6 @@ pub struct Limits<'a> {
     pub max_secs: f64,
 }
 
-/// Running mean of frames, in f64 so 1000 frames do not drift.
-struct FrameMean {
-    sum: Vec<glam::DVec3>,
-    width: u32,
-    height: u32,
-}
-
-impl FrameMean {
-    fn add(&mut self, img: &Image) {
-        if self.sum.len() != img.pixels.len() {
-            self.sum = vec![glam::DVec3::ZERO; img.pixels.len()];
-            (self.width, self.height) = (img.width, img.height);
-        }
-        for (s, p) in self.sum.iter_mut().zip(&img.pixels) {
-            *s += p.as_dvec3();
-        }
-    }
-    fn mean(&self, n: u32) -> Image {
-        let k = 1.0 / n.max(1) as f64;
-        Image {
-            width: self.width,
-            height: self.height,
-            pixels: self.sum.iter().map(|s| (*s * k).as_vec3()).collect(),
-        }
-    }
-}
-
 /// What points are scored against: the reference over the pixels of `mask`.
 pub struct Truth<'a> {
     pub image: &'a Image,
@@ -178,11 +152,7 @@ pub fn run(
     let start = Instant::now();
     let mut renderer = Renderer::new(scene.clone(), look.clone(), config.settings(base, 0));
     let rays_at_start = renderer.stats().rays.total();
-    let mut frames = FrameMean {
-        sum: Vec::new(),
-        width: 0,
-        height: 0,
-    };
+    let mut frames = ImageSum::default();
     let mut estimate = metrics::PassVariance::default();
     // Time spent on work a render at this budget would not do: the resolves of
     // earlier ladder points and this study's own scoring.
@@ -210,7 +180,7 @@ pub fn run(
                 let frame = renderer.render().clone();
                 let t = Instant::now();
                 frames.add(&frame);
-                image = frames.mean(budget);
+                image = frames.mean();
                 estimate.add(&image, budget);
                 last_secs = start.elapsed().as_secs_f64() - overhead_secs;
                 overhead_secs += t.elapsed().as_secs_f64();
