@@ -233,15 +233,10 @@ impl Renderer {
         if accel.hair.is_some() {
             stats.time("hair bvh", accel.hair_build_secs);
         }
-        if stats.plan.env_sampling {
-            let t = Instant::now();
-            accel.env = crate::scene::env_sampling::EnvSampler::build(&scene.environment);
-            stats.time("env sampler", t.elapsed().as_secs_f64());
-        }
         if accel.skin.is_some() {
             stats.time("skin bvh", accel.skin_build_secs);
         }
-        Self {
+        let mut renderer = Self {
             scene,
             look,
             settings,
@@ -258,7 +253,11 @@ impl Renderer {
             stats,
             preview_saved: Default::default(),
             background: Vec::new(),
-        }
+        };
+        // What the BVH build above leaves to the plan's later needs (the
+        // environment's table), built where a settings change builds it too.
+        renderer.build_missing_bvhs();
+        renderer
     }
 
     pub fn plan(&self) -> &Plan {
@@ -399,7 +398,8 @@ impl Renderer {
     }
 
     /// A change of settings may need a BVH the first plan left out (rays after
-    /// coverage, true-hair occlusion): build it now, once.
+    /// coverage, true-hair occlusion) or the environment's sampling table: build it
+    /// now, once.
     fn build_missing_bvhs(&mut self) {
         if self.stats.plan.hair_bvh && self.accel.hair.is_none() && !self.scene.fur.is_empty() {
             let t = Instant::now();
