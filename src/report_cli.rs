@@ -7,7 +7,6 @@ use std::time::Instant;
 
 use furgather::render::PrimaryMethod;
 use furgather::report::{self, Event, Options};
-use furgather::shading::sampling::Sampler;
 use furgather::shading::Occlusion;
 use furgather::{Error, Preset};
 
@@ -74,10 +73,6 @@ fn default_reference_dir(output: &Path) -> PathBuf {
 
 pub fn options(args: &ReportArgs, preset: &Preset, output: &Path) -> Result<Options, Error> {
     let base = preset.render_settings();
-    let raise = match base.sampler {
-        Sampler::RaisedTriangle { raise } => raise,
-        _ => furgather::shading::sampling::TALK_RAISE,
-    };
     let mut o = Options::full(
         base.sampler,
         args.reference_dir
@@ -116,14 +111,16 @@ pub fn options(args: &ReportArgs, preset: &Preset, output: &Path) -> Result<Opti
         Occlusion::parse,
         "none, skin, volumetric, combined, true-hair",
     )?;
+    // By name among the full set, which carries the preset's raise.
+    let all_samplers = o.samplers.clone();
     o.samplers = list(
         "samplers",
         &args.samplers,
-        |x| match x {
-            "uniform" => Some(Sampler::Uniform),
-            "raised-triangle" => Some(Sampler::RaisedTriangle { raise }),
-            "semicircle" => Some(Sampler::Semicircle),
-            _ => None,
+        |x| {
+            all_samplers
+                .iter()
+                .copied()
+                .find(|s| report::study::sampler_name(*s) == x)
         },
         "uniform, raised-triangle, semicircle",
     )?;

@@ -26,25 +26,26 @@ pub struct Configuration {
 }
 
 impl Configuration {
-    pub fn label(&self) -> String {
-        format!(
-            "{} / cache {} / {} / {}",
+    /// Primary method, cache on/off, occlusion mode and sampler, as the CLI names
+    /// them: what labels, file names and CSV columns are made of.
+    pub fn names(&self) -> [&'static str; 4] {
+        [
             self.primary.name(),
             if self.cache { "on" } else { "off" },
             self.occlusion.name(),
-            sampler_name(self.sampler)
-        )
+            sampler_name(self.sampler),
+        ]
+    }
+
+    pub fn label(&self) -> String {
+        let [p, c, o, s] = self.names();
+        format!("{p} / cache {c} / {o} / {s}")
     }
 
     /// A file-name-safe form of the label.
     pub fn slug(&self) -> String {
-        format!(
-            "{}-cache-{}-{}-{}",
-            self.primary.name(),
-            if self.cache { "on" } else { "off" },
-            self.occlusion.name(),
-            sampler_name(self.sampler)
-        )
+        let [p, c, o, s] = self.names();
+        format!("{p}-cache-{c}-{o}-{s}")
     }
 
     /// The settings of budget `budget`'s frame `frame` (rays) or of the one frame

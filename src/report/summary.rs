@@ -4,7 +4,7 @@
 
 use std::fmt::Write;
 
-use super::study::{sampler_name, Run};
+use super::study::Run;
 
 /// The error levels the report times.
 pub const TARGETS: [f64; 3] = [0.05, 0.02, 0.01];
@@ -126,12 +126,9 @@ pub fn csv(runs: &[Run], reference_noise: f64) -> String {
         for p in &run.points {
             let _ = writeln!(
                 out,
-                "{},{},{},{},{},{},{:.4},{},{:.6},{:.6},{},{},{:.6}",
+                "{},{},{},{:.4},{},{:.6},{:.6},{},{},{:.6}",
                 c.slug(),
-                c.primary.name(),
-                if c.cache { "on" } else { "off" },
-                c.occlusion.name(),
-                sampler_name(c.sampler),
+                c.names().join(","),
                 p.budget,
                 p.wall_secs,
                 p.rays,
