@@ -313,13 +313,17 @@ impl Report {
         if let Some(h) = self.headline(Some(preset_sampler)) {
             let s = summary::summarise(h, self.reference_noise);
             let cell = |i: usize| s.against_own[i].cell();
-            let verdict = |i: usize, goal: f64| match s.against_own[i].secs() {
-                Some(t) if t <= goal => "met",
+            // A goal is met only by a measured time, never by an extrapolated one.
+            let verdict = |i: usize, goal: f64| match s.against_own[i] {
+                summary::Reach::Measured(t) if t <= goal => "met",
+                summary::Reach::Extrapolated(t) if t <= goal => {
+                    "not measured; extrapolated under it"
+                }
                 _ => "not met",
             };
             let _ = writeln!(
                 out,
-                "\n**Speed goals** ({}; error against its own converged image): 5% in {} (goal ≤ 2 s: {}), 1% in {} (goal ≤ 30 s: {}).",
+                "\n**Speed goals** (set for paper.toml at 640x480; {}; error against its own converged image): 5% in {} (goal ≤ 2 s: {}), 1% in {} (goal ≤ 30 s: {}).",
                 h.configuration.label(),
                 cell(0),
                 verdict(0, 2.0),
