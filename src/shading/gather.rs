@@ -244,20 +244,11 @@ mod tests {
                 // standard error. The ratio estimator's O(1/N) bias is ~1e-4 here, far
                 // below 5 standard errors.
                 let (batches, n) = (48, 2048);
-                let means: Vec<Vec3> = (0..batches)
-                    .map(|_| {
-                        let mut sum = LobeSum::default();
-                        gather_lobe(&shell, &sampler, n, &mut rng, &mut scratch, env, &mut sum);
-                        sum.mean()
-                    })
-                    .collect();
-                let mean = means.iter().copied().sum::<Vec3>() / batches as f32;
-                let var = means
-                    .iter()
-                    .map(|m| (*m - mean) * (*m - mean))
-                    .sum::<Vec3>()
-                    / (batches - 1) as f32;
-                let se = (var / batches as f32).max(Vec3::splat(1e-12)).powf(0.5);
+                let (mean, se, _) = batch_stats(batches, || {
+                    let mut sum = LobeSum::default();
+                    gather_lobe(&shell, &sampler, n, &mut rng, &mut scratch, env, &mut sum);
+                    sum.mean()
+                });
                 let err = (mean - exact).abs();
                 assert!(
                     err.cmple(5.0 * se + Vec3::splat(2e-4)).all(),
