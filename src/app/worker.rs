@@ -18,13 +18,23 @@ use crate::shading::{Look, Occlusion};
 /// slowly along a strand, specular less so. On default.toml this brings the first
 /// updated image from ~170 ms to under 100 ms (`bench --viewer`).
 const PREVIEW_NODE_STRIDE: [usize; 2] = [6, 3];
-/// What the preview's node gathers may take, at the speed the pane's passes ran:
-/// bigger scenes (or a busier machine) widen the strides to keep to it.
-const PREVIEW_GATHER_SECS: f64 = 0.03;
+/// What the preview's gathers (hits and nodes) may take, at the speed the pane's
+/// passes ran: bigger scenes (or a busier machine) widen the strides to keep to it.
+/// The rest of a preview (save, resolve, publish) is ~25 ms on default.toml, so
+/// this keeps a β change well inside the 100 ms the viewer is held to.
+const PREVIEW_GATHER_SECS: f64 = 0.02;
+/// The share of `PREVIEW_GATHER_SECS` the nodes keep however many hits there are,
+/// so a scene of mostly uncached hits still gets a coarse node preview.
+const PREVIEW_NODE_SHARE_MIN: f64 = 0.25;
+/// The widest stride a preview takes: on default.toml the β_d preview's luminance
+/// rRMSE against 16 passes is 0.74 gathering every node, 0.82 at 6, 0.99 at 24 and
+/// 1.17 at 44 (the β_s preview is set by one-ray noise: 0.83–0.86 at any stride).
+const PREVIEW_STRIDE_MAX: usize = 24;
 
 /// The strides of a pane's preview: the base strides, widened in proportion when
-/// the nodes the change reset would take longer than `PREVIEW_GATHER_SECS` to
-/// gather at this renderer's measured seconds per gather ray.
+/// the nodes the change reset would take longer than what `PREVIEW_GATHER_SECS`
+/// leaves after the hits the preview must shade (strides do not thin those), at
+/// this renderer's measured seconds per gather ray.
 fn preview_strides(r: &Renderer, inv: &Invalidation) -> [usize; 2] {
     let stats = r.stats();
     let rays = stats.rays.gather();
@@ -45,8 +55,14 @@ fn preview_strides(r: &Renderer, inv: &Invalidation) -> [usize; 2] {
     let gathers: f64 = (0..2)
         .map(|l| reset[l] as f64 / PREVIEW_NODE_STRIDE[l] as f64)
         .sum();
-    let widen = (gathers * secs / rays as f64 / PREVIEW_GATHER_SECS).max(1.0);
-    PREVIEW_NODE_STRIDE.map(|b| ((b as f64 * widen).ceil() as usize).min(64))
+    let (skin_hits, strand_hits) = r.preview_hits();
+    let hit_rays =
+        (inv.diffuse as usize) * (skin_hits + strand_hits) + (inv.specular as usize) * strand_hits;
+    let secs_per_ray = secs / rays as f64;
+    let node_secs = (PREVIEW_GATHER_SECS - hit_rays as f64 * secs_per_ray)
+        .max(PREVIEW_NODE_SHARE_MIN * PREVIEW_GATHER_SECS);
+    let widen = (gathers * secs_per_ray / node_secs).max(1.0);
+    PREVIEW_NODE_STRIDE.map(|b| ((b as f64 * widen).ceil() as usize).min(PREVIEW_STRIDE_MAX))
 }
 
 /// Everything a pane's image depends on, as the UI last set it.
@@ -450,11 +466,7 @@ fn publish(
             let fits = |rgba: &Arc<Vec<u8>>| rgba.len() == 4 * (width * height) as usize;
             match (&pane.shown, image) {
                 (_, Some(image)) if stale => {
-                    let rgba = image
-                        .to_srgb8(exposure, true)
-                        .chunks_exact(3)
-                        .flat_map(|c| [c[0], c[1], c[2], 255])
-                        .collect();
+                    let rgba = image.to_srgba8(exposure, true);
                     let error = pane
                         .variance
                         .relative_error(|k| pane.coverage.get(k).copied().unwrap_or(false));
@@ -462,9 +474,8 @@ fn publish(
                 }
                 (Some(shown), _) if fits(&shown.1) => {}
                 _ => {
-                    let blank = crate::render::Image::new(width, height).to_srgb8(0.0, true);
-                    let rgba = blank.chunks_exact(3).flat_map(|c| [c[0], c[1], c[2], 255]);
-                    pane.shown = Some((pane.version, Arc::new(rgba.collect()), None));
+                    let blank = crate::render::Image::new(width, height).to_srgba8(0.0, true);
+                    pane.shown = Some((pane.version, Arc::new(blank), None));
                 }
             }
             let (version, rgba, estimated_error) = pane.shown.clone().unwrap_or_default();

@@ -451,36 +451,54 @@ impl CacheLayout {
     /// of the nearest gathered nodes on either side along its strand. Marked as one
     /// pass so reads use it; only ever applied to scratch sums.
     pub fn fill_from_coarse(&mut self, lobe: CacheLobe, gathered: &[bool]) {
-        let cache = &mut self.lobes[lobe.index()];
-        for nodes in self.strands.iter().filter_map(|e| e.lobes[lobe.index()]) {
-            let (first, end) = (nodes.first as usize, (nodes.first + nodes.count) as usize);
-            let mut left: Option<usize> = None;
-            for i in first..end {
-                if gathered[i] {
-                    left = Some(i);
-                    continue;
-                }
-                if cache.sums[i].passes > 0 {
-                    continue;
-                }
-                let right = (i + 1..end).find(|&j| gathered[j]);
-                let value = |j: usize| (cache.sums[j].passes > 0).then(|| cache.sums[j].mean());
-                let slot = |j: usize| cache.slots[j] as f32;
-                let radiance = match (left.and_then(value), right.and_then(value)) {
-                    (Some(a), Some(b)) => {
-                        let (l, r) = (left.unwrap_or(i), right.unwrap_or(i));
-                        let f = (slot(i) - slot(l)) / (slot(r) - slot(l)).max(1.0);
-                        a + (b - a) * f.clamp(0.0, 1.0)
+        use rayon::prelude::*;
+        let cache = &self.lobes[lobe.index()];
+        // A fill reads only gathered nodes, which it never writes: strands are
+        // filled in parallel into a list of writes, applied after.
+        let fills = self
+            .strands
+            .par_iter()
+            .filter_map(|e| e.lobes[lobe.index()])
+            .fold(Vec::new, |mut fills: Vec<(usize, Vec3)>, nodes| {
+                let (first, end) = (nodes.first as usize, (nodes.first + nodes.count) as usize);
+                let mut left: Option<usize> = None;
+                // The next gathered node, found once per gap (a search per node would
+                // cost the square of the preview's stride).
+                let mut right: Option<usize> = None;
+                for i in first..end {
+                    if gathered[i] {
+                        left = Some(i);
+                        continue;
                     }
-                    (Some(a), None) | (None, Some(a)) => a,
-                    (None, None) => continue,
-                };
-                cache.sums[i] = LobeSum {
-                    weight: 1.0,
-                    radiance,
-                    passes: 1,
-                };
-            }
+                    if cache.sums[i].passes > 0 {
+                        continue;
+                    }
+                    if right.is_none_or(|r| r < i) {
+                        right = (i + 1..end).find(|&j| gathered[j]);
+                    }
+                    let value = |j: usize| (cache.sums[j].passes > 0).then(|| cache.sums[j].mean());
+                    let slot = |j: usize| cache.slots[j] as f32;
+                    let radiance = match (left.and_then(value), right.and_then(value)) {
+                        (Some(a), Some(b)) => {
+                            let (l, r) = (left.unwrap_or(i), right.unwrap_or(i));
+                            let f = (slot(i) - slot(l)) / (slot(r) - slot(l)).max(1.0);
+                            a + (b - a) * f.clamp(0.0, 1.0)
+                        }
+                        (Some(a), None) | (None, Some(a)) => a,
+                        (None, None) => continue,
+                    };
+                    fills.push((i, radiance));
+                }
+                fills
+            })
+            .collect::<Vec<_>>();
+        let cache = &mut self.lobes[lobe.index()];
+        for (i, radiance) in fills.into_iter().flatten() {
+            cache.sums[i] = LobeSum {
+                weight: 1.0,
+                radiance,
+                passes: 1,
+            };
         }
     }
 

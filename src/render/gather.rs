@@ -225,12 +225,11 @@ pub fn run_coarse_pass(
     frame: &PrimaryFrame,
     layout: &mut CacheLayout,
     sums: &mut [FragmentSums],
-    shaded: &[u32],
+    coarse: &CoarseHits,
     stride: [usize; 2],
 ) -> PassOutcome {
-    let (gathered, copies) = coarse_skin_hits(frame, shaded);
-    let hits = run_hits(ctx, frame, layout, sums, &gathered);
-    for (to, from) in copies {
+    let hits = run_hits(ctx, frame, layout, sums, &coarse.gathered);
+    for &(to, from) in &coarse.copies {
         let (to, from) = (to as usize, from as usize);
         if sums[to].diffuse.passes < sums[from].diffuse.passes {
             sums[to].diffuse = sums[from].diffuse;
@@ -244,32 +243,60 @@ pub fn run_coarse_pass(
     hits.merge(nodes)
 }
 
-/// For a coarse pass: the shaded hits less every skin hit but the first of its
-/// pixel, and (skipped, first) pairs, so the skipped hits can take the first one's
-/// sums — skin irradiance barely changes within a pixel.
-fn coarse_skin_hits(frame: &PrimaryFrame, shaded: &[u32]) -> (Vec<u32>, Vec<(u32, u32)>) {
-    let mut gathered = Vec::with_capacity(shaded.len());
-    let mut copies = Vec::new();
-    let mut pixel = 0usize;
-    let mut first_skin: Option<u32> = None;
-    for &h in shaded {
-        while frame.first[pixel + 1] <= h {
-            pixel += 1;
-            first_skin = None;
-        }
-        if frame.fragments[h as usize].kind != FragmentKind::Skin {
-            gathered.push(h);
-            continue;
-        }
-        match first_skin {
-            Some(g) => copies.push((h, g)),
-            None => {
-                first_skin = Some(h);
-                gathered.push(h);
+/// Pixels per side of the blocks whose skin hits share one gather in a preview.
+pub const PREVIEW_SKIN_BLOCK: u32 = 2;
+
+/// The hits a coarse pass shades at the hit: the shaded hits less every skin hit
+/// but the first of its `PREVIEW_SKIN_BLOCK`² block of pixels, and (skipped, first)
+/// pairs, so the skipped hits can take the first one's sums — skin irradiance
+/// barely changes over a couple of pixels, and a one-ray preview is noisier than
+/// that. Follows the layout, as `shaded_hits` does.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CoarseHits {
+    pub gathered: Vec<u32>,
+    pub copies: Vec<(u32, u32)>,
+    /// How many of `gathered` are skin hits (one lobe, diffuse) rather than strand
+    /// hits (both lobes), for the preview's time budget.
+    pub skin: usize,
+}
+
+impl CoarseHits {
+    pub fn new(frame: &PrimaryFrame, shaded: &[u32]) -> Self {
+        let mut c = CoarseHits {
+            gathered: Vec::with_capacity(shaded.len()),
+            ..Default::default()
+        };
+        let block_columns = frame.width.div_ceil(PREVIEW_SKIN_BLOCK) as usize;
+        let block_rows = frame.height.div_ceil(PREVIEW_SKIN_BLOCK) as usize;
+        let mut first_skin: Vec<Option<u32>> = vec![None; block_columns * block_rows];
+        let mut pixel = 0usize;
+        for &h in shaded {
+            while frame.first[pixel + 1] <= h {
+                pixel += 1;
+            }
+            if frame.fragments[h as usize].kind != FragmentKind::Skin {
+                c.gathered.push(h);
+                continue;
+            }
+            let (x, y) = (pixel as u32 % frame.width, pixel as u32 / frame.width);
+            let block = (y / PREVIEW_SKIN_BLOCK) as usize * block_columns
+                + (x / PREVIEW_SKIN_BLOCK) as usize;
+            match first_skin[block] {
+                Some(g) => c.copies.push((h, g)),
+                None => {
+                    first_skin[block] = Some(h);
+                    c.gathered.push(h);
+                    c.skin += 1;
+                }
             }
         }
+        c
     }
-    (gathered, copies)
+
+    /// Strand hits among `gathered`.
+    pub fn strands(&self) -> usize {
+        self.gathered.len() - self.skin
+    }
 }
 
 /// Where every fragment reads the cache, and which fragments are shaded at the hit:
@@ -641,7 +668,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_coarse_pass_gathers_one_skin_hit_per_pixel() {
+    fn a_coarse_pass_gathers_one_skin_hit_per_block_of_pixels() {
         let fragment = |kind| Fragment {
             kind,
             weight: 0.25,
@@ -650,17 +677,23 @@ mod tests {
             surface: crate::accel::SurfaceHit::NONE,
         };
         use FragmentKind::{Background, Skin, Strand};
-        let kinds = [Skin, Strand, Skin, Background, Skin, Skin];
+        assert_eq!(PREVIEW_SKIN_BLOCK, 2, "the layout below assumes 2×2 blocks");
+        let kinds = [
+            Skin, Strand, Skin, Background, Skin, Skin, Skin, Strand, Skin,
+        ];
         let frame = PrimaryFrame {
             width: 3,
-            height: 1,
-            // Pixel 0: fragments 0..3, pixel 1: 3..4, pixel 2: 4..6.
-            first: vec![0, 3, 4, 6],
+            height: 2,
+            // Row 0 — pixel 0: fragments 0..3, pixel 1: 3..4, pixel 2: 4..6;
+            // row 1 — pixel 3: 6..8, pixel 4: none, pixel 5: 8..9.
+            first: vec![0, 3, 4, 6, 8, 8, 9],
             fragments: kinds.iter().map(|&k| fragment(k)).collect(),
         };
-        let shaded = [0, 1, 2, 4, 5];
-        let (gathered, copies) = coarse_skin_hits(&frame, &shaded);
-        assert_eq!(gathered, vec![0, 1, 4]);
-        assert_eq!(copies, vec![(2, 0), (5, 4)]);
+        let shaded = [0, 1, 2, 4, 5, 6, 7, 8];
+        let coarse = CoarseHits::new(&frame, &shaded);
+        // Block (0, 0) holds pixels 0, 1, 3, 4; block (1, 0) pixels 2 and 5.
+        assert_eq!(coarse.gathered, vec![0, 1, 4, 7]);
+        assert_eq!(coarse.copies, vec![(2, 0), (5, 4), (6, 0), (8, 4)]);
+        assert_eq!((coarse.skin, coarse.strands()), (2, 2));
     }
 }

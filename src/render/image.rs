@@ -72,24 +72,39 @@ impl Image {
     /// 8-bit sRGB after scaling by 2^exposure (non-finite values show as magenta so
     /// they can never hide in a picture).
     pub fn to_srgb8(&self, exposure_stops: f32, encode: bool) -> Vec<u8> {
+        self.to_8bit::<3>(exposure_stops, encode)
+    }
+
+    /// As `to_srgb8`, with an opaque alpha byte after each pixel (a UI texture).
+    pub fn to_srgba8(&self, exposure_stops: f32, encode: bool) -> Vec<u8> {
+        self.to_8bit::<4>(exposure_stops, encode)
+    }
+
+    /// `N` bytes per pixel: the three channels, then 255 (alpha) if N is 4. In
+    /// parallel: the viewer encodes a full image after every change.
+    fn to_8bit<const N: usize>(&self, exposure_stops: f32, encode: bool) -> Vec<u8> {
+        use rayon::prelude::*;
         let scale = exposure_stops.exp2();
         let thresholds = srgb_thresholds();
-        let mut out = Vec::with_capacity(self.pixels.len() * 3);
-        for p in &self.pixels {
-            let c = if p.is_finite() {
-                *p * scale
-            } else {
-                Vec3::new(1.0, 0.0, 1.0)
-            };
-            for v in c.to_array() {
-                let v = v.clamp(0.0, 1.0);
-                out.push(if encode {
-                    thresholds.partition_point(|&t| t <= v) as u8
+        let mut out = vec![255u8; self.pixels.len() * N];
+        out.par_chunks_mut(N)
+            .zip(self.pixels.par_iter())
+            .with_min_len(4096)
+            .for_each(|(bytes, p)| {
+                let c = if p.is_finite() {
+                    *p * scale
                 } else {
-                    (v * 255.0 + 0.5) as u8
-                });
-            }
-        }
+                    Vec3::new(1.0, 0.0, 1.0)
+                };
+                for (byte, v) in bytes.iter_mut().zip(c.to_array()) {
+                    let v = v.clamp(0.0, 1.0);
+                    *byte = if encode {
+                        thresholds.partition_point(|&t| t <= v) as u8
+                    } else {
+                        (v * 255.0 + 0.5) as u8
+                    };
+                }
+            });
         out
     }
 

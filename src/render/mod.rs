@@ -156,6 +156,8 @@ pub struct Renderer {
     /// The fragments shaded at the hit rather than read from the cache (follows
     /// `layout`).
     shaded: Vec<u32>,
+    /// The hits a preview shades at the hit (follows `shaded`).
+    coarse: gather::CoarseHits,
     sums: Vec<gather::FragmentSums>,
     /// The pass count every active shading point is brought to.
     pass_goal: u32,
@@ -245,6 +247,7 @@ impl Renderer {
             layout: None,
             taps: Vec::new(),
             shaded: Vec::new(),
+            coarse: Default::default(),
             sums: Vec::new(),
             pass_goal: 0,
             behind: 0,
@@ -319,6 +322,7 @@ impl Renderer {
         );
         self.stats.plan.cache = Some(layout.summary());
         (self.taps, self.shaded) = gather::fragment_reads(frame, &layout);
+        self.coarse = gather::CoarseHits::new(frame, &self.shaded);
         self.stats.time("cache layout", t.elapsed().as_secs_f64());
         self.layout = Some(layout);
     }
@@ -426,6 +430,7 @@ impl Renderer {
         self.layout = None;
         self.taps.clear();
         self.shaded.clear();
+        self.coarse = Default::default();
         self.sums.clear();
         self.background.clear();
         self.pass_goal = 0;
@@ -465,14 +470,26 @@ impl Renderer {
             }
         }
         (self.taps, self.shaded) = gather::fragment_reads(frame, &layout);
+        self.coarse = gather::CoarseHits::new(frame, &self.shaded);
         self.stats.time("cache layout", t.elapsed().as_secs_f64());
         self.layout = Some(layout);
         carried
     }
 
     fn reset_lobe(&mut self, lobe: CacheLobe) {
-        for s in &mut self.sums {
-            *s.lobe_mut(lobe) = Default::default();
+        if self.layout.is_some() {
+            // Only the hits shaded at the hit hold sums a pass wrote; the others read
+            // the cache (a relayout resets a hit whose lobe leaves it). Touching just
+            // these spares a β change a walk over every fragment.
+            for &h in &self.shaded {
+                if let Some(s) = self.sums.get_mut(h as usize) {
+                    *s.lobe_mut(lobe) = Default::default();
+                }
+            }
+        } else {
+            for s in &mut self.sums {
+                *s.lobe_mut(lobe) = Default::default();
+            }
         }
         if let Some(layout) = &mut self.layout {
             layout.reset(lobe);
@@ -529,6 +546,7 @@ impl Renderer {
             layout,
             sums,
             shaded,
+            coarse,
             pass_goal,
             behind,
             passes_done,
@@ -559,7 +577,7 @@ impl Renderer {
             };
             let t = Instant::now();
             let out = match node_stride {
-                Some(stride) => gather::run_coarse_pass(&ctx, frame, layout, sums, shaded, stride),
+                Some(stride) => gather::run_coarse_pass(&ctx, frame, layout, sums, coarse, stride),
                 None => gather::run_pass(&ctx, frame, layout, sums, shaded),
             };
             stats.rays.diffuse += out.rays.diffuse;
@@ -724,6 +742,12 @@ impl Renderer {
     /// Forgets the resolved image so the next `resolve` runs again (benchmarks).
     pub fn forget_image(&mut self) {
         self.image = None;
+    }
+
+    /// Hits a preview shades at the hit: (skin, strand). Skin hits gather the
+    /// diffuse lobe only, strand hits both; node strides do not thin them.
+    pub fn preview_hits(&self) -> (usize, usize) {
+        (self.coarse.skin, self.coarse.strands())
     }
 
     /// The image resolved last, if nothing has changed since.
