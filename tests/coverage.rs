@@ -4,7 +4,7 @@
 
 mod common;
 
-use furgather::render::coverage::{rasterise, Overlap};
+use furgather::render::coverage::{rasterise, rasterise_with, Overlap};
 use furgather::render::{Aov, PrimaryMethod, RenderSettings};
 use furgather::scene::fur::Fur;
 use furgather::scene::{Camera, Scene};
@@ -47,6 +47,47 @@ fn coverage_is_the_same_for_any_thread_count() {
         "fragments differ between 1 and 3 threads"
     );
     assert_eq!(sa, sb);
+}
+
+#[test]
+fn culling_hidden_segments_changes_no_fragment() {
+    // The rasteriser drops a segment at a pixel whose nearer fur already fills its
+    // mask; compositing would have given it no weight. Same fragments either way,
+    // up to the order of fragments at one depth.
+    let p = small(120);
+    let scene = p.scene().unwrap();
+    let accel = furgather::accel::SceneAccel::build(&scene.fur, scene.skin.as_ref(), false, true);
+    for overlap in Overlap::ALL {
+        let (culled, sc) = rasterise_with(&scene, &accel, overlap, true);
+        let (all, sa) = rasterise_with(&scene, &accel, overlap, false);
+        // Under alpha only a pixel covered whole closes, rare for fine fur.
+        if overlap == Overlap::Masks {
+            assert!(
+                sc.candidates < sa.candidates,
+                "culling dropped nothing ({sc:?} vs {sa:?})"
+            );
+        }
+        assert_eq!(sc.hair_fragments, sa.hair_fragments, "{}", overlap.name());
+        assert_eq!(culled.first, all.first, "{}", overlap.name());
+        let key = |f: &furgather::render::primary::Fragment| {
+            (f.kind as u8, f.surface.strand, f.distance.to_bits())
+        };
+        for i in 0..culled.pixel_count() {
+            let (mut a, mut b) = (culled.pixel(i).to_vec(), all.pixel(i).to_vec());
+            a.sort_by_key(key);
+            b.sort_by_key(key);
+            for (x, y) in a.iter().zip(&b) {
+                assert_eq!(key(x), key(y), "{} pixel {i}", overlap.name());
+                assert!(
+                    (x.weight - y.weight).abs() < 1e-6,
+                    "{} pixel {i}: {} vs {}",
+                    overlap.name(),
+                    x.weight,
+                    y.weight
+                );
+            }
+        }
+    }
 }
 
 #[test]
