@@ -230,17 +230,11 @@ pub fn rasterise_with(
         .into_par_iter()
         .map(|band| {
             let segs = &bins[starts[band]..starts[band + 1]];
-            let band = band as u32;
-            rasterise_band(
-                scene,
-                accel,
-                &rays,
-                skin_bounds,
-                band,
-                segs,
+            let how = How {
                 overlap,
                 cull_hidden,
-            )
+            };
+            rasterise_band(scene, accel, &rays, skin_bounds, band as u32, segs, how)
         })
         .collect();
 
@@ -274,6 +268,13 @@ pub fn rasterise_with(
     )
 }
 
+/// How a band composites: the overlap rule, and whether hidden segments are culled.
+#[derive(Clone, Copy)]
+struct How {
+    overlap: Overlap,
+    cull_hidden: bool,
+}
+
 fn rasterise_band(
     scene: &Scene,
     accel: &SceneAccel,
@@ -281,9 +282,12 @@ fn rasterise_band(
     skin_bounds: (Vec2, Vec2),
     band: u32,
     segs: &[(u32, u32)],
-    overlap: Overlap,
-    cull_hidden: bool,
+    how: How,
 ) -> (Vec<u32>, Vec<Fragment>, CoverageStats) {
+    let How {
+        overlap,
+        cull_hidden,
+    } = how;
     let fur = &scene.fur;
     let w = rays.width;
     let y0 = band * BAND_ROWS;
