@@ -197,6 +197,31 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
             after.skin - before.skin,
         );
     }
+    // The preset's own occlusion on one thread, against the same pass on all.
+    if let Some(pool) = &one_thread {
+        let mut look = base_look.clone();
+        renderer.update(look.clone(), renderer.settings.clone());
+        let mut pass = |renderer: &mut crate::render::Renderer| {
+            // Toggling ρ resets both lobes, so each timed pass regathers every point.
+            look.density_rho += 1.0;
+            renderer.update(look.clone(), renderer.settings.clone());
+            look.density_rho -= 1.0;
+            renderer.update(look.clone(), renderer.settings.clone());
+            let t = Instant::now();
+            renderer.run_pass();
+            t.elapsed().as_secs_f64()
+        };
+        let all_secs = pass(&mut renderer);
+        let one_secs = pool.install(|| pass(&mut renderer));
+        let _ = writeln!(
+            out,
+            "  gather, 1 thr    {:>9.3} ms   occlusion {}: {threads}-thread speed-up x{:.2} ({:.3} ms on {threads})",
+            one_secs * 1e3,
+            renderer.plan().occlusion,
+            one_secs / all_secs,
+            all_secs * 1e3
+        );
+    }
     let (resolve_secs, _) = best_of(repeat, || {
         renderer.forget_image();
         renderer.resolve().pixels.len()
