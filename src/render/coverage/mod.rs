@@ -239,24 +239,33 @@ pub fn rasterise_with(
         .collect();
 
     let mut first = Vec::with_capacity((w * h) as usize + 1);
-    let total: usize = outputs.iter().map(|o| o.1.len()).sum();
-    let mut fragments = Vec::with_capacity(total);
     let mut stats = CoverageStats {
         segments: projected_segments,
         ..Default::default()
     };
     first.push(0u32);
-    for (counts, frags, s) in outputs {
+    // Where each band's fragments start in the frame's list.
+    let mut band_start = Vec::with_capacity(outputs.len() + 1);
+    band_start.push(0usize);
+    for (counts, frags, s) in &outputs {
         for c in counts {
             let next = first[first.len() - 1] + c;
             first.push(next);
         }
-        fragments.extend(frags);
+        band_start.push(band_start[band_start.len() - 1] + frags.len());
         stats.candidates += s.candidates;
         stats.hair_fragments += s.hair_fragments;
         stats.rays += s.rays;
         stats.capped_pixels += s.capped_pixels;
     }
+    // Copied into place in parallel: ~90 MB on paper.toml, which a serial copy
+    // (with the page faults of the fresh list) kept one core busy for 60 ms.
+    let total = band_start[outputs.len()];
+    let mut fragments = Vec::with_capacity(total);
+    fragments.par_extend((0..total).into_par_iter().with_min_len(4096).map(|j| {
+        let band = band_start.partition_point(|&start| start <= j) - 1;
+        outputs[band].1[j - band_start[band]]
+    }));
     (
         PrimaryFrame {
             width: w,
