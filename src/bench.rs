@@ -126,7 +126,7 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
         });
         let _ = writeln!(
             out,
-            "  coverage ({:<5})  {:>9.3} ms   {:.2} M hair fragments/s ({} segments on screen, {} candidate pixels, {} hair fragments, {} skin rays, {} fragments in all); x{:.1} the speed of {spp}-spp rays",
+            "  coverage ({:<5})  {:>9.3} ms   {:.2} M hair fragments/s ({} segments on screen, {} candidate pixels, {} hair fragments, {} skin rays, {} skin triangle tests, {} fragments in all); x{:.1} the speed of {spp}-spp rays",
             overlap.name(),
             cov_secs * 1e3,
             c.hair_fragments as f64 / cov_secs / 1e6,
@@ -134,6 +134,7 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
             c.candidates,
             c.hair_fragments,
             c.rays,
+            c.skin_triangle_tests,
             frame.fragments.len(),
             all_secs / cov_secs
         );

@@ -91,6 +91,77 @@ fn culling_hidden_segments_changes_no_fragment() {
 }
 
 #[test]
+fn the_skin_raster_sees_what_a_ray_through_each_pixel_centre_sees() {
+    use furgather::accel::Hit;
+    use furgather::render::coverage::skin::TriangleBins;
+    let mut p = small(160);
+    // Close enough that the sphere fills most of the image and meets its edges.
+    p.file.camera.position = [0.0, 0.4, 2.6];
+    let scene = p.scene().unwrap();
+    let mesh = scene.skin.as_ref().unwrap();
+    let accel = furgather::accel::SceneAccel::build(&scene.fur, Some(mesh), false, true);
+    let rays = scene.camera.rays();
+    let bins = TriangleBins::new(mesh, &rays, 8).expect("every vertex in front of the camera");
+    let (mut hits, mut disagree) = (0u32, 0u32);
+    for band in 0..rays.height.div_ceil(8) {
+        let rows = (band * 8)..((band + 1) * 8).min(rays.height);
+        let dirs: Vec<Vec3> = rows
+            .clone()
+            .flat_map(|y| (0..rays.width).map(move |x| (x, y)))
+            .map(|(x, y)| rays.direction(x as f32 + 0.5, y as f32 + 0.5))
+            .collect();
+        let (raster, _) = bins.band_hits(mesh, &rays, band, &dirs);
+        for (k, got) in raster.iter().enumerate() {
+            let traced = accel.skin_closest(rays.origin, dirs[k]);
+            match (got, traced) {
+                (None, None) => {}
+                (Some(Hit::Skin { t: a, tri: ta, .. }), Some(Hit::Skin { t: b, tri: tb, .. })) => {
+                    hits += 1;
+                    // Another triangle only where the centre lies on a shared edge,
+                    // at the same distance.
+                    if *ta != tb {
+                        disagree += 1;
+                    }
+                    assert!(
+                        (a - b).abs() <= 1e-5 * b,
+                        "band {band} pixel {k}: t {a} vs {b}"
+                    );
+                }
+                (got, traced) => panic!("band {band} pixel {k}: raster {got:?}, traced {traced:?}"),
+            }
+        }
+    }
+    assert!(hits > 10_000, "the skin was seen ({hits} pixels)");
+    assert!(
+        disagree * 1000 < hits,
+        "{disagree} of {hits} pixels on another triangle"
+    );
+}
+
+#[test]
+fn a_skin_reaching_behind_the_camera_is_traced_not_rasterised() {
+    let mut p = small(64);
+    // Inside the sphere: its far side surrounds the camera.
+    p.file.camera.position = [0.0, 0.0, 0.2];
+    let scene = p.scene().unwrap();
+    let rays = scene.camera.rays();
+    let mesh = scene.skin.as_ref().unwrap();
+    assert!(furgather::render::coverage::skin::TriangleBins::new(mesh, &rays, 8).is_none());
+    let accel = furgather::accel::SceneAccel::build(&scene.fur, Some(mesh), false, true);
+    let (frame, stats) = rasterise(&scene, &accel, Overlap::Masks);
+    assert!(
+        stats.rays > 0 && stats.skin_triangle_tests == 0,
+        "{stats:?}"
+    );
+    let skin = frame
+        .fragments
+        .iter()
+        .filter(|f| f.kind == furgather::render::primary::FragmentKind::Skin)
+        .count();
+    assert!(skin > 0, "the skin around the camera is seen");
+}
+
+#[test]
 fn every_pixels_weights_are_positive_and_sum_to_one() {
     let p = small(120);
     let scene = p.scene().unwrap();

@@ -3,8 +3,10 @@
 //! exact area it covers of each pixel is computed by clipping, and a pixel's
 //! fragments are composited front to back into the same weighted fragments the ray
 //! tracer produces, so shading, the cache, AOVs and the viewer read them unchanged.
-//! Skin and background take what the hair leaves, from one ray through the pixel
-//! centre (which also culls hair behind the skin).
+//! Skin and background take what the hair leaves, from what the pixel centre sees
+//! (which also culls hair behind the skin): the skin's triangles rasterised with
+//! the ray tracer's intersection test (`skin`), or a traced ray where they cannot
+//! be projected.
 //!
 //! The image is cut into bands of rows; segments are binned to the bands their
 //! footprint touches, nearest first, and each band is rasterised and resolved on
@@ -17,6 +19,7 @@
 //! `MAX_FRAGMENTS` hair fragments per pixel in the output.
 
 pub mod footprint;
+pub mod skin;
 
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
@@ -73,8 +76,11 @@ pub struct CoverageStats {
     pub candidates: u64,
     /// Hair fragments written.
     pub hair_fragments: u64,
-    /// Rays through pixel centres (skin and background).
+    /// Rays through pixel centres for the skin (none where its triangles are
+    /// rasterised instead).
     pub rays: u64,
+    /// Triangle tests of the skin's raster.
+    pub skin_triangle_tests: u64,
     /// Pixels that reached `MAX_FRAGMENTS` before turning opaque.
     pub capped_pixels: u64,
 }
@@ -175,6 +181,11 @@ pub fn rasterise_with(
     // fur roughly front to back, and stops taking candidates for a pixel once the
     // fur in front of them hides it whole (`rasterise_band`).
     let skin_bounds = screen_bounds(scene.skin.as_ref(), &rays);
+    let skin_bins = scene
+        .skin
+        .as_ref()
+        .filter(|_| accel.skin.is_some())
+        .and_then(|mesh| skin::TriangleBins::new(mesh, &rays, BAND_ROWS));
     let mut order: Vec<Binned> = (0..fur.strand_count())
         .into_par_iter()
         .fold(Vec::new, |mut order: Vec<Binned>, s| {
@@ -234,7 +245,11 @@ pub fn rasterise_with(
                 overlap,
                 cull_hidden,
             };
-            rasterise_band(scene, accel, &rays, skin_bounds, band as u32, segs, how)
+            let skin = SkinView {
+                bounds: skin_bounds,
+                bins: skin_bins.as_ref(),
+            };
+            rasterise_band(scene, accel, &rays, skin, band as u32, segs, how)
         })
         .collect();
 
@@ -256,6 +271,7 @@ pub fn rasterise_with(
         stats.candidates += s.candidates;
         stats.hair_fragments += s.hair_fragments;
         stats.rays += s.rays;
+        stats.skin_triangle_tests += s.skin_triangle_tests;
         stats.capped_pixels += s.capped_pixels;
     }
     // Copied into place in parallel: ~90 MB on paper.toml, which a serial copy
@@ -277,6 +293,14 @@ pub fn rasterise_with(
     )
 }
 
+/// Where a band finds the skin: the screen bounds it can appear in, and its
+/// triangles by band (None: trace a ray per pixel centre instead).
+#[derive(Clone, Copy)]
+struct SkinView<'a> {
+    bounds: (Vec2, Vec2),
+    bins: Option<&'a skin::TriangleBins>,
+}
+
 /// How a band composites: the overlap rule, and whether hidden segments are culled.
 #[derive(Clone, Copy)]
 struct How {
@@ -288,7 +312,7 @@ fn rasterise_band(
     scene: &Scene,
     accel: &SceneAccel,
     rays: &crate::scene::camera::CameraRays,
-    skin_bounds: (Vec2, Vec2),
+    skin: SkinView<'_>,
     band: u32,
     segs: &[(u32, u32)],
     how: How,
@@ -306,19 +330,32 @@ fn rasterise_band(
 
     // Skin first: its depth culls the hair behind it. Only pixels inside the skin's
     // projected bounds can see it.
-    let centre: Vec<(Vec3, Option<crate::accel::Hit>)> = (0..pixels)
+    let dirs: Vec<Vec3> = (0..pixels)
         .map(|k| {
             let (x, y) = (k as u32 % w, y0 + k as u32 / w);
-            let dir = rays.direction(x as f32 + 0.5, y as f32 + 0.5);
-            let (lo, hi) = skin_bounds;
-            let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-            if c.cmplt(lo).any() || c.cmpgt(hi).any() {
-                return (dir, None);
-            }
-            stats.rays += 1;
-            (dir, accel.skin_closest(rays.origin, dir))
+            rays.direction(x as f32 + 0.5, y as f32 + 0.5)
         })
         .collect();
+    let hits: Vec<Option<crate::accel::Hit>> = match (skin.bins, scene.skin.as_ref()) {
+        (Some(bins), Some(mesh)) => {
+            let (hits, tests) = bins.band_hits(mesh, rays, band, &dirs);
+            stats.skin_triangle_tests += tests;
+            hits
+        }
+        _ => (0..pixels)
+            .map(|k| {
+                let (x, y) = (k as u32 % w, y0 + k as u32 / w);
+                let (lo, hi) = skin.bounds;
+                let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                if c.cmplt(lo).any() || c.cmpgt(hi).any() {
+                    return None;
+                }
+                stats.rays += 1;
+                accel.skin_closest(rays.origin, dirs[k])
+            })
+            .collect(),
+    };
+    let centre: Vec<(Vec3, Option<crate::accel::Hit>)> = dirs.into_iter().zip(hits).collect();
 
     // The farthest skin each run of TILE columns shows (infinite where a pixel sees
     // none): a segment nearer nowhere than that is behind the skin everywhere.

@@ -1,0 +1,143 @@
+//! The skin through every pixel centre, by rasterising its triangles rather than
+//! tracing a ray per pixel: each triangle is binned to the bands of rows its
+//! projection touches, and tested, with the ray tracer's own intersection, only
+//! against the pixel centres inside its projected bounds. The nearest hit per
+//! centre is then the one a traced ray finds (up to which of two triangles a
+//! centre exactly on their shared edge reports), at a fraction of the cost: on
+//! paper.toml ~1 M triangle tests for 223 k pixels instead of a BVH descent each.
+
+use glam::Vec3;
+
+use crate::accel::triangle;
+use crate::accel::Hit;
+use crate::scene::camera::CameraRays;
+use crate::scene::TriMesh;
+
+/// The skin's triangles by band of rows.
+pub struct TriangleBins {
+    band_rows: u32,
+    /// Triangle indices, band by band.
+    triangles: Vec<u32>,
+    /// Where each band's triangles start in `triangles` (bands + 1 entries).
+    starts: Vec<usize>,
+}
+
+impl TriangleBins {
+    /// None when a vertex lies on or behind the camera plane: its projection is
+    /// meaningless there, and the caller traces rays instead.
+    pub fn new(mesh: &TriMesh, rays: &CameraRays, band_rows: u32) -> Option<Self> {
+        let bands = rays.height.div_ceil(band_rows) as usize;
+        let mut projected = Vec::with_capacity(mesh.positions.len());
+        for &p in &mesh.positions {
+            let depth = rays.view_depth(p);
+            if depth.is_nan() || depth <= 1e-6 {
+                return None;
+            }
+            let (x, y) = rays.project(p)?;
+            if !(x.is_finite() && y.is_finite()) {
+                return None;
+            }
+            projected.push((x, y));
+        }
+        // (first band, last band) per triangle, or None off the image.
+        let rows = |tri: &[u32; 3]| {
+            let ys = tri.map(|v| projected[v as usize].1);
+            let xs = tri.map(|v| projected[v as usize].0);
+            let (lo, hi) = (ys[0].min(ys[1]).min(ys[2]), ys[0].max(ys[1]).max(ys[2]));
+            let (left, right) = (xs[0].min(xs[1]).min(xs[2]), xs[0].max(xs[1]).max(xs[2]));
+            // A pixel's centre is at +½; a pixel of margin keeps rounding on the safe side.
+            if hi < -1.0 || lo > rays.height as f32 + 1.0 {
+                return None;
+            }
+            if right < -1.0 || left > rays.width as f32 + 1.0 {
+                return None;
+            }
+            let first = ((lo - 1.0).max(0.0) as u32 / band_rows) as usize;
+            let last =
+                (((hi + 1.0).min(rays.height as f32 - 1.0)).max(0.0) as u32 / band_rows) as usize;
+            Some((first, last.min(bands - 1)))
+        };
+        let spans: Vec<Option<(usize, usize)>> = mesh.indices.iter().map(rows).collect();
+        let mut starts = vec![0usize; bands + 1];
+        for &(first, last) in spans.iter().flatten() {
+            for band in first..=last {
+                starts[band + 1] += 1;
+            }
+        }
+        for b in 0..bands {
+            starts[b + 1] += starts[b];
+        }
+        let mut fill = starts.clone();
+        let mut triangles = vec![0u32; starts[bands]];
+        for (t, span) in spans.iter().enumerate() {
+            if let Some((first, last)) = *span {
+                for band in first..=last {
+                    triangles[fill[band]] = t as u32;
+                    fill[band] += 1;
+                }
+            }
+        }
+        Some(Self {
+            band_rows,
+            triangles,
+            starts,
+        })
+    }
+
+    /// The nearest skin hit through the centre of every pixel of `band`, row-major,
+    /// given each centre's ray direction (`dirs`, one per pixel of the band).
+    pub fn band_hits(
+        &self,
+        mesh: &TriMesh,
+        rays: &CameraRays,
+        band: u32,
+        dirs: &[Vec3],
+    ) -> (Vec<Option<Hit>>, u64) {
+        let w = rays.width;
+        let y0 = band * self.band_rows;
+        let y1 = (y0 + self.band_rows).min(rays.height);
+        let mut hits: Vec<Option<Hit>> = vec![None; dirs.len()];
+        let mut tests = 0u64;
+        let band = band as usize;
+        for &t in &self.triangles[self.starts[band]..self.starts[band + 1]] {
+            let tri = mesh.triangle(t as usize);
+            let corners = tri.map(|p| rays.project(p).unwrap_or((f32::NAN, f32::NAN)));
+            let (mut lo_x, mut hi_x) = (f32::INFINITY, f32::NEG_INFINITY);
+            let (mut lo_y, mut hi_y) = (f32::INFINITY, f32::NEG_INFINITY);
+            for (x, y) in corners {
+                lo_x = lo_x.min(x);
+                hi_x = hi_x.max(x);
+                lo_y = lo_y.min(y);
+                hi_y = hi_y.max(y);
+            }
+            if !(lo_x <= hi_x && lo_y <= hi_y) {
+                continue;
+            }
+            // Pixels whose centre (x + ½) may lie in the bounds, a pixel of margin
+            // either side: the intersection test below decides.
+            let xa = (lo_x - 1.5).max(0.0).ceil() as u32;
+            let xb = ((hi_x + 0.5).floor() as i64).min(w as i64 - 1);
+            let ya = ((lo_y - 1.5).max(y0 as f32).ceil() as u32).max(y0);
+            let yb = ((hi_y + 0.5).floor() as i64).min(y1 as i64 - 1);
+            if xb < xa as i64 || yb < ya as i64 {
+                continue;
+            }
+            for y in ya..=yb as u32 {
+                for x in xa..=xb as u32 {
+                    let k = ((y - y0) * w + x) as usize;
+                    let best = hits[k].as_ref().map_or(f32::INFINITY, |h| h.t());
+                    tests += 1;
+                    if let Some(h) = triangle::intersect(&tri, rays.origin, dirs[k], 0.0, best) {
+                        hits[k] = Some(Hit::Skin {
+                            t: h.t,
+                            tri: t,
+                            u: h.u,
+                            v: h.v,
+                        });
+                    }
+                }
+            }
+        }
+        (hits, tests)
+    }
+}
