@@ -207,12 +207,13 @@ pub struct Edges {
     apex: Option<(Vec2, Vec2)>,
 }
 
-/// Where a pixel lies against a footprint.
+/// Where a pixel lies against a footprint; for a boundary pixel, which edges
+/// cross it (bit k for edge k): the others hold the whole pixel on their inside.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PixelSide {
     Outside,
     Inside,
-    Boundary,
+    Boundary(u8),
 }
 
 impl Edges {
@@ -221,18 +222,18 @@ impl Edges {
     #[inline]
     pub fn side(&self, x: i32, y: i32) -> PixelSide {
         let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-        let mut inside = true;
+        let mut crossing = 0u8;
         for k in 0..4 {
             let d = self.normal[k].dot(c) + self.offset[k];
             if d <= -self.reach[k] {
                 return PixelSide::Outside;
             }
-            inside &= d >= self.reach[k];
+            crossing |= ((d < self.reach[k]) as u8) << k;
         }
-        if inside {
+        if crossing == 0 {
             PixelSide::Inside
         } else {
-            PixelSide::Boundary
+            PixelSide::Boundary(crossing)
         }
     }
 
@@ -292,11 +293,21 @@ impl Edges {
     /// All eight rows of an edge are computed together in floats (the loops
     /// vectorise), rounding by the 1.5·2²³ trick rather than a libm call.
     pub fn mask_in_pixel(&self, x: i32, y: i32) -> u64 {
+        self.mask_in_pixel_crossed(x, y, 0b1111)
+    }
+
+    /// As `mask_in_pixel`, testing only the edges of `crossing` (bit k for edge k;
+    /// `side` gives them): an edge that holds the whole pixel on its inside
+    /// excludes none of its positions, so leaving it out changes no bit.
+    pub fn mask_in_pixel_crossed(&self, x: i32, y: i32, crossing: u8) -> u64 {
         const ROUND: f32 = 12_582_912.0;
         let (fx, fy) = (x as f32, y as f32);
         let mut lo = [0.0f32; MASK_ROWS];
         let mut hi = [7.0f32; MASK_ROWS];
-        for &(dxdy, x0, minus_dy) in &self.run {
+        for (k, &(dxdy, x0, minus_dy)) in self.run.iter().enumerate() {
+            if crossing & (1 << k) == 0 {
+                continue;
+            }
             if minus_dy == 0.0 {
                 // Horizontal: (edge y, dx) — a row is inside when dx·(py − y) ≥ 0.
                 for (r, h) in hi.iter_mut().enumerate() {
@@ -509,6 +520,39 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn masks_from_the_crossing_edges_alone_are_the_full_masks() {
+        let mut rng = Rng::new(31);
+        let mut partial = 0;
+        for _ in 0..500 {
+            let f = quad(
+                Vec2::new(rng.next_f32() * 4.0, rng.next_f32() * 4.0),
+                rng.next_f32() * 6.3,
+                0.2 + 8.0 * rng.next_f32(),
+                0.02 + 2.0 * rng.next_f32(),
+                rng.next_f32() * 1.5,
+            );
+            let e = f.edges();
+            for y in -6..10 {
+                for x in -6..10 {
+                    match e.side(x, y) {
+                        PixelSide::Outside => assert_eq!(e.mask_in_pixel(x, y), 0),
+                        PixelSide::Inside => assert_eq!(e.mask_in_pixel(x, y), u64::MAX),
+                        PixelSide::Boundary(crossing) => {
+                            partial += (crossing != 0b1111) as u32;
+                            assert_eq!(
+                                e.mask_in_pixel_crossed(x, y, crossing),
+                                e.mask_in_pixel(x, y),
+                                "{f:?} pixel ({x}, {y}), edges {crossing:04b}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        assert!(partial > 1000, "edges were left out ({partial} pixels)");
     }
 
     #[test]

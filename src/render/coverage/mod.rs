@@ -407,10 +407,10 @@ fn rasterise_band(
         let shape = shapes.len() as u32;
         for y in ya..=yb as u32 {
             for x in xa..=xb as u32 {
-                let inside = match edges.side(x as i32, y as i32) {
+                let (inside, crossing) = match edges.side(x as i32, y as i32) {
                     footprint::PixelSide::Outside => continue,
-                    footprint::PixelSide::Inside => true,
-                    footprint::PixelSide::Boundary => false,
+                    footprint::PixelSide::Inside => (true, 0),
+                    footprint::PixelSide::Boundary(crossing) => (false, crossing),
                 };
                 let k = ((y - y0) * w + x) as usize;
                 let hidden = cull_hidden && taken[k] == u64::MAX && nearest > farthest[k];
@@ -429,7 +429,9 @@ fn rasterise_band(
                 }
                 let mask = match (inside, overlap) {
                     (true, _) => u64::MAX,
-                    (false, Overlap::Masks) => edges.mask_in_pixel(x as i32, y as i32),
+                    (false, Overlap::Masks) => {
+                        edges.mask_in_pixel_crossed(x as i32, y as i32, crossing)
+                    }
                     (false, Overlap::Alpha) => 0,
                 };
                 taken[k] |= mask;
