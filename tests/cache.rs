@@ -224,3 +224,43 @@ fn a_preview_after_a_change_leaves_the_render_bit_identical() {
         "the preview leaked into the sums"
     );
 }
+
+#[test]
+fn only_hits_shaded_at_the_hit_hold_sums_across_relayouts() {
+    // A β change resets the sums of the hits shaded at the hit only; that is right
+    // only if a hit reading the cache never holds sums of its own (a read of nodes
+    // not yet gathered falls back to them). Relayouts move strands in and out of
+    // the cache: check after each.
+    let (scene, look, settings) = small();
+    let mut r = Renderer::new(scene, look.clone(), settings.clone());
+    r.render();
+    let check = |r: &Renderer, when: &str| {
+        let (frame, layout, sums) = r.shading_state().expect("rendered");
+        let mut cached = 0;
+        for (f, s) in frame.fragments.iter().zip(sums) {
+            if f.kind != furgather::render::primary::FragmentKind::Strand {
+                continue;
+            }
+            for lobe in furgather::cache::CacheLobe::BOTH {
+                if layout.is_cached(f.surface.strand, lobe) {
+                    cached += 1;
+                    let own = match lobe {
+                        furgather::cache::CacheLobe::Diffuse => s.diffuse,
+                        furgather::cache::CacheLobe::Specular => s.specular,
+                    };
+                    assert_eq!(own.passes, 0, "{when}: a cached hit holds sums");
+                }
+            }
+        }
+        assert!(cached > 0, "{when}: some hits read the cache");
+    };
+    check(&r, "first layout");
+    for min_px in [6.0, 1.0] {
+        let mut s = settings.clone();
+        s.cache.min_pixel_length = min_px;
+        let inv = r.update(look.clone(), s);
+        assert!(inv.layout, "min_pixel_length {min_px} relays the cache");
+        r.render();
+        check(&r, &format!("min_pixel_length {min_px}"));
+    }
+}

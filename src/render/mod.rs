@@ -456,6 +456,9 @@ impl Renderer {
         );
         let carried = layout.carry_sums_from(&old);
         // Hits whose lobe has just left the cache hold sums from before: start over.
+        // Hits whose lobe has just entered it forget theirs too, so only hits shaded
+        // at the hit ever hold sums (what `reset_lobe` relies on): a read of nodes
+        // not yet gathered falls back to the hit's own sums, which must not be stale.
         if self.sums.len() == frame.fragments.len() {
             for (f, s) in frame.fragments.iter().zip(self.sums.iter_mut()) {
                 if f.kind != primary::FragmentKind::Strand {
@@ -463,7 +466,7 @@ impl Renderer {
                 }
                 let strand = f.surface.strand;
                 for lobe in CacheLobe::BOTH {
-                    if old.is_cached(strand, lobe) && !layout.is_cached(strand, lobe) {
+                    if old.is_cached(strand, lobe) != layout.is_cached(strand, lobe) {
                         *s.lobe_mut(lobe) = Default::default();
                     }
                 }
