@@ -231,6 +231,24 @@ mod tests {
     }
 
     #[test]
+    fn rgba_bytes_are_the_rgb_bytes_with_opaque_alpha() {
+        let mut img = Image::new(37, 5);
+        for (k, p) in img.pixels.iter_mut().enumerate() {
+            *p = Vec3::new(k as f32 / 185.0, 0.5, 2.0);
+        }
+        img.pixels[3] = Vec3::new(f32::NAN, 0.0, 0.0);
+        for encode in [true, false] {
+            let rgb = img.to_srgb8(0.5, encode);
+            let rgba = img.to_srgba8(0.5, encode);
+            assert_eq!(rgba.len(), 4 * img.pixels.len());
+            for (c3, c4) in rgb.chunks_exact(3).zip(rgba.chunks_exact(4)) {
+                assert_eq!(c3, &c4[..3]);
+                assert_eq!(c4[3], 255);
+            }
+        }
+    }
+
+    #[test]
     fn srgb_encoding_hits_its_anchor_points() {
         assert_eq!(srgb_encode(0.0), 0.0);
         assert!((srgb_encode(1.0) - 1.0).abs() < 1e-6);
