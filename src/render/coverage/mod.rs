@@ -217,24 +217,13 @@ pub fn rasterise_with(
     // A total order (ties by point), so the result never depends on the threads.
     order.par_sort_unstable_by_key(|b| (b.nearest_bits as u64) << 32 | b.point as u64);
     let projected_segments = order.len() as u64;
-    // Stable counting sort by band: each band's segments stay nearest first.
-    let mut starts = vec![0usize; bands + 1];
-    for b in &order {
-        for band in b.bands.0..=b.bands.1 {
-            starts[band as usize + 1] += 1;
-        }
-    }
-    for b in 0..bands {
-        starts[b + 1] += starts[b];
-    }
-    let mut fill = starts.clone();
-    let mut bins = vec![(0u32, 0u32); starts[bands]];
-    for b in &order {
-        for band in b.bands.0..=b.bands.1 {
-            bins[fill[band as usize]] = (b.point, b.strand);
-            fill[band as usize] += 1;
-        }
-    }
+    // Each band's segments stay nearest first.
+    let (bins, starts) = bin_by_band(
+        bands,
+        order
+            .iter()
+            .map(|b| ((b.point, b.strand), b.bands.0 as usize, b.bands.1 as usize)),
+    );
     drop(order);
 
     let outputs: Vec<(Vec<u32>, Vec<Fragment>, CoverageStats)> = (0..bands)
@@ -291,6 +280,33 @@ pub fn rasterise_with(
         },
         stats,
     )
+}
+
+/// A stable counting sort of items into bands of rows: each `(item, first band,
+/// last band)` goes to every band of its span, in the order given. Returns the
+/// items band by band and where each band starts (bands + 1 entries).
+fn bin_by_band<T: Copy + Default>(
+    bands: usize,
+    items: impl Iterator<Item = (T, usize, usize)> + Clone,
+) -> (Vec<T>, Vec<usize>) {
+    let mut starts = vec![0usize; bands + 1];
+    for (_, first, last) in items.clone() {
+        for band in first..=last {
+            starts[band + 1] += 1;
+        }
+    }
+    for b in 0..bands {
+        starts[b + 1] += starts[b];
+    }
+    let mut fill = starts.clone();
+    let mut binned = vec![T::default(); starts[bands]];
+    for (item, first, last) in items {
+        for band in first..=last {
+            binned[fill[band]] = item;
+            fill[band] += 1;
+        }
+    }
+    (binned, starts)
 }
 
 /// Where a band finds the skin: the screen bounds it can appear in, and its
@@ -360,17 +376,16 @@ fn rasterise_band(
     // The farthest skin each run of TILE columns shows (infinite where a pixel sees
     // none): a segment nearer nowhere than that is behind the skin everywhere.
     const TILE: usize = 8;
-    let mut skin_far = vec![f32::NEG_INFINITY; (w as usize).div_ceil(TILE)];
-    for (k, (_, hit)) in centre.iter().enumerate() {
-        let far = &mut skin_far[(k % w as usize) / TILE];
-        *far = far.max(hit.as_ref().map_or(f32::INFINITY, |h| h.t()));
-    }
-
     // Skin distance per pixel (infinite where it shows none).
     let skin_t: Vec<f32> = centre
         .iter()
         .map(|(_, hit)| hit.as_ref().map_or(f32::INFINITY, |h| h.t()))
         .collect();
+    let mut skin_far = vec![f32::NEG_INFINITY; (w as usize).div_ceil(TILE)];
+    for (k, &t) in skin_t.iter().enumerate() {
+        let far = &mut skin_far[(k % w as usize) / TILE];
+        *far = far.max(t);
+    }
     // Per pixel, the union of the masks taken so far and the farthest of their
     // depths: once the union is full, a segment wholly farther than all of them is
     // hidden there (compositing would stop before it), so it is not a candidate.

@@ -20,6 +20,8 @@ pub struct TriangleBins {
     triangles: Vec<u32>,
     /// Where each band's triangles start in `triangles` (bands + 1 entries).
     starts: Vec<usize>,
+    /// Per triangle, its projection's bounds: (min x, max x, min y, max y).
+    bounds: Vec<[f32; 4]>,
 }
 
 impl TriangleBins {
@@ -39,48 +41,43 @@ impl TriangleBins {
             }
             projected.push((x, y));
         }
-        // (first band, last band) per triangle, or None off the image.
-        let rows = |tri: &[u32; 3]| {
-            let ys = tri.map(|v| projected[v as usize].1);
-            let xs = tri.map(|v| projected[v as usize].0);
-            let (lo, hi) = (ys[0].min(ys[1]).min(ys[2]), ys[0].max(ys[1]).max(ys[2]));
-            let (left, right) = (xs[0].min(xs[1]).min(xs[2]), xs[0].max(xs[1]).max(xs[2]));
-            // A pixel's centre is at +½; a pixel of margin keeps rounding on the safe side.
-            if hi < -1.0 || lo > rays.height as f32 + 1.0 {
-                return None;
-            }
-            if right < -1.0 || left > rays.width as f32 + 1.0 {
-                return None;
-            }
-            let first = ((lo - 1.0).max(0.0) as u32 / band_rows) as usize;
-            let last =
-                (((hi + 1.0).min(rays.height as f32 - 1.0)).max(0.0) as u32 / band_rows) as usize;
-            Some((first, last.min(bands - 1)))
-        };
-        let spans: Vec<Option<(usize, usize)>> = mesh.indices.iter().map(rows).collect();
-        let mut starts = vec![0usize; bands + 1];
-        for &(first, last) in spans.iter().flatten() {
-            for band in first..=last {
-                starts[band + 1] += 1;
-            }
-        }
-        for b in 0..bands {
-            starts[b + 1] += starts[b];
-        }
-        let mut fill = starts.clone();
-        let mut triangles = vec![0u32; starts[bands]];
-        for (t, span) in spans.iter().enumerate() {
-            if let Some((first, last)) = *span {
-                for band in first..=last {
-                    triangles[fill[band]] = t as u32;
-                    fill[band] += 1;
+        let bounds: Vec<[f32; 4]> = mesh
+            .indices
+            .iter()
+            .map(|tri| {
+                let xs = tri.map(|v| projected[v as usize].0);
+                let ys = tri.map(|v| projected[v as usize].1);
+                [
+                    xs[0].min(xs[1]).min(xs[2]),
+                    xs[0].max(xs[1]).max(xs[2]),
+                    ys[0].min(ys[1]).min(ys[2]),
+                    ys[0].max(ys[1]).max(ys[2]),
+                ]
+            })
+            .collect();
+        // Each triangle on the image goes to the bands of its rows. A pixel's
+        // centre is at +½; a pixel of margin keeps rounding on the safe side.
+        let spans = bounds
+            .iter()
+            .enumerate()
+            .filter_map(|(t, &[left, right, lo, hi])| {
+                if hi < -1.0 || lo > rays.height as f32 + 1.0 {
+                    return None;
                 }
-            }
-        }
+                if right < -1.0 || left > rays.width as f32 + 1.0 {
+                    return None;
+                }
+                let first = ((lo - 1.0).max(0.0) as u32 / band_rows) as usize;
+                let last = (((hi + 1.0).min(rays.height as f32 - 1.0)).max(0.0) as u32 / band_rows)
+                    as usize;
+                Some((t as u32, first, last.min(bands - 1)))
+            });
+        let (triangles, starts) = super::bin_by_band(bands, spans);
         Some(Self {
             band_rows,
             triangles,
             starts,
+            bounds,
         })
     }
 
@@ -101,18 +98,7 @@ impl TriangleBins {
         let band = band as usize;
         for &t in &self.triangles[self.starts[band]..self.starts[band + 1]] {
             let tri = mesh.triangle(t as usize);
-            let corners = tri.map(|p| rays.project(p).unwrap_or((f32::NAN, f32::NAN)));
-            let (mut lo_x, mut hi_x) = (f32::INFINITY, f32::NEG_INFINITY);
-            let (mut lo_y, mut hi_y) = (f32::INFINITY, f32::NEG_INFINITY);
-            for (x, y) in corners {
-                lo_x = lo_x.min(x);
-                hi_x = hi_x.max(x);
-                lo_y = lo_y.min(y);
-                hi_y = hi_y.max(y);
-            }
-            if !(lo_x <= hi_x && lo_y <= hi_y) {
-                continue;
-            }
+            let [lo_x, hi_x, lo_y, hi_y] = self.bounds[t as usize];
             // Pixels whose centre (x + ½) may lie in the bounds, a pixel of margin
             // either side: the intersection test below decides.
             let xa = (lo_x - 1.5).max(0.0).ceil() as u32;
