@@ -19,6 +19,17 @@ fn small(width: u32) -> furgather::Preset {
     p
 }
 
+/// What the rasteriser needs: the skin's BVH, no hair BVH.
+fn coverage_accel(scene: &Scene) -> furgather::accel::SceneAccel {
+    furgather::accel::SceneAccel::build(&scene.fur, scene.skin.as_ref(), false, true)
+}
+
+fn small_scene(width: u32) -> (Scene, furgather::accel::SceneAccel) {
+    let scene = small(width).scene().unwrap();
+    let accel = coverage_accel(&scene);
+    (scene, accel)
+}
+
 fn settings(p: &furgather::Preset, primary: PrimaryMethod, overlap: Overlap) -> RenderSettings {
     RenderSettings {
         primary,
@@ -29,9 +40,7 @@ fn settings(p: &furgather::Preset, primary: PrimaryMethod, overlap: Overlap) -> 
 
 #[test]
 fn coverage_is_the_same_for_any_thread_count() {
-    let p = small(120);
-    let scene = p.scene().unwrap();
-    let accel = furgather::accel::SceneAccel::build(&scene.fur, scene.skin.as_ref(), false, true);
+    let (scene, accel) = small_scene(120);
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -54,9 +63,7 @@ fn culling_hidden_segments_changes_no_fragment() {
     // The rasteriser drops a segment at a pixel whose nearer fur already fills its
     // mask; compositing would have given it no weight. Same fragments either way,
     // up to the order of fragments at one depth.
-    let p = small(120);
-    let scene = p.scene().unwrap();
-    let accel = furgather::accel::SceneAccel::build(&scene.fur, scene.skin.as_ref(), false, true);
+    let (scene, accel) = small_scene(120);
     for overlap in Overlap::ALL {
         let (culled, sc) = rasterise_with(&scene, &accel, overlap, true);
         let (all, sa) = rasterise_with(&scene, &accel, overlap, false);
@@ -99,7 +106,7 @@ fn the_skin_raster_sees_what_a_ray_through_each_pixel_centre_sees() {
     p.file.camera.position = [0.0, 0.4, 2.6];
     let scene = p.scene().unwrap();
     let mesh = scene.skin.as_ref().unwrap();
-    let accel = furgather::accel::SceneAccel::build(&scene.fur, Some(mesh), false, true);
+    let accel = coverage_accel(&scene);
     let rays = scene.camera.rays();
     let bins = TriangleBins::new(mesh, &rays, 8).expect("every vertex in front of the camera");
     let (mut hits, mut disagree) = (0u32, 0u32);
@@ -147,7 +154,7 @@ fn a_skin_reaching_behind_the_camera_is_traced_not_rasterised() {
     let rays = scene.camera.rays();
     let mesh = scene.skin.as_ref().unwrap();
     assert!(furgather::render::coverage::skin::TriangleBins::new(mesh, &rays, 8).is_none());
-    let accel = furgather::accel::SceneAccel::build(&scene.fur, Some(mesh), false, true);
+    let accel = coverage_accel(&scene);
     let (frame, stats) = rasterise(&scene, &accel, Overlap::Masks);
     assert!(
         stats.rays > 0 && stats.skin_triangle_tests == 0,
@@ -163,9 +170,7 @@ fn a_skin_reaching_behind_the_camera_is_traced_not_rasterised() {
 
 #[test]
 fn every_pixels_weights_are_positive_and_sum_to_one() {
-    let p = small(120);
-    let scene = p.scene().unwrap();
-    let accel = furgather::accel::SceneAccel::build(&scene.fur, scene.skin.as_ref(), false, true);
+    let (scene, accel) = small_scene(120);
     for overlap in Overlap::ALL {
         let (frame, stats) = rasterise(&scene, &accel, overlap);
         assert!(stats.hair_fragments > 1000, "{stats:?}");
@@ -261,7 +266,7 @@ fn masks_track_ray_traced_coverage_closer_than_alpha() {
     let mean = |img: &furgather::Image| {
         object.iter().map(|&i| img.pixels[i].x as f64).sum::<f64>() / object.len() as f64
     };
-    let accel = furgather::accel::SceneAccel::build(&scene.fur, scene.skin.as_ref(), false, true);
+    let accel = coverage_accel(&scene);
     let image = |overlap| furgather::render::aov::coverage(&rasterise(&scene, &accel, overlap).0);
     let (m, a, want) = (
         mean(&image(Overlap::Masks)),
