@@ -169,7 +169,7 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
     let pixels = (w as f64) * (h as f64);
     let modes = crate::shading::Occlusion::ALL.map(|o| (o, true));
     // The same combined pass without environment sampling, for its cost per ray.
-    let base_look = renderer.look.clone();
+    let (base_look, base_settings) = (renderer.look.clone(), renderer.settings.clone());
     for (occlusion, env_sampling) in modes
         .into_iter()
         .chain([(crate::shading::Occlusion::Combined, false)])
@@ -198,10 +198,11 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
             after.skin - before.skin,
         );
     }
-    // The preset's own occlusion on one thread, against the same pass on all.
+    // The preset's own look and settings on one thread, against the same pass on
+    // all (the loop above left environment sampling off).
     if let Some(pool) = &one_thread {
         let mut look = base_look.clone();
-        renderer.update(look.clone(), renderer.settings.clone());
+        renderer.update(look.clone(), base_settings);
         let mut pass = |renderer: &mut crate::render::Renderer| {
             // Toggling ρ resets both lobes, so each timed pass regathers every point.
             look.density_rho += 1.0;
@@ -216,9 +217,10 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
         let one_secs = pool.install(|| pass(&mut renderer));
         let _ = writeln!(
             out,
-            "  gather, 1 thr    {:>9.3} ms   occlusion {}: {threads}-thread speed-up x{:.2} ({:.3} ms on {threads})",
+            "  gather, 1 thr    {:>9.3} ms   occlusion {}{}: {threads}-thread speed-up x{:.2} ({:.3} ms on {threads})",
             one_secs * 1e3,
             renderer.plan().occlusion,
+            if renderer.plan().env_sampling { ", env MIS" } else { "" },
             one_secs / all_secs,
             all_secs * 1e3
         );
