@@ -95,6 +95,24 @@ struct Binned {
     bands: (u16, u16),
 }
 
+/// A segment as a band receives it: first point, strand, and its nearest distance.
+#[derive(Clone, Copy, Debug, Default)]
+struct BandSegment {
+    point: u32,
+    strand: u32,
+    nearest: f32,
+}
+
+/// A fur point on the image, projected once for both segments it ends: pixel
+/// position, 1/depth (which interpolates linearly on screen; 0 where the point is
+/// on or behind the camera plane) and its radius in pixels.
+#[derive(Clone, Copy, Debug, Default)]
+struct ScreenPoint {
+    p: Vec2,
+    inv_z: f32,
+    radius_px: f32,
+}
+
 /// A pixel one segment's footprint may cover, before compositing.
 #[derive(Clone, Copy, Debug)]
 struct Candidate {
@@ -121,37 +139,57 @@ struct Shape {
     strand: u32,
 }
 
-/// The projection of one segment.
-struct Projected {
-    footprint: Footprint,
-    /// Screen end points and, per end, 1/depth (interpolates linearly on screen).
-    p0: Vec2,
-    p1: Vec2,
-    inv_z0: f32,
-    inv_z1: f32,
+/// A fragment a band has decided, built into a `Fragment` only once it is in its
+/// place in the frame: hair by segment and fraction along it, or (strand
+/// `u32::MAX`) what the pixel centre sees behind the hair.
+#[derive(Clone, Copy, Debug)]
+struct Pending {
+    weight: f32,
+    s: f32,
+    /// Segment's first point (hair), or the pixel (skin or background).
+    point: u32,
+    strand: u32,
 }
 
-fn project(scene: &Scene, rays: &crate::scene::camera::CameraRays, i: usize) -> Option<Projected> {
+/// What a pixel centre sees without the hair: its ray direction and skin hit.
+type Centre = (Vec3, Option<crate::accel::Hit>);
+
+/// Every fur point on the image, for `footprint_of`.
+fn project_points(scene: &Scene, rays: &crate::scene::camera::CameraRays) -> Vec<ScreenPoint> {
     let fur = &scene.fur;
-    let (a, b) = (fur.points[i], fur.points[i + 1]);
-    let (z0, z1) = (rays.view_depth(a), rays.view_depth(b));
-    // Segments reaching behind the camera are left out rather than clipped: fur
-    // never straddles the eye in a look-development framing.
-    if !(z0 > 1e-6 && z1 > 1e-6) {
+    fur.points
+        .par_iter()
+        .zip(fur.radii.par_iter())
+        .with_min_len(4096)
+        .map(|(&a, &radius)| {
+            let z = rays.view_depth(a);
+            // Segments reaching behind the camera are left out rather than clipped:
+            // fur never straddles the eye in a look-development framing.
+            match rays.project(a) {
+                Some((x, y)) if z > 1e-6 => ScreenPoint {
+                    p: Vec2::new(x, y),
+                    inv_z: 1.0 / z,
+                    radius_px: radius * rays.focal_px / z,
+                },
+                _ => ScreenPoint::default(),
+            }
+        })
+        .collect()
+}
+
+/// The footprint of the segment from point `i` to `i + 1`, None when an end is
+/// behind the camera or it has no area.
+#[inline]
+fn footprint_of(screen: &[ScreenPoint], i: usize) -> Option<(Footprint, ScreenPoint, ScreenPoint)> {
+    let (a, b) = (screen[i], screen[i + 1]);
+    if a.inv_z <= 0.0 || b.inv_z <= 0.0 {
         return None;
     }
-    let (p0, p1) = (rays.project(a)?, rays.project(b)?);
-    let (p0, p1) = (Vec2::new(p0.0, p0.1), Vec2::new(p1.0, p1.1));
-    let w0 = fur.radii[i] * rays.focal_px / z0;
-    let w1 = fur.radii[i + 1] * rays.focal_px / z1;
-    let footprint = Footprint::segment(p0, w0, p1, w1)?;
-    Some(Projected {
-        footprint,
-        p0,
-        p1,
-        inv_z0: 1.0 / z0,
-        inv_z1: 1.0 / z1,
-    })
+    Some((
+        Footprint::segment(a.p, a.radius_px, b.p, b.radius_px)?,
+        a,
+        b,
+    ))
 }
 
 /// Rasterises the fur and composites it over one centre ray per pixel.
@@ -162,6 +200,9 @@ pub fn rasterise(
 ) -> (PrimaryFrame, CoverageStats) {
     rasterise_with(scene, accel, overlap, true)
 }
+
+/// Columns per tile of the farthest-skin grid (a tile is a band's rows high).
+const TILE: usize = 8;
 
 /// As `rasterise`; with `cull_hidden` false every pixel a footprint touches in
 /// front of the skin is a candidate, hidden or not — the reference the culling is
@@ -176,33 +217,70 @@ pub fn rasterise_with(
     let (w, h) = (rays.width, rays.height);
     let bands = h.div_ceil(BAND_ROWS) as usize;
     let fur = &scene.fur;
+    let band_pixels = (BAND_ROWS * w) as usize;
 
-    // Every segment on the image, nearest first: a band then meets each pixel's
-    // fur roughly front to back, and stops taking candidates for a pixel once the
-    // fur in front of them hides it whole (`rasterise_band`).
-    let skin_bounds = screen_bounds(scene.skin.as_ref(), &rays);
+    // The skin first, through every pixel centre: its depth culls the hair behind
+    // it, before any of that hair is sorted or binned.
     let skin_bins = scene
         .skin
         .as_ref()
         .filter(|_| accel.skin.is_some())
         .and_then(|mesh| skin::TriangleBins::new(mesh, &rays, BAND_ROWS));
+    let skin_view = SkinView {
+        bounds: screen_bounds(scene.skin.as_ref(), &rays),
+        bins: skin_bins.as_ref(),
+    };
+    let mut centre: Vec<Centre> = vec![(Vec3::ZERO, None); (w * h) as usize];
+    let (skin_rays, skin_tests) = centre
+        .par_chunks_mut(band_pixels)
+        .enumerate()
+        .map(|(band, out)| skin_band(scene, accel, &rays, skin_view, band as u32, out))
+        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    // Skin distance per pixel (infinite where it shows none), and the farthest of
+    // it per tile: a segment nearer nowhere than that is behind the skin wherever
+    // its bounds reach.
+    let skin_t: Vec<f32> = centre
+        .iter()
+        .map(|(_, hit)| hit.as_ref().map_or(f32::INFINITY, |h| h.t()))
+        .collect();
+    let tiles_x = (w as usize).div_ceil(TILE);
+    let mut skin_far = vec![f32::NEG_INFINITY; tiles_x * bands];
+    for (k, &t) in skin_t.iter().enumerate() {
+        let (x, y) = (k % w as usize, k / w as usize);
+        let far = &mut skin_far[(y / BAND_ROWS as usize) * tiles_x + x / TILE];
+        *far = far.max(t);
+    }
+
+    // Every segment on the image in front of the skin, nearest first: a band then
+    // meets each pixel's fur roughly front to back, and stops taking candidates for
+    // a pixel once the fur in front of them hides it whole (`rasterise_band`).
+    let screen = project_points(scene, &rays);
     let mut order: Vec<Binned> = (0..fur.strand_count())
         .into_par_iter()
         .fold(Vec::new, |mut order: Vec<Binned>, s| {
             let range = fur.point_range(s);
             for i in range.start..range.end.saturating_sub(1) {
-                let Some(p) = project(scene, &rays, i) else {
+                let Some((footprint, ..)) = footprint_of(&screen, i) else {
                     continue;
                 };
-                let (lo, hi) = p.footprint.bounds();
+                let (lo, hi) = footprint.bounds();
                 if hi.x < 0.0 || hi.y < 0.0 || lo.x >= w as f32 || lo.y >= h as f32 {
                     continue;
                 }
+                let (xa, xb) = (lo.x.max(0.0) as usize, hi.x.min(w as f32 - 1.0) as usize);
                 let first = (lo.y.max(0.0) as u32) / BAND_ROWS;
                 let last = (hi.y.min(h as f32 - 1.0) as u32) / BAND_ROWS;
+                let nearest = nearest(scene, rays.origin, i);
+                let behind_skin = (first..=last).all(|band| {
+                    let row = &skin_far[band as usize * tiles_x..][..tiles_x];
+                    row[xa / TILE..=xb / TILE].iter().all(|&far| far < nearest)
+                });
+                if behind_skin {
+                    continue;
+                }
                 order.push(Binned {
                     // Non-negative, so the bits order as the values do.
-                    nearest_bits: nearest(scene, rays.origin, i).max(0.0).to_bits(),
+                    nearest_bits: nearest.max(0.0).to_bits(),
                     point: i as u32,
                     strand: s as u32,
                     bands: (first as u16, last as u16),
@@ -220,56 +298,86 @@ pub fn rasterise_with(
     // Each band's segments stay nearest first.
     let (bins, starts) = bin_by_band(
         bands,
-        order
-            .iter()
-            .map(|b| ((b.point, b.strand), b.bands.0 as usize, b.bands.1 as usize)),
+        order.iter().map(|b| {
+            let seg = BandSegment {
+                point: b.point,
+                strand: b.strand,
+                nearest: f32::from_bits(b.nearest_bits),
+            };
+            (seg, b.bands.0 as usize, b.bands.1 as usize)
+        }),
     );
     drop(order);
 
-    let outputs: Vec<(Vec<u32>, Vec<Fragment>, CoverageStats)> = (0..bands)
+    let outputs: Vec<(Vec<u32>, Vec<Pending>, CoverageStats)> = (0..bands)
         .into_par_iter()
         .map(|band| {
-            let segs = &bins[starts[band]..starts[band + 1]];
+            let rows = band * band_pixels..((band + 1) * band_pixels).min(skin_t.len());
+            let input = BandInput {
+                band: band as u32,
+                segments: &bins[starts[band]..starts[band + 1]],
+                screen: &screen,
+                skin_t: &skin_t[rows],
+                skin_far: &skin_far[band * tiles_x..][..tiles_x],
+            };
             let how = How {
                 overlap,
                 cull_hidden,
             };
-            let skin = SkinView {
-                bounds: skin_bounds,
-                bins: skin_bins.as_ref(),
-            };
-            rasterise_band(scene, accel, &rays, skin, band as u32, segs, how)
+            rasterise_band(scene, &rays, input, how)
         })
         .collect();
+    drop(bins);
 
     let mut first = Vec::with_capacity((w * h) as usize + 1);
     let mut stats = CoverageStats {
         segments: projected_segments,
+        rays: skin_rays,
+        skin_triangle_tests: skin_tests,
         ..Default::default()
     };
     first.push(0u32);
     // Where each band's fragments start in the frame's list.
     let mut band_start = Vec::with_capacity(outputs.len() + 1);
     band_start.push(0usize);
-    for (counts, frags, s) in &outputs {
+    for (counts, pending, s) in &outputs {
         for c in counts {
             let next = first[first.len() - 1] + c;
             first.push(next);
         }
-        band_start.push(band_start[band_start.len() - 1] + frags.len());
+        band_start.push(band_start[band_start.len() - 1] + pending.len());
         stats.candidates += s.candidates;
         stats.hair_fragments += s.hair_fragments;
-        stats.rays += s.rays;
-        stats.skin_triangle_tests += s.skin_triangle_tests;
         stats.capped_pixels += s.capped_pixels;
     }
-    // Copied into place in parallel: ~90 MB on paper.toml, which a serial copy
-    // (with the page faults of the fresh list) kept one core busy for 60 ms.
+    // Each fragment is built in its place in the frame, in parallel: the list is
+    // ~90 MB on paper.toml, which a serial pass (with the page faults of the
+    // fresh list) kept one core busy for 60 ms.
     let total = band_start[outputs.len()];
     let mut fragments = Vec::with_capacity(total);
     fragments.par_extend((0..total).into_par_iter().with_min_len(4096).map(|j| {
         let band = band_start.partition_point(|&start| start <= j) - 1;
-        outputs[band].1[j - band_start[band]]
+        let p = outputs[band].1[j - band_start[band]];
+        if p.strand != u32::MAX {
+            return hair_fragment(scene, &rays, p);
+        }
+        let (dir, hit) = &centre[p.point as usize];
+        match hit {
+            Some(hit) => Fragment {
+                kind: FragmentKind::Skin,
+                weight: p.weight,
+                distance: hit.t(),
+                view_dir: *dir,
+                surface: accel.surface(hit, rays.origin, *dir, fur, scene.skin.as_ref()),
+            },
+            None => Fragment {
+                kind: FragmentKind::Background,
+                weight: p.weight,
+                distance: f32::INFINITY,
+                view_dir: *dir,
+                surface: SurfaceHit::NONE,
+            },
+        }
     }));
     (
         PrimaryFrame {
@@ -317,48 +425,32 @@ struct SkinView<'a> {
     bins: Option<&'a skin::TriangleBins>,
 }
 
-/// How a band composites: the overlap rule, and whether hidden segments are culled.
-#[derive(Clone, Copy)]
-struct How {
-    overlap: Overlap,
-    cull_hidden: bool,
-}
-
-fn rasterise_band(
+/// What the pixel centres of `band` see of the skin, into `out` (the band's
+/// pixels, row-major). Returns (rays traced, triangle tests).
+fn skin_band(
     scene: &Scene,
     accel: &SceneAccel,
     rays: &crate::scene::camera::CameraRays,
     skin: SkinView<'_>,
     band: u32,
-    segs: &[(u32, u32)],
-    how: How,
-) -> (Vec<u32>, Vec<Fragment>, CoverageStats) {
-    let How {
-        overlap,
-        cull_hidden,
-    } = how;
-    let fur = &scene.fur;
+    out: &mut [Centre],
+) -> (u64, u64) {
     let w = rays.width;
     let y0 = band * BAND_ROWS;
-    let y1 = (y0 + BAND_ROWS).min(rays.height);
-    let pixels = ((y1 - y0) * w) as usize;
-    let mut stats = CoverageStats::default();
-
-    // Skin first: its depth culls the hair behind it. Only pixels inside the skin's
-    // projected bounds can see it.
-    let dirs: Vec<Vec3> = (0..pixels)
+    let dirs: Vec<Vec3> = (0..out.len())
         .map(|k| {
             let (x, y) = (k as u32 % w, y0 + k as u32 / w);
             rays.direction(x as f32 + 0.5, y as f32 + 0.5)
         })
         .collect();
+    let (mut traced, mut tests) = (0, 0);
     let hits: Vec<Option<crate::accel::Hit>> = match (skin.bins, scene.skin.as_ref()) {
         (Some(bins), Some(mesh)) => {
-            let (hits, tests) = bins.band_hits(mesh, rays, band, &dirs);
-            stats.skin_triangle_tests += tests;
+            let (hits, n) = bins.band_hits(mesh, rays, band, &dirs);
+            tests = n;
             hits
         }
-        _ => (0..pixels)
+        _ => (0..out.len())
             .map(|k| {
                 let (x, y) = (k as u32 % w, y0 + k as u32 / w);
                 let (lo, hi) = skin.bounds;
@@ -366,26 +458,58 @@ fn rasterise_band(
                 if c.cmplt(lo).any() || c.cmpgt(hi).any() {
                     return None;
                 }
-                stats.rays += 1;
+                traced += 1;
                 accel.skin_closest(rays.origin, dirs[k])
             })
             .collect(),
     };
-    let centre: Vec<(Vec3, Option<crate::accel::Hit>)> = dirs.into_iter().zip(hits).collect();
-
-    // The farthest skin each run of TILE columns shows (infinite where a pixel sees
-    // none): a segment nearer nowhere than that is behind the skin everywhere.
-    const TILE: usize = 8;
-    // Skin distance per pixel (infinite where it shows none).
-    let skin_t: Vec<f32> = centre
-        .iter()
-        .map(|(_, hit)| hit.as_ref().map_or(f32::INFINITY, |h| h.t()))
-        .collect();
-    let mut skin_far = vec![f32::NEG_INFINITY; (w as usize).div_ceil(TILE)];
-    for (k, &t) in skin_t.iter().enumerate() {
-        let far = &mut skin_far[(k % w as usize) / TILE];
-        *far = far.max(t);
+    for ((slot, dir), hit) in out.iter_mut().zip(dirs).zip(hits) {
+        *slot = (dir, hit);
     }
+    (traced, tests)
+}
+
+/// How a band composites: the overlap rule, and whether hidden segments are culled.
+#[derive(Clone, Copy)]
+struct How {
+    overlap: Overlap,
+    cull_hidden: bool,
+}
+
+/// What one band rasterises: its segments (nearest first), the projected points,
+/// and the skin's distance per pixel and farthest per tile of its rows.
+struct BandInput<'a> {
+    band: u32,
+    segments: &'a [BandSegment],
+    screen: &'a [ScreenPoint],
+    skin_t: &'a [f32],
+    skin_far: &'a [f32],
+}
+
+fn rasterise_band(
+    scene: &Scene,
+    rays: &crate::scene::camera::CameraRays,
+    input: BandInput<'_>,
+    how: How,
+) -> (Vec<u32>, Vec<Pending>, CoverageStats) {
+    let How {
+        overlap,
+        cull_hidden,
+    } = how;
+    let BandInput {
+        band,
+        segments,
+        screen,
+        skin_t,
+        skin_far,
+    } = input;
+    let fur = &scene.fur;
+    let w = rays.width;
+    let y0 = band * BAND_ROWS;
+    let y1 = (y0 + BAND_ROWS).min(rays.height);
+    let pixels = ((y1 - y0) * w) as usize;
+    let mut stats = CoverageStats::default();
+
     // Per pixel, the union of the masks taken so far and the farthest of their
     // depths: once the union is full, a segment wholly farther than all of them is
     // hidden there (compositing would stop before it), so it is not a candidate.
@@ -397,12 +521,12 @@ fn rasterise_band(
     // depth and mask; exact area waits until compositing reaches them.
     let mut shapes: Vec<Shape> = Vec::new();
     let mut cands: Vec<Candidate> = Vec::new();
-    for &(i, strand) in segs {
-        let i = i as usize;
-        let Some(p) = project(scene, rays, i) else {
+    for seg in segments {
+        let i = seg.point as usize;
+        let Some((footprint, e0, e1)) = footprint_of(screen, i) else {
             continue;
         };
-        let (lo, hi) = p.footprint.bounds();
+        let (lo, hi) = footprint.bounds();
         let xa = lo.x.floor().max(0.0) as u32;
         let xb = (hi.x.floor() as i64).min(w as i64 - 1);
         let ya = (lo.y.floor().max(y0 as f32)) as u32;
@@ -410,15 +534,15 @@ fn rasterise_band(
         if xb < xa as i64 || yb < ya as i64 {
             continue;
         }
-        let (a, b) = (fur.points[i], fur.points[i + 1]);
-        let nearest = nearest(scene, rays.origin, i);
+        let nearest = seg.nearest;
         let tiles = &skin_far[xa as usize / TILE..=xb as usize / TILE];
         if tiles.iter().all(|&far| far < nearest) {
             continue;
         }
-        let axis = p.p1 - p.p0;
+        let (a, b) = (fur.points[i], fur.points[i + 1]);
+        let axis = e1.p - e0.p;
         let len2 = axis.length_squared();
-        let edges = p.footprint.edges();
+        let edges = footprint.edges();
         let shape = shapes.len() as u32;
         for y in ya..=yb as u32 {
             for x in xa..=xb as u32 {
@@ -435,9 +559,9 @@ fn rasterise_band(
                 // Where along the segment the pixel centre lies: on screen, then in
                 // 3D by perspective (1/z is linear on screen).
                 let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-                let u = ((c - p.p0).dot(axis) / len2).clamp(0.0, 1.0);
-                let inv_z = p.inv_z0 + u * (p.inv_z1 - p.inv_z0);
-                let s = (u * p.inv_z1 / inv_z).clamp(0.0, 1.0);
+                let u = ((c - e0.p).dot(axis) / len2).clamp(0.0, 1.0);
+                let inv_z = e0.inv_z + u * (e1.inv_z - e0.inv_z);
+                let s = (u * e1.inv_z / inv_z).clamp(0.0, 1.0);
                 let depth = (a.lerp(b, s) - rays.origin).length();
                 if depth > skin_t[k] {
                     continue;
@@ -461,10 +585,10 @@ fn rasterise_band(
             }
         }
         shapes.push(Shape {
-            footprint: p.footprint,
+            footprint,
             edges,
             point: i as u32,
-            strand,
+            strand: seg.strand,
         });
     }
     stats.candidates = cands.len() as u64;
@@ -497,7 +621,8 @@ fn rasterise_band(
     drop(cands);
 
     let mut counts = vec![0u32; pixels];
-    let mut out = Vec::with_capacity(pixels * 2);
+    // At most one fragment per candidate, and one behind the hair per pixel.
+    let mut out = Vec::with_capacity(sorted.len() + pixels);
     for (k, count) in counts.iter_mut().enumerate() {
         let start = out.len();
         let (x, y) = ((k as u32 % w) as i32, (y0 + k as u32 / w) as i32);
@@ -537,7 +662,12 @@ fn rasterise_band(
             }
             total += weight;
             kept += 1;
-            out.push(hair_fragment(scene, rays, shape, c.s, weight));
+            out.push(Pending {
+                weight,
+                s: c.s,
+                point: shape.point,
+                strand: shape.strand,
+            });
         }
         if kept == MAX_FRAGMENTS && total < OPAQUE {
             stats.capped_pixels += 1;
@@ -545,22 +675,11 @@ fn rasterise_band(
         stats.hair_fragments += kept as u64;
         let rest = 1.0 - total;
         if rest > 1e-6 {
-            let (dir, hit) = &centre[k];
-            out.push(match hit {
-                Some(hit) => Fragment {
-                    kind: FragmentKind::Skin,
-                    weight: rest,
-                    distance: hit.t(),
-                    view_dir: *dir,
-                    surface: accel.surface(hit, rays.origin, *dir, fur, scene.skin.as_ref()),
-                },
-                None => Fragment {
-                    kind: FragmentKind::Background,
-                    weight: rest,
-                    distance: f32::INFINITY,
-                    view_dir: *dir,
-                    surface: SurfaceHit::NONE,
-                },
+            out.push(Pending {
+                weight: rest,
+                s: 0.0,
+                point: (y0 * w) + k as u32,
+                strand: u32::MAX,
             });
         }
         *count = (out.len() - start) as u32;
@@ -609,15 +728,15 @@ fn screen_bounds(
 
 /// The fragment a candidate becomes: the point on the strand's camera-facing side
 /// nearest the pixel centre, facing the camera (as cache nodes are gathered).
-fn hair_fragment(
-    scene: &Scene,
-    rays: &crate::scene::camera::CameraRays,
-    shape: &Shape,
-    s: f32,
-    weight: f32,
-) -> Fragment {
+fn hair_fragment(scene: &Scene, rays: &crate::scene::camera::CameraRays, p: Pending) -> Fragment {
+    let Pending {
+        weight,
+        s,
+        point,
+        strand,
+    } = p;
     let fur = &scene.fur;
-    let i = shape.point as usize;
+    let i = point as usize;
     let (a, b) = (fur.points[i], fur.points[i + 1]);
     let tangent = (b - a).try_normalize().unwrap_or(Vec3::Y);
     let axis_point = a.lerp(b, s);
@@ -638,7 +757,7 @@ fn hair_fragment(
             position,
             normal,
             tangent,
-            strand: shape.strand,
+            strand,
             strand_t: fur.arc_t[i] + s * (fur.arc_t[i + 1] - fur.arc_t[i]),
             radius,
         },
