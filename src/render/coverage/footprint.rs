@@ -240,10 +240,10 @@ impl Edges {
     /// Area of the footprint inside pixel (x, y), as `Footprint::area_in_pixel`
     /// gives it, but in closed form where only one edge crosses the pixel, or only
     /// the two long sides (the strip between them then covers A₁ + A₂ − 1 exactly,
-    /// when the pixel lies wholly on the quad's side of the sides' apex); clipping
-    /// elsewhere.
+    /// when the pixel lies wholly on the quad's side of the sides' apex); elsewhere
+    /// the pixel clipped by the edges that cross it (`square_inside`).
     #[inline]
-    pub fn area_in_pixel(&self, footprint: &Footprint, x: i32, y: i32) -> f32 {
+    pub fn area_in_pixel(&self, x: i32, y: i32) -> f32 {
         let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
         let mut crossing = [0usize; 4];
         let mut m = 0;
@@ -271,7 +271,7 @@ impl Edges {
                 let b = half_plane_area(self.normal[j], dist[j]);
                 (a + b - 1.0).max(0.0)
             }
-            _ => footprint.area_in_pixel(x, y),
+            _ => square_inside(self, &crossing[..m], &dist),
         }
     }
 
@@ -348,6 +348,46 @@ impl Edges {
         }
         mask
     }
+}
+
+/// Area of the pixel inside the half-planes of the edges that cross it (`dist`:
+/// each edge's signed distance from the pixel centre): the pixel's square clipped
+/// by those lines alone, since every other edge holds the whole pixel inside. The
+/// square has 4 corners and each cut adds at most one, where clipping the quad by
+/// the pixel's four sides starts from the quad and may reach 8.
+fn square_inside(edges: &Edges, crossing: &[usize], dist: &[f32; 4]) -> f32 {
+    let mut poly = [Vec2::ZERO; 8];
+    poly[..4].copy_from_slice(&[
+        Vec2::new(-0.5, -0.5),
+        Vec2::new(0.5, -0.5),
+        Vec2::new(0.5, 0.5),
+        Vec2::new(-0.5, 0.5),
+    ]);
+    let mut n = 4;
+    for &k in crossing {
+        let (normal, d) = (edges.normal[k], dist[k]);
+        let mut out = [Vec2::ZERO; 8];
+        let mut m = 0;
+        let mut da = d + normal.dot(poly[n - 1]);
+        let mut a = poly[n - 1];
+        for &b in &poly[..n] {
+            let db = d + normal.dot(b);
+            if (da >= 0.0) != (db >= 0.0) && m < 8 {
+                out[m] = a + (b - a) * (da / (da - db));
+                m += 1;
+            }
+            if db >= 0.0 && m < 8 {
+                out[m] = b;
+                m += 1;
+            }
+            (a, da) = (b, db);
+        }
+        if m < 3 {
+            return 0.0;
+        }
+        (poly, n) = (out, m);
+    }
+    shoelace(&poly[..n]).clamp(0.0, 1.0)
 }
 
 /// Area of the unit pixel on the inside (n·p + c ≥ 0) of a line whose signed
@@ -435,7 +475,7 @@ mod tests {
                     (0.9, 0.95, 0.1),
                 ] {
                     let f = quad(Vec2::new(cx, cy), angle, len, 0.5 * width, 0.7);
-                    let exact = f.edges().area_in_pixel(&f, 0, 0) as f64;
+                    let exact = f.edges().area_in_pixel(0, 0) as f64;
                     let est = supersampled(&f, 0, 0, n, &mut rng);
                     worst = worst.max((exact - est).abs());
                     assert!(
@@ -463,7 +503,7 @@ mod tests {
             );
             let e = f.edges();
             for (x, y) in [(0, 0), (-1, 0), (1, 1), (0, -1)] {
-                let (a, b) = (e.area_in_pixel(&f, x, y), f.area_in_pixel(x, y));
+                let (a, b) = (e.area_in_pixel(x, y), f.area_in_pixel(x, y));
                 assert!((a - b).abs() < 2e-5, "{f:?} pixel ({x}, {y}): {a} vs {b}");
                 fast += (a != b) as u32;
             }

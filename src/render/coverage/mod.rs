@@ -132,7 +132,6 @@ const INSIDE: u32 = 1 << 31;
 
 /// One segment's footprint, kept for the pixels compositing reaches.
 struct Shape {
-    footprint: Footprint,
     edges: footprint::Edges,
     /// Index in `Fur::points` of the segment's first point, and its strand.
     point: u32,
@@ -519,8 +518,8 @@ fn rasterise_band(
 
     // Candidates: every pixel a footprint may touch and is not hidden in, with its
     // depth and mask; exact area waits until compositing reaches them.
-    let mut shapes: Vec<Shape> = Vec::new();
-    let mut cands: Vec<Candidate> = Vec::new();
+    let mut shapes: Vec<Shape> = Vec::with_capacity(segments.len());
+    let mut cands: Vec<Candidate> = Vec::with_capacity(4 * segments.len());
     for seg in segments {
         let i = seg.point as usize;
         let Some((footprint, e0, e1)) = footprint_of(screen, i) else {
@@ -585,7 +584,6 @@ fn rasterise_band(
             }
         }
         shapes.push(Shape {
-            footprint,
             edges,
             point: i as u32,
             strand: seg.strand,
@@ -640,7 +638,7 @@ fn rasterise_band(
             let (coverage, mask) = if c.shape & INSIDE != 0 {
                 (1.0, u64::MAX)
             } else {
-                let coverage = shape.edges.area_in_pixel(&shape.footprint, x, y);
+                let coverage = shape.edges.area_in_pixel(x, y);
                 if coverage <= 0.0 {
                     continue;
                 }
