@@ -126,7 +126,7 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
         });
         let _ = writeln!(
             out,
-            "  coverage ({:<5})  {:>9.3} ms   {:.2} M hair fragments/s ({} segments on screen, {} candidate pixels, {} hair fragments, {} skin rays, {} skin triangle tests, {} fragments in all); x{:.1} the speed of {spp}-spp rays",
+            "  coverage ({:<5})  {:>9.3} ms   {:.2} M hair fragments/s ({} segments on screen in front of the skin, {} candidate pixels, {} hair fragments, {} skin rays, {} skin triangle tests, {} fragments in all); x{:.1} the speed of {spp}-spp rays",
             overlap.name(),
             cov_secs * 1e3,
             c.hair_fragments as f64 / cov_secs / 1e6,

@@ -338,13 +338,14 @@ impl Edges {
                 }
             }
         }
+        // Row r keeps columns lo..=hi: the bits below hi + 1 and from lo up, with
+        // no branch (an empty row, lo > hi, keeps none).
         let mut mask = 0u64;
         for r in 0..MASK_ROWS {
-            let (l, h) = (lo[r] as i32, hi[r] as i32);
-            if l <= h {
-                let bits = ((1u64 << (h + 1)) - 1) & !((1u64 << l) - 1);
-                mask |= bits << (8 * r);
-            }
+            let from = lo[r].min(8.0) as u32;
+            let below = (hi[r] + 1.0).max(0.0) as u32;
+            let row = (0xFFu32 >> (8 - below)) & (0xFFu32 << from) & 0xFF;
+            mask |= (row as u64) << (8 * r);
         }
         mask
     }

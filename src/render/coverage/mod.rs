@@ -8,15 +8,21 @@
 //! the ray tracer's intersection test (`skin`), or a traced ray where they cannot
 //! be projected.
 //!
-//! The image is cut into bands of rows; segments are binned to the bands their
+//! The skin is found first, so segments wholly behind it are dropped before they
+//! are sorted (on paper.toml 278 k of 424 k segments on the image remain). The
+//! image is cut into bands of rows; segments are binned to the bands their
 //! footprint touches, nearest first, and each band is rasterised and resolved on
 //! its own, so the work is parallel and the result the same for any thread count.
 //! Because a band meets each pixel's fur roughly front to back, it can drop the
 //! segments that fur in front already hides whole: on paper.toml 1.34 M candidate
-//! pixels instead of 3.43 M, for the same fragments. Memory: the segment order (16
-//! bytes per segment on the image, while binning), the bins (8 bytes per segment
-//! and band it touches), one band's candidates at a time per thread, and at most
-//! `MAX_FRAGMENTS` hair fragments per pixel in the output.
+//! pixels instead of 3.43 M, for the same fragments. Bands hand back compact
+//! pending fragments, and each `Fragment` is built once, in its place in the frame.
+//!
+//! Memory: every fur point projected (16 bytes per point), what each pixel centre
+//! sees of the skin (~40 bytes per pixel), the segment order (16 bytes per segment
+//! in front of the skin, while binning), the bins (12 bytes per segment and band it
+//! touches), one band's candidates at a time per thread, 16 bytes per pending
+//! fragment, and at most `MAX_FRAGMENTS` hair fragments per pixel in the output.
 
 pub mod footprint;
 pub mod skin;
@@ -70,7 +76,7 @@ const OPAQUE: f32 = 1.0 - 1e-4;
 /// What the rasteriser did, for the plan and the benchmark.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct CoverageStats {
-    /// Segments with a footprint on the image.
+    /// Segments with a footprint on the image, not wholly behind the skin.
     pub segments: u64,
     /// (segment, pixel) pairs whose coverage was computed.
     pub candidates: u64,
