@@ -119,7 +119,9 @@ struct ScreenPoint {
     radius_px: f32,
 }
 
-/// A pixel one segment's footprint may cover, before compositing.
+/// A pixel one segment's footprint covers, before compositing: its exact area
+/// is computed while the footprint's edges are at hand, so compositing reads
+/// only this.
 #[derive(Clone, Copy, Debug)]
 struct Candidate {
     /// The footprint's mask in the pixel (all set where it covers the pixel whole;
@@ -127,21 +129,12 @@ struct Candidate {
     mask: u64,
     pixel: u32,
     depth: f32,
-    /// Index into the band's `Shape`s; the top bit (`INSIDE`) marks a pixel the
-    /// footprint covers whole.
-    shape: u32,
+    /// Index into the band's segments (`BandInput::segments`).
+    segment: u32,
     /// Fraction along the segment (in 3D) nearest the pixel centre.
     s: f32,
-}
-
-const INSIDE: u32 = 1 << 31;
-
-/// One segment's footprint, kept for the pixels compositing reaches.
-struct Shape {
-    edges: footprint::Edges,
-    /// Index in `Fur::points` of the segment's first point, and its strand.
-    point: u32,
-    strand: u32,
+    /// Area of the pixel the footprint covers.
+    coverage: f32,
 }
 
 /// A fragment a band has decided, built into a `Fragment` only once it is in its
@@ -522,11 +515,10 @@ fn rasterise_band(
     let mut taken = vec![0u64; pixels];
     let mut farthest = vec![0.0f32; pixels];
 
-    // Candidates: every pixel a footprint may touch and is not hidden in, with its
-    // depth and mask; exact area waits until compositing reaches them.
-    let mut shapes: Vec<Shape> = Vec::with_capacity(segments.len());
+    // Candidates: every pixel a footprint covers and is not hidden in, with its
+    // depth, mask and exact area.
     let mut cands: Vec<Candidate> = Vec::with_capacity(4 * segments.len());
-    for seg in segments {
+    for (segment, seg) in segments.iter().enumerate() {
         let i = seg.point as usize;
         let Some((footprint, e0, e1)) = footprint_of(screen, i) else {
             continue;
@@ -548,7 +540,6 @@ fn rasterise_band(
         let axis = e1.p - e0.p;
         let len2 = axis.length_squared();
         let edges = footprint.edges();
-        let shape = shapes.len() as u32;
         for y in ya..=yb as u32 {
             for x in xa..=xb as u32 {
                 let (inside, crossing) = match edges.side(x as i32, y as i32) {
@@ -580,22 +571,28 @@ fn rasterise_band(
                 };
                 taken[k] |= mask;
                 farthest[k] = farthest[k].max(depth);
+                stats.candidates += 1;
+                let coverage = if inside {
+                    1.0
+                } else {
+                    edges.area_in_pixel(x as i32, y as i32)
+                };
+                // Nothing covered, nothing to composite (its mask, if any, has
+                // taken its positions already, as it would have done there).
+                if coverage <= 0.0 {
+                    continue;
+                }
                 cands.push(Candidate {
                     mask,
                     pixel: k as u32,
                     depth,
-                    shape: shape | (inside as u32) << 31,
+                    segment: segment as u32,
                     s,
+                    coverage,
                 });
             }
         }
-        shapes.push(Shape {
-            edges,
-            point: i as u32,
-            strand: seg.strand,
-        });
     }
-    stats.candidates = cands.len() as u64;
 
     // By pixel (counting sort), then front to back within each pixel; ties go by
     // segment, so the order never depends on threads.
@@ -611,8 +608,9 @@ fn rasterise_band(
             mask: 0,
             pixel: 0,
             depth: 0.0,
-            shape: 0,
-            s: 0.0
+            segment: 0,
+            s: 0.0,
+            coverage: 0.0,
         };
         cands.len()
     ];
@@ -629,9 +627,8 @@ fn rasterise_band(
     let mut out = Vec::with_capacity(sorted.len() + pixels);
     for (k, count) in counts.iter_mut().enumerate() {
         let start = out.len();
-        let (x, y) = ((k as u32 % w) as i32, (y0 + k as u32 / w) as i32);
         let list = &mut sorted[first[k] as usize..first[k + 1] as usize];
-        list.sort_unstable_by_key(|c| (c.depth.to_bits(), c.shape & !INSIDE));
+        list.sort_unstable_by_key(|c| (c.depth.to_bits(), c.segment));
         let mut total = 0.0f32;
         let mut taken = 0u64;
         let mut kept = 0;
@@ -640,16 +637,7 @@ fn rasterise_band(
             if total >= OPAQUE || kept == MAX_FRAGMENTS || taken == u64::MAX {
                 break;
             }
-            let shape = &shapes[(c.shape & !INSIDE) as usize];
-            let (coverage, mask) = if c.shape & INSIDE != 0 {
-                (1.0, u64::MAX)
-            } else {
-                let coverage = shape.edges.area_in_pixel(x, y);
-                if coverage <= 0.0 {
-                    continue;
-                }
-                (coverage, c.mask)
-            };
+            let (coverage, mask) = (c.coverage, c.mask);
             let free = match overlap {
                 Overlap::Masks if mask != 0 => {
                     let f = (mask & !taken).count_ones() as f32 / mask.count_ones() as f32;
@@ -666,11 +654,12 @@ fn rasterise_band(
             }
             total += weight;
             kept += 1;
+            let segment = &segments[c.segment as usize];
             out.push(Pending {
                 weight,
                 s: c.s,
-                point: shape.point,
-                strand: shape.strand,
+                point: segment.point,
+                strand: segment.strand,
             });
         }
         if kept == MAX_FRAGMENTS && total < OPAQUE {
