@@ -1,12 +1,14 @@
 //! The skin through every pixel centre, by rasterising its triangles rather than
 //! tracing a ray per pixel: each triangle is binned to the bands of rows its
 //! projection touches, and tested, with the ray tracer's own intersection, only
-//! against the pixel centres inside its projected bounds. The nearest hit per
-//! centre is then the one a traced ray finds (up to which of two triangles a
-//! centre exactly on their shared edge reports), at a fraction of the cost: on
-//! paper.toml ~1 M triangle tests for 223 k pixels instead of a BVH descent each.
+//! against the pixel centres inside its projected bounds that its projected edges
+//! do not clearly exclude (`ScreenEdges`). The nearest hit per centre is then the
+//! one a traced ray finds (up to which of two triangles a centre exactly on their
+//! shared edge reports), at a fraction of the cost: on paper.toml 233 k triangle
+//! tests (1.45 M centres in bounds, most skipped by their edges) for 223 k pixels
+//! instead of a BVH descent each.
 
-use glam::Vec3;
+use glam::{Vec2, Vec3};
 
 use crate::accel::triangle;
 use crate::accel::Hit;
@@ -22,6 +24,8 @@ pub struct TriangleBins {
     starts: Vec<usize>,
     /// Per triangle, its projection's bounds: (min x, max x, min y, max y).
     bounds: Vec<[f32; 4]>,
+    /// Every vertex on the image (pixels).
+    screen: Vec<Vec2>,
 }
 
 impl TriangleBins {
@@ -39,14 +43,14 @@ impl TriangleBins {
             if !(x.is_finite() && y.is_finite()) {
                 return None;
             }
-            projected.push((x, y));
+            projected.push(Vec2::new(x, y));
         }
         let bounds: Vec<[f32; 4]> = mesh
             .indices
             .iter()
             .map(|tri| {
-                let xs = tri.map(|v| projected[v as usize].0);
-                let ys = tri.map(|v| projected[v as usize].1);
+                let xs = tri.map(|v| projected[v as usize].x);
+                let ys = tri.map(|v| projected[v as usize].y);
                 [
                     xs[0].min(xs[1]).min(xs[2]),
                     xs[0].max(xs[1]).max(xs[2]),
@@ -78,6 +82,7 @@ impl TriangleBins {
             triangles,
             starts,
             bounds,
+            screen: projected,
         })
     }
 
@@ -108,8 +113,13 @@ impl TriangleBins {
             if xb < xa as i64 || yb < ya as i64 {
                 continue;
             }
+            let outside =
+                ScreenEdges::new(mesh.indices[t as usize].map(|v| self.screen[v as usize]));
             for y in ya..=yb as u32 {
                 for x in xa..=xb as u32 {
+                    if outside.misses(Vec2::new(x as f32 + 0.5, y as f32 + 0.5)) {
+                        continue;
+                    }
                     let k = ((y - y0) * w + x) as usize;
                     let best = hits[k].as_ref().map_or(f32::INFINITY, |h| h.t());
                     tests += 1;
@@ -125,5 +135,104 @@ impl TriangleBins {
             }
         }
         (hits, tests)
+    }
+}
+
+/// A projected triangle's edges, to skip the pixel centres it clearly misses
+/// before the 3D test: the triangle lies wholly in front of the camera, so a ray
+/// through a centre hits it exactly where the centre lies inside its projection.
+/// A hundredth of a pixel of slack keeps projection rounding (~1e-4 px) from ever
+/// skipping a centre the 3D test would hit; an edge-on projection skips nothing.
+struct ScreenEdges {
+    /// Per edge, its start and its direction turned to point inside, scaled so
+    /// that the edge function reads distance in pixels; None when edge-on.
+    edges: Option<[(Vec2, Vec2); 3]>,
+}
+
+impl ScreenEdges {
+    const SLACK_PX: f32 = 0.01;
+
+    fn new(p: [Vec2; 3]) -> Self {
+        let twice_area = (p[1] - p[0]).perp_dot(p[2] - p[0]);
+        if !(twice_area.abs() > 1e-6) {
+            return Self { edges: None };
+        }
+        let sign = twice_area.signum();
+        let edge = |i: usize| {
+            let d = p[(i + 1) % 3] - p[i];
+            let len = d.length();
+            (p[i], d * (sign / len))
+        };
+        Self {
+            edges: Some([edge(0), edge(1), edge(2)]),
+        }
+    }
+
+    #[inline]
+    fn misses(&self, c: Vec2) -> bool {
+        self.edges.is_some_and(|edges| {
+            edges
+                .iter()
+                .any(|&(start, dir)| dir.perp_dot(c - start) < -Self::SLACK_PX)
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+    use crate::scene::camera::Camera;
+
+    #[test]
+    fn the_screen_pretest_never_skips_a_centre_the_ray_hits() {
+        let rays = Camera {
+            position: Vec3::new(0.0, 0.0, 5.0),
+            target: Vec3::ZERO,
+            up: Vec3::Y,
+            fov_deg: 40.0,
+            width: 128,
+            height: 96,
+        }
+        .rays();
+        let mut rng = Rng::new(3);
+        let (mut skipped, mut hits) = (0u32, 0u32);
+        for _ in 0..200 {
+            let centre = Vec3::new(
+                rng.next_f32() * 2.0 - 1.0,
+                rng.next_f32() * 2.0 - 1.0,
+                rng.next_f32() * 2.0 - 1.0,
+            );
+            let size = 0.05 + 1.5 * rng.next_f32();
+            let tri: [Vec3; 3] = std::array::from_fn(|_| {
+                centre
+                    + Vec3::new(
+                        rng.next_f32() - 0.5,
+                        rng.next_f32() - 0.5,
+                        rng.next_f32() - 0.5,
+                    ) * size
+            });
+            let screen = tri.map(|v| {
+                let (x, y) = rays.project(v).expect("in front of the camera");
+                Vec2::new(x, y)
+            });
+            let edges = ScreenEdges::new(screen);
+            for y in 0..rays.height {
+                for x in 0..rays.width {
+                    let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                    let dir = rays.direction(c.x, c.y);
+                    let hit = triangle::intersect(&tri, rays.origin, dir, 0.0, f32::INFINITY);
+                    hits += hit.is_some() as u32;
+                    if edges.misses(c) {
+                        skipped += 1;
+                        assert!(hit.is_none(), "{tri:?}: centre ({x}, {y}) skipped but hit");
+                    }
+                }
+            }
+        }
+        assert!(
+            hits > 1000 && skipped > 100 * hits,
+            "{hits} hits, {skipped} skipped"
+        );
     }
 }
