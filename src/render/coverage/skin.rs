@@ -154,7 +154,7 @@ impl ScreenEdges {
 
     fn new(p: [Vec2; 3]) -> Self {
         let twice_area = (p[1] - p[0]).perp_dot(p[2] - p[0]);
-        if !(twice_area.abs() > 1e-6) {
+        if twice_area.is_nan() || twice_area.abs() <= 1e-6 {
             return Self { edges: None };
         }
         let sign = twice_area.signum();
