@@ -77,7 +77,9 @@ impl Footprint {
     }
 
     /// Area of the quad inside pixel (x, y) (the unit square at that corner), exact
-    /// up to rounding: the quad clipped to the square, by the shoelace formula.
+    /// up to rounding: the quad clipped to the square, by the shoelace formula. The
+    /// raster uses `Edges::area_in_pixel`; this is the reference it is tested against.
+    #[cfg(test)]
     pub fn area_in_pixel(&self, x: i32, y: i32) -> f32 {
         let origin = Vec2::new(x as f32, y as f32);
         let mut poly = [Vec2::ZERO; 8];

@@ -202,6 +202,13 @@ pub fn rasterise(
 /// Columns per tile of the farthest-skin grid (a tile is a band's rows high).
 const TILE: usize = 8;
 
+/// Whether a segment whose nearest point is `nearest` away lies behind the skin
+/// over columns `xa..=xb` of one band, given the farthest skin per tile of that
+/// band's rows (`far`).
+fn behind_skin(far: &[f32], xa: usize, xb: usize, nearest: f32) -> bool {
+    far[xa / TILE..=xb / TILE].iter().all(|&f| f < nearest)
+}
+
 /// As `rasterise`; with `cull_hidden` false every pixel a footprint touches in
 /// front of the skin is a candidate, hidden or not — the reference the culling is
 /// tested against (it must give the same fragments).
@@ -269,11 +276,11 @@ pub fn rasterise_with(
                 let first = (lo.y.max(0.0) as u32) / BAND_ROWS;
                 let last = (hi.y.min(h as f32 - 1.0) as u32) / BAND_ROWS;
                 let nearest = nearest(scene, rays.origin, i);
-                let behind_skin = (first..=last).all(|band| {
+                let hidden = (first..=last).all(|band| {
                     let row = &skin_far[band as usize * tiles_x..][..tiles_x];
-                    row[xa / TILE..=xb / TILE].iter().all(|&far| far < nearest)
+                    behind_skin(row, xa, xb, nearest)
                 });
-                if behind_skin {
+                if hidden {
                     continue;
                 }
                 order.push(Binned {
@@ -532,8 +539,7 @@ fn rasterise_band(
             continue;
         }
         let nearest = seg.nearest;
-        let tiles = &skin_far[xa as usize / TILE..=xb as usize / TILE];
-        if tiles.iter().all(|&far| far < nearest) {
+        if behind_skin(skin_far, xa as usize, xb as usize, nearest) {
             continue;
         }
         let (a, b) = (fur.points[i], fur.points[i + 1]);

@@ -22,8 +22,6 @@ pub struct TriangleBins {
     triangles: Vec<u32>,
     /// Where each band's triangles start in `triangles` (bands + 1 entries).
     starts: Vec<usize>,
-    /// Per triangle, its projection's bounds: (min x, max x, min y, max y).
-    bounds: Vec<[f32; 4]>,
     /// Every vertex on the image (pixels).
     screen: Vec<Vec2>,
 }
@@ -45,43 +43,27 @@ impl TriangleBins {
             }
             projected.push(Vec2::new(x, y));
         }
-        let bounds: Vec<[f32; 4]> = mesh
-            .indices
-            .iter()
-            .map(|tri| {
-                let xs = tri.map(|v| projected[v as usize].x);
-                let ys = tri.map(|v| projected[v as usize].y);
-                [
-                    xs[0].min(xs[1]).min(xs[2]),
-                    xs[0].max(xs[1]).max(xs[2]),
-                    ys[0].min(ys[1]).min(ys[2]),
-                    ys[0].max(ys[1]).max(ys[2]),
-                ]
-            })
-            .collect();
         // Each triangle on the image goes to the bands of its rows. A pixel's
         // centre is at +½; a pixel of margin keeps rounding on the safe side.
-        let spans = bounds
-            .iter()
-            .enumerate()
-            .filter_map(|(t, &[left, right, lo, hi])| {
-                if hi < -1.0 || lo > rays.height as f32 + 1.0 {
-                    return None;
-                }
-                if right < -1.0 || left > rays.width as f32 + 1.0 {
-                    return None;
-                }
-                let first = ((lo - 1.0).max(0.0) as u32 / band_rows) as usize;
-                let last = (((hi + 1.0).min(rays.height as f32 - 1.0)).max(0.0) as u32 / band_rows)
-                    as usize;
-                Some((t as u32, first, last.min(bands - 1)))
-            });
+        let spans = mesh.indices.iter().enumerate().filter_map(|(t, tri)| {
+            let (lo, hi) = bounds(tri.map(|v| projected[v as usize]));
+            let (left, right, lo, hi) = (lo.x, hi.x, lo.y, hi.y);
+            if hi < -1.0 || lo > rays.height as f32 + 1.0 {
+                return None;
+            }
+            if right < -1.0 || left > rays.width as f32 + 1.0 {
+                return None;
+            }
+            let first = ((lo - 1.0).max(0.0) as u32 / band_rows) as usize;
+            let last =
+                (((hi + 1.0).min(rays.height as f32 - 1.0)).max(0.0) as u32 / band_rows) as usize;
+            Some((t as u32, first, last.min(bands - 1)))
+        });
         let (triangles, starts) = super::bin_by_band(bands, spans);
         Some(Self {
             band_rows,
             triangles,
             starts,
-            bounds,
             screen: projected,
         })
     }
@@ -103,7 +85,9 @@ impl TriangleBins {
         let band = band as usize;
         for &t in &self.triangles[self.starts[band]..self.starts[band + 1]] {
             let tri = mesh.triangle(t as usize);
-            let [lo_x, hi_x, lo_y, hi_y] = self.bounds[t as usize];
+            let screen = mesh.indices[t as usize].map(|v| self.screen[v as usize]);
+            let (lo, hi) = bounds(screen);
+            let (lo_x, hi_x, lo_y, hi_y) = (lo.x, hi.x, lo.y, hi.y);
             // Pixels whose centre (x + ½) may lie in the bounds, a pixel of margin
             // either side: the intersection test below decides.
             let xa = (lo_x - 1.5).max(0.0).ceil() as u32;
@@ -113,8 +97,7 @@ impl TriangleBins {
             if xb < xa as i64 || yb < ya as i64 {
                 continue;
             }
-            let outside =
-                ScreenEdges::new(mesh.indices[t as usize].map(|v| self.screen[v as usize]));
+            let outside = ScreenEdges::new(screen);
             for y in ya..=yb as u32 {
                 for x in xa..=xb as u32 {
                     if outside.misses(Vec2::new(x as f32 + 0.5, y as f32 + 0.5)) {
@@ -136,6 +119,11 @@ impl TriangleBins {
         }
         (hits, tests)
     }
+}
+
+/// The (min, max) corners of a projected triangle's bounding box.
+fn bounds(p: [Vec2; 3]) -> (Vec2, Vec2) {
+    (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]))
 }
 
 /// A projected triangle's edges, to skip the pixel centres it clearly misses
