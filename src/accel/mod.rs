@@ -2,6 +2,7 @@
 //! the ray queries the render passes use: closest hit and occlusion.
 
 pub mod round_cone;
+pub mod support;
 pub mod triangle;
 
 use std::time::{Duration, Instant};
@@ -11,6 +12,7 @@ use obvhs::{aabb::Aabb, cwbvh::CwBvh, ray::Ray, BvhBuildParams};
 
 use crate::scene::{Fur, TriMesh};
 use round_cone::RoundCone;
+use support::{SkinBound, SkinBounds};
 
 /// Strand segments in BVH order, so a leaf's primitive index reads them directly.
 pub struct HairBvh {
@@ -25,7 +27,11 @@ pub struct HairBvh {
     tangents: Vec<Vec3>,
 }
 
-pub struct SkinBvh(TriBvh);
+pub struct SkinBvh {
+    tris: TriBvh,
+    /// Planes no skin point lies above, for rays that provably miss.
+    bounds: Option<SkinBounds>,
+}
 
 /// Triangles in BVH order, each with an id (its index in a mesh, or its emitter).
 pub struct TriBvh {
@@ -306,11 +312,13 @@ impl SkinBvh {
             .map(|i| mesh.triangle(i))
             .collect();
         let ids: Vec<u32> = (0..tris.len() as u32).collect();
-        TriBvh::build(&tris, &ids).map(Self)
+        let tris = TriBvh::build(&tris, &ids)?;
+        let bounds = SkinBounds::new(mesh.positions.clone(), &mesh.indices);
+        Some(Self { tris, bounds })
     }
 
     fn closest(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
-        self.0
+        self.tris
             .closest(origin, dir, tmin, tmax)
             .map(|(h, tri)| Hit::Skin {
                 t: h.t,
@@ -321,7 +329,7 @@ impl SkinBvh {
     }
 
     fn occluded(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
-        self.0.occluded(origin, dir, tmin, tmax)
+        self.tris.occluded(origin, dir, tmin, tmax)
     }
 }
 
@@ -342,6 +350,15 @@ impl SceneAccel {
             }
         }
         accel
+    }
+
+    /// A plane near unit `normal` that the whole skin lies below (`SkinBound::NONE`
+    /// without skin): rays leaving above it skip the skin BVH.
+    pub fn skin_plane(&self, normal: Vec3) -> SkinBound {
+        self.skin
+            .as_ref()
+            .and_then(|s| s.bounds.as_ref())
+            .map_or(SkinBound::NONE, |b| b.plane(normal))
     }
 
     /// Closest hit on skin or hair. Skin is traced first so its distance culls
@@ -381,6 +398,28 @@ impl SceneAccel {
         self.skin
             .as_ref()
             .is_some_and(|s| s.occluded(origin, dir, tmin, tmax))
+    }
+
+    /// `skin_occluded` from 0 for unit `dir`, with the BVH skipped where `plane`
+    /// (from `skin_plane`) or the skin's bounds decide the answer.
+    #[inline]
+    pub fn skin_occluded_beyond(
+        &self,
+        plane: &SkinBound,
+        origin: Vec3,
+        dir: Vec3,
+        tmax: f32,
+    ) -> bool {
+        let Some(skin) = &self.skin else {
+            return false;
+        };
+        if plane.clears(origin, dir) {
+            return false;
+        }
+        skin.bounds
+            .as_ref()
+            .and_then(|b| b.decide(origin, dir, tmax))
+            .unwrap_or_else(|| skin.occluded(origin, dir, 0.0, tmax))
     }
 
     pub fn hair_occluded(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
@@ -493,6 +532,72 @@ mod tests {
             .is_none());
         assert!(accel.occluded(Vec3::new(0.0, 0.2, 2.0), Vec3::NEG_Z, 0.0, f32::INFINITY));
         assert!(!accel.occluded(Vec3::new(0.0, 0.2, 2.0), Vec3::NEG_Z, 0.0, 1.5));
+    }
+
+    /// Two meshes as one skin.
+    fn merged(a: &TriMesh, b: &TriMesh) -> TriMesh {
+        let mut m = a.clone();
+        let n = a.positions.len() as u32;
+        m.positions.extend(&b.positions);
+        m.normals.extend(&b.normals);
+        m.indices.extend(b.indices.iter().map(|t| t.map(|i| i + n)));
+        m
+    }
+
+    #[test]
+    fn the_skin_bounds_answer_as_the_bvh_does_where_they_answer() {
+        let sphere = TriMesh::sphere(Vec3::ZERO, 1.0, 48);
+        // Closed but not convex: two overlapping balls (their inner faces included).
+        let pair = merged(&sphere, &TriMesh::sphere(Vec3::new(1.2, 0.5, 0.0), 0.8, 32));
+        // Open: the sphere less a band of triangles.
+        let mut open = sphere.clone();
+        open.indices.drain(2000..2400);
+        let mut rng = crate::rng::Rng::new(17);
+        for (name, mesh, min_decided) in [
+            ("convex", &sphere, 0.8),
+            ("concave", &pair, 0.4),
+            ("open", &open, 0.3),
+        ] {
+            let accel = SceneAccel::build(&Fur::default(), Some(mesh), false, true);
+            let bounds = accel.skin.as_ref().and_then(|s| s.bounds.as_ref()).unwrap();
+            let (mut decided, mut hits, n) = (0, 0, 40_000);
+            for i in 0..n {
+                // Fur-like origins: over a random face, up to 0.3 out along its normal.
+                let tri = (rng.next_u32() as usize) % mesh.triangle_count();
+                let [a, b, c] = mesh.triangle(tri);
+                let (u, v) = (rng.next_f32(), rng.next_f32());
+                let (u, v) = if u + v > 1.0 {
+                    (1.0 - u, 1.0 - v)
+                } else {
+                    (u, v)
+                };
+                let normal = mesh.face_normal(tri);
+                let origin = a + (b - a) * u + (c - a) * v + normal * (0.3 * rng.next_f32());
+                let dir = loop {
+                    let d = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
+                    if d.length_squared() > 1e-3 && d.length_squared() <= 1.0 {
+                        break d.normalize();
+                    }
+                };
+                let tmax = if i % 4 == 0 {
+                    0.5 * rng.next_f32()
+                } else {
+                    f32::INFINITY
+                };
+                let plane = accel.skin_plane(normal);
+                let truth = accel.skin_occluded(origin, dir, 0.0, tmax);
+                let fast = accel.skin_occluded_beyond(&plane, origin, dir, tmax);
+                assert_eq!(fast, truth, "{name}: origin {origin} dir {dir} tmax {tmax}");
+                if plane.clears(origin, dir) || bounds.decide(origin, dir, tmax).is_some() {
+                    decided += 1;
+                }
+                hits += truth as u32;
+            }
+            // Not vacuous: both answers occur, and the bounds decide most rays.
+            assert!(hits > n / 10 && hits < n * 9 / 10, "{name}: {hits} hits");
+            let share = decided as f64 / n as f64;
+            assert!(share > min_decided, "{name}: bounds decided {share}");
+        }
     }
 
     #[test]

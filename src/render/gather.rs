@@ -13,6 +13,7 @@ use rayon::prelude::*;
 use super::image::Image;
 use super::primary::{Fragment, FragmentKind, PrimaryFrame};
 use super::RenderSettings;
+use crate::accel::support::SkinBound;
 use crate::accel::SceneAccel;
 use crate::cache::{CacheLayout, CacheLobe, Taps};
 use crate::rng::Rng;
@@ -73,6 +74,8 @@ struct Lighting<'a> {
 struct CoatPoint {
     height: f32,
     normal: Vec3,
+    /// A plane the skin lies below, for rays that provably miss it.
+    skin: SkinBound,
 }
 
 impl Lighting<'_> {
@@ -85,7 +88,11 @@ impl Lighting<'_> {
             .and_then(|o| o.closest(origin, dir, 0.0, f32::INFINITY));
         let tmax = emitted.map_or(f32::INFINITY, |e| e.0);
         let occ = self.occlusion;
-        if occ.traces_skin() && self.accel.skin_occluded(origin, dir, 0.0, tmax) {
+        if occ.traces_skin()
+            && self
+                .accel
+                .skin_occluded_beyond(&coat.skin, origin, dir, tmax)
+        {
             return Vec3::ZERO;
         }
         if occ.traces_hair() && self.accel.hair_occluded(origin, dir, 0.0, tmax) {
@@ -459,9 +466,11 @@ fn run_nodes(
                     );
                     let origin =
                         super::aov::offset_origin(node.position, node.normal, node.radius, extent);
+                    let coat_normal = ctx.scene.fur.root_normals[node.strand as usize];
                     let coat = CoatPoint {
                         height: node.t,
-                        normal: ctx.scene.fur.root_normals[node.strand as usize],
+                        normal: coat_normal,
+                        skin: ctx.accel.skin_plane(coat_normal),
                     };
                     let shell = ConeShell::new(lobe, node.tangent, node.eye, blur);
                     let traced = gather_lobe_mis(
@@ -513,9 +522,11 @@ impl HitPoint<'_> {
     ) -> u32 {
         let f = self.f;
         let origin = self.origin();
+        let normal = self.lighting.scene.fur.root_normals[f.surface.strand as usize];
         let coat = CoatPoint {
             height: f.surface.strand_t,
-            normal: self.lighting.scene.fur.root_normals[f.surface.strand as usize],
+            normal,
+            skin: self.lighting.accel.skin_plane(normal),
         };
         let blur = match lobe {
             Lobe::Diffuse => ctx.look.blur_diffuse_rad,
@@ -540,9 +551,11 @@ impl HitPoint<'_> {
         let origin = self.origin();
         let normal = self.f.surface.normal;
         // Skin lies at the bottom of the coat: h_O = 0 over its own normal.
+        // A skin point lies on the skin, never above a plane bounding it.
         let coat = CoatPoint {
             height: 0.0,
             normal,
+            skin: SkinBound::NONE,
         };
         crate::rng::stratified_2d(n, rng, scratch);
         for &(u1, u2) in scratch.iter() {

@@ -56,12 +56,21 @@ impl TriMesh {
         for r in 0..=rings {
             let theta = std::f32::consts::PI * r as f32 / rings as f32;
             for s in 0..=segments {
-                let phi = std::f32::consts::TAU * s as f32 / segments as f32;
-                let n = Vec3::new(
-                    theta.sin() * phi.cos(),
-                    theta.cos(),
-                    theta.sin() * phi.sin(),
-                );
+                // The seam column and each pole's row repeat one point exactly (not
+                // sin(2π) ≈ 1.7e-7 off), so the surface is closed: the skin's bounds
+                // rely on that (accel::support).
+                let phi = std::f32::consts::TAU * (s % segments) as f32 / segments as f32;
+                let n = if r == 0 {
+                    Vec3::Y
+                } else if r == rings {
+                    Vec3::NEG_Y
+                } else {
+                    Vec3::new(
+                        theta.sin() * phi.cos(),
+                        theta.cos(),
+                        theta.sin() * phi.sin(),
+                    )
+                };
                 mesh.positions.push(center + radius * n);
                 mesh.normals.push(n);
             }
