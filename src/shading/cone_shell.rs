@@ -114,6 +114,17 @@ impl ConeShell {
         w.clamp(0.0, 1.0)
     }
 
+    /// The taper at the direction (cos θ, sin θ) = (z, r), without a transcendental:
+    /// sin²(Δ/2) is a quarter of the squared chord from (cos θmid, sin θmid), so
+    /// w' = 1 − sin²(Δ/2)/sin²(β/2). The chord's terms are differences of nearby
+    /// numbers only as far as Δ itself is small, so in f64 it keeps the width of a
+    /// shell far narrower than f32 can resolve. Unclamped: negative outside the shell.
+    #[inline]
+    fn taper_unclamped(&self, z: f64, r: f64) -> f64 {
+        let (dz, dr) = (z - self.cos_mid, r - self.sin_mid);
+        1.0 - 0.25 * (dz * dz + dr * dr) / self.half_beta_sin2
+    }
+
     /// ∫ w' dω over the shell: 2π ∫ taper(θ) sin θ dθ on [θmin, θmax]. In closed
     /// form, (1 − cos β)·∫ = [θ sin θm / 2 − cos(2θ − θm)/4 + cos β cos θ] between
     /// the bounds; its terms cancel to O(β³), so below β = 0.05 (relative rounding
@@ -174,12 +185,19 @@ impl ConeShell {
     pub fn weight(&self, dir: Vec3) -> f32 {
         let d = dir.as_dvec3();
         let z = d.dot(self.t).clamp(-1.0, 1.0);
+        if self.half_beta_sin2 > 0.0 {
+            // |θ − θmid| > β exactly where the taper is negative, and θmin, θmax
+            // only clip that to [0, π], where θ lies anyway.
+            let r = (d - self.t * z).length();
+            return self.taper_unclamped(z, r).clamp(0.0, 1.0) as f32;
+        }
+        // A ring of no width: on it (to rounding) or not.
         let (lo, hi) = self.bounds();
         let theta = theta_of(z, d, self.t);
         if theta < lo - 1e-12 || theta > hi + 1e-12 {
             return 0.0;
         }
-        self.taper(theta) as f32
+        1.0
     }
 
     /// Solid-angle density of a direction sampled with `sampler` (infinite for a
@@ -205,12 +223,17 @@ impl ConeShell {
         let z = (self.z_lo + x * span).clamp(-1.0, 1.0);
         let r = ((1.0 - z) * (1.0 + z)).max(0.0).sqrt();
         let phi = std::f64::consts::TAU * xi2 as f64;
-        let d = self.u * (r * phi.cos()) + self.v * (r * phi.sin()) + self.t * z;
-        let theta = r.atan2(z);
+        let (sin_phi, cos_phi) = phi.sin_cos();
+        let d = self.u * (r * cos_phi) + self.v * (r * sin_phi) + self.t * z;
+        let weight = if self.half_beta_sin2 > 0.0 {
+            self.taper_unclamped(z, r).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
         let q = sampler.pdf(x);
         ShellSample {
             dir: d.normalize_or(self.t).as_vec3(),
-            weight: self.taper(theta) as f32,
+            weight: weight as f32,
             q: q as f32,
             pdf: if span > 0.0 {
                 (q / (std::f64::consts::TAU * span)) as f32
@@ -512,6 +535,26 @@ mod tests {
             // θ = θmid + Δ carries θ's own rounding (2e-16 near π/2): relative to β = 1e-7
             // that is 2e-9, so allow 1e-8.
             assert!(safe_err < 1e-8, "β {b}: safe form off by {safe_err}");
+            // The chord form that sampling and `weight` use, at (cos θ, sin θ), for
+            // shells about the equator and next to the pole.
+            let near_pole = Vec3::new(-1.0, 0.0, 0.02).normalize();
+            for eye in [Vec3::Z, near_pole] {
+                let shell = ConeShell::new(Lobe::Specular, Vec3::X, eye, beta as f32);
+                let mut chord_err = 0.0f64;
+                for i in 0..=100 {
+                    let d = b * (i as f64 / 50.0 - 1.0);
+                    let theta = shell.theta_mid() + d;
+                    let exact = shell.taper(theta);
+                    let chord = shell
+                        .taper_unclamped(theta.cos(), theta.sin())
+                        .clamp(0.0, 1.0);
+                    chord_err = chord_err.max((chord - exact).abs());
+                }
+                assert!(
+                    chord_err < 1e-8,
+                    "β {b}, eye {eye}: chord form off by {chord_err}"
+                );
+            }
             if beta <= 1e-3 {
                 assert!(
                     naive_err > 0.01,
