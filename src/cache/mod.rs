@@ -10,6 +10,7 @@
 pub mod lattice;
 
 use glam::Vec3;
+use rayon::prelude::*;
 
 use crate::scene::camera::CameraRays;
 use crate::scene::fur::Fur;
@@ -145,17 +146,52 @@ pub struct Visible {
 
 impl Visible {
     /// From (strand, t) of every hit, in any order.
-    pub fn from_hits(mut hits: Vec<(u32, f32)>) -> Self {
-        hits.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
-        let mut v = Visible::default();
-        for (strand, t) in hits {
-            if v.strands.last() != Some(&strand) {
-                v.strands.push(strand);
-                v.first.push(v.t.len() as u32);
+    pub fn from_hits(hits: Vec<(u32, f32)>) -> Self {
+        // A counting sort by strand (ids are dense), then each strand's few t sorted
+        // in parallel: equal t are equal values, so the order is the same for any
+        // thread count, and the same as one sort by (strand, t).
+        let Some(max) = hits.iter().map(|h| h.0).max() else {
+            return Visible {
+                first: vec![0],
+                ..Default::default()
+            };
+        };
+        let mut start = vec![0u32; max as usize + 2];
+        for h in &hits {
+            start[h.0 as usize + 1] += 1;
+        }
+        for i in 1..start.len() {
+            start[i] += start[i - 1];
+        }
+        let mut t = vec![0.0f32; hits.len()];
+        let mut next = start.clone();
+        for (strand, ht) in hits {
+            let slot = &mut next[strand as usize];
+            t[*slot as usize] = ht;
+            *slot += 1;
+        }
+        let mut v = Visible {
+            t,
+            ..Default::default()
+        };
+        for (strand, w) in start.windows(2).enumerate() {
+            if w[1] > w[0] {
+                v.strands.push(strand as u32);
+                v.first.push(w[0]);
             }
-            v.t.push(t);
         }
         v.first.push(v.t.len() as u32);
+        let mut rest = v.t.as_mut_slice();
+        let mut pieces = Vec::with_capacity(v.strands.len());
+        for w in v.first.windows(2) {
+            let (piece, tail) = rest.split_at_mut((w[1] - w[0]) as usize);
+            pieces.push(piece);
+            rest = tail;
+        }
+        pieces
+            .into_par_iter()
+            .with_min_len(256)
+            .for_each(|p| p.sort_unstable_by(f32::total_cmp));
         v
     }
 
@@ -269,6 +305,17 @@ fn node(fur: &Fur, strand: usize, set: &NodeSet, slot: u32, camera: Vec3) -> Nod
     }
 }
 
+/// Visible strands per work item of `CacheLayout::build`: fixed, so the split never
+/// depends on the thread count.
+const LAYOUT_CHUNK: usize = 256;
+
+/// One chunk's strands with their nodes, first indices local to the chunk.
+#[derive(Default)]
+struct LayoutChunk {
+    strands: Vec<StrandCache>,
+    lobes: [LobeCache; 2],
+}
+
 impl CacheLayout {
     /// Lays out nodes for the `visible` strands. No settings or `enabled = false`
     /// gives an empty cache that shades every hit directly.
@@ -286,40 +333,78 @@ impl CacheLayout {
         let Some(settings) = settings.filter(|s| s.enabled) else {
             return layout;
         };
+        // Strands lay out independently, in parallel by fixed chunks; the chunks are
+        // then joined in strand order, so the layout never depends on the threads.
+        let chunks: Vec<LayoutChunk> = visible
+            .strands
+            .par_chunks(LAYOUT_CHUNK)
+            .enumerate()
+            .map(|(c, strands)| {
+                let mut chunk = LayoutChunk::default();
+                let mut needed = Vec::new();
+                for (k, &s) in strands.iter().enumerate() {
+                    let i = c * LAYOUT_CHUNK + k;
+                    let pixel_length = pixel_length(fur, s as usize, rays);
+                    let mut entry = StrandCache {
+                        strand: s,
+                        pixel_length,
+                        lobes: [None; 2],
+                    };
+                    for lobe in CacheLobe::BOTH {
+                        let Some(set) = settings.node_set(lobe, pixel_length) else {
+                            continue;
+                        };
+                        needed.clear();
+                        for &t in visible.hits(i) {
+                            needed
+                                .extend(set.weights(t).iter().filter(|w| w.1 != 0.0).map(|w| w.0));
+                        }
+                        needed.sort_unstable();
+                        needed.dedup();
+                        let cache = &mut chunk.lobes[lobe.index()];
+                        // First within the chunk; offset by the chunks before it below.
+                        entry.lobes[lobe.index()] = Some(LobeNodes {
+                            first: cache.nodes.len() as u32,
+                            count: needed.len() as u32,
+                            set,
+                        });
+                        for &slot in &needed {
+                            cache
+                                .nodes
+                                .push(node(fur, s as usize, &set, slot, rays.origin));
+                            cache.slots.push(slot);
+                        }
+                    }
+                    chunk.strands.push(entry);
+                }
+                chunk
+            })
+            .collect();
         layout.strands.reserve(visible.strands.len());
-        let mut needed = Vec::new();
-        for (i, &s) in visible.strands.iter().enumerate() {
-            let pixel_length = pixel_length(fur, s as usize, rays);
-            let mut entry = StrandCache {
-                strand: s,
-                pixel_length,
-                lobes: [None; 2],
-            };
-            for lobe in CacheLobe::BOTH {
-                let Some(set) = settings.node_set(lobe, pixel_length) else {
-                    continue;
-                };
-                needed.clear();
-                for &t in visible.hits(i) {
-                    needed.extend(set.weights(t).iter().filter(|w| w.1 != 0.0).map(|w| w.0));
+        for lobe in CacheLobe::BOTH {
+            let total = chunks
+                .iter()
+                .map(|c| c.lobes[lobe.index()].nodes.len())
+                .sum();
+            let cache = &mut layout.lobes[lobe.index()];
+            cache.nodes.reserve_exact(total);
+            cache.slots.reserve_exact(total);
+        }
+        for chunk in chunks {
+            let base = [0, 1].map(|l| layout.lobes[l].nodes.len() as u32);
+            for mut entry in chunk.strands {
+                for (l, lobe) in entry.lobes.iter_mut().enumerate() {
+                    if let Some(nodes) = lobe {
+                        nodes.first += base[l];
+                    }
                 }
-                needed.sort_unstable();
-                needed.dedup();
-                let cache = &mut layout.lobes[lobe.index()];
-                entry.lobes[lobe.index()] = Some(LobeNodes {
-                    first: cache.nodes.len() as u32,
-                    count: needed.len() as u32,
-                    set,
-                });
-                for &slot in &needed {
-                    cache
-                        .nodes
-                        .push(node(fur, s as usize, &set, slot, rays.origin));
-                    cache.slots.push(slot);
-                }
+                layout.index[entry.strand as usize] = layout.strands.len() as u32;
+                layout.strands.push(entry);
             }
-            layout.index[s as usize] = layout.strands.len() as u32;
-            layout.strands.push(entry);
+            for (cache, part) in layout.lobes.iter_mut().zip(chunk.lobes) {
+                cache.nodes.extend(part.nodes);
+                cache.slots.extend(part.slots);
+            }
         }
         for cache in &mut layout.lobes {
             cache.sums = vec![LobeSum::default(); cache.nodes.len()];
@@ -451,7 +536,6 @@ impl CacheLayout {
     /// of the nearest gathered nodes on either side along its strand. Marked as one
     /// pass so reads use it; only ever applied to scratch sums.
     pub fn fill_from_coarse(&mut self, lobe: CacheLobe, gathered: &[bool]) {
-        use rayon::prelude::*;
         let cache = &self.lobes[lobe.index()];
         // A fill reads only gathered nodes, which it never writes: strands are
         // filled in parallel into a list of writes, applied after.
@@ -551,6 +635,29 @@ impl CacheLayout {
 mod tests {
     use super::*;
     use crate::scene::camera::Camera;
+
+    #[test]
+    fn visible_strands_are_those_of_one_sort_by_strand_then_t() {
+        let mut rng = crate::rng::Rng::new(4);
+        // Sparse ids with gaps, repeated t, a NaN and signed zeros.
+        let mut hits: Vec<(u32, f32)> = (0..5000)
+            .map(|_| (rng.below(900) * 3, (rng.below(50) as f32) / 7.0))
+            .collect();
+        hits.extend([(5, f32::NAN), (5, -0.0), (5, 0.0), (2700, 1.0)]);
+        let v = Visible::from_hits(hits.clone());
+        hits.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        let mut strands: Vec<u32> = hits.iter().map(|h| h.0).collect();
+        strands.dedup();
+        assert_eq!(v.strands, strands);
+        let mut flat = Vec::new();
+        for (i, &strand) in v.strands.iter().enumerate() {
+            flat.extend(v.hits(i).iter().map(|t| (strand, t.to_bits())));
+        }
+        let expected: Vec<(u32, u32)> = hits.iter().map(|h| (h.0, h.1.to_bits())).collect();
+        assert_eq!(flat, expected);
+        let empty = Visible::from_hits(Vec::new());
+        assert!(empty.strands.is_empty() && empty.first == vec![0]);
+    }
 
     /// Hits all along strand 0.
     fn whole() -> Visible {

@@ -110,7 +110,7 @@ pub fn visible_strands(frame: &PrimaryFrame) -> Visible {
     Visible::from_hits(
         frame
             .fragments
-            .iter()
+            .par_iter()
             .filter(|f| f.kind == FragmentKind::Strand)
             .map(|f| (f.surface.strand, f.surface.strand_t))
             .collect(),
