@@ -64,12 +64,22 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
         scene.fur.segment_count()
     );
     if let Some(mesh) = &scene.skin {
-        let (skin_secs, _) = best_of(repeat, || {
+        let (skin_secs, skin_accel) = best_of(repeat, || {
             SceneAccel::build(&scene.fur, Some(mesh), false, true)
         });
+        // Whether gather rays can skip the BVH where the skin's bounds decide:
+        // planes always, the inner ball only on a closed skin.
+        let bounds = match skin_accel.skin_bounds_summary() {
+            Some((inner, radius)) if inner > 0.0 => format!(
+                ", closed: inner ball {:.1}% of its bounding radius",
+                100.0 * inner / radius
+            ),
+            Some(_) => ", open or centre outside: no inner ball".to_string(),
+            None => String::new(),
+        };
         let _ = writeln!(
             out,
-            "  skin BVH build   {:>9.3} ms   {} triangles",
+            "  skin BVH build   {:>9.3} ms   {} triangles, with bounds{bounds}",
             skin_secs * 1e3,
             mesh.triangle_count()
         );

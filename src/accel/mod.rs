@@ -352,6 +352,13 @@ impl SceneAccel {
         accel
     }
 
+    /// The skin bounds' inner ball and bounding radius (the ball's is 0 when the
+    /// skin is open or its centre outside it); None without bounds.
+    pub fn skin_bounds_summary(&self) -> Option<(f32, f32)> {
+        let b = self.skin.as_ref()?.bounds.as_ref()?;
+        Some((b.inner_radius(), b.radius()))
+    }
+
     /// A plane near unit `normal` that the whole skin lies below (`SkinBound::NONE`
     /// without skin): rays leaving above it skip the skin BVH.
     pub fn skin_plane(&self, normal: Vec3) -> SkinBound {

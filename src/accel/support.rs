@@ -228,6 +228,16 @@ impl SkinBounds {
         })
     }
 
+    /// The inner ball's radius (0 when there is none).
+    pub fn inner_radius(&self) -> f32 {
+        self.inner_radius
+    }
+
+    /// The farthest vertex's distance from the centre.
+    pub fn radius(&self) -> f32 {
+        self.radius
+    }
+
     /// A plane near unit `normal` (its table direction) that no skin point lies above.
     pub fn plane(&self, normal: Vec3) -> SkinBound {
         if !normal.is_finite() || normal == Vec3::ZERO {
