@@ -580,12 +580,7 @@ mod tests {
                 };
                 let normal = mesh.face_normal(tri);
                 let origin = a + (b - a) * u + (c - a) * v + normal * (0.3 * rng.next_f32());
-                let dir = loop {
-                    let d = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
-                    if d.length_squared() > 1e-3 && d.length_squared() <= 1.0 {
-                        break d.normalize();
-                    }
-                };
+                let dir = crate::shading::sampling::tests::random_unit(&mut rng);
                 let tmax = if i % 4 == 0 {
                     0.5 * rng.next_f32()
                 } else {

@@ -431,16 +431,7 @@ fn closest_on_triangle(v: &[Vec3; 3], p: Vec3) -> Vec3 {
 mod tests {
     use super::*;
     use crate::rng::Rng;
-
-    fn random_unit(rng: &mut Rng) -> Vec3 {
-        loop {
-            let v = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
-            let l = v.length_squared();
-            if l > 1e-4 && l <= 1.0 {
-                return v / l.sqrt();
-            }
-        }
-    }
+    use crate::shading::sampling::tests::random_unit;
 
     #[test]
     fn support_is_the_brute_force_maximum() {
