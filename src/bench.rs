@@ -64,24 +64,30 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
         scene.fur.segment_count()
     );
     if let Some(mesh) = &scene.skin {
-        let (skin_secs, skin_accel) = best_of(repeat, || {
+        let (skin_secs, mut skin_accel) = best_of(repeat, || {
             SceneAccel::build(&scene.fur, Some(mesh), false, true)
         });
-        // Whether gather rays can skip the BVH where the skin's bounds decide:
-        // planes always, the inner ball only on a closed skin.
-        let bounds = match skin_accel.skin_bounds_summary() {
+        let _ = writeln!(
+            out,
+            "  skin BVH build   {:>9.3} ms   {} triangles",
+            skin_secs * 1e3,
+            mesh.triangle_count()
+        );
+        let bounds_secs = skin_accel.build_skin_bounds(mesh).unwrap_or(0.0);
+        // What the skin bounds can decide for gather rays: planes always, the inner
+        // ball only on a closed skin.
+        let ball = match skin_accel.skin_bounds_summary() {
             Some((inner, radius)) if inner > 0.0 => format!(
-                ", closed: inner ball {:.1}% of its bounding radius",
+                "closed: inner ball {:.1}% of its bounding radius",
                 100.0 * inner / radius
             ),
-            Some(_) => ", open or centre outside: no inner ball".to_string(),
-            None => String::new(),
+            Some(_) => "open or centre outside: no inner ball".to_string(),
+            None => "none (no finite vertices)".to_string(),
         };
         let _ = writeln!(
             out,
-            "  skin BVH build   {:>9.3} ms   {} triangles, with bounds{bounds}",
-            skin_secs * 1e3,
-            mesh.triangle_count()
+            "  skin bounds      {:>9.3} ms   {ball}",
+            bounds_secs * 1e3
         );
     }
     let accel = SceneAccel::build(&scene.fur, scene.skin.as_ref(), true, true);
@@ -172,7 +178,7 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
     renderer.run_pass();
     let _ = writeln!(
         out,
-        "  first pass       {:>9.3} ms   cache layout and one pass, occlusion {}",
+        "  first pass       {:>9.3} ms   cache layout, skin bounds and one pass, occlusion {}",
         t.elapsed().as_secs_f64() * 1e3,
         renderer.plan().occlusion
     );

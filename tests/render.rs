@@ -102,3 +102,32 @@ fn beauty_render_traces_no_ao_rays() {
     assert_eq!(stats.rays.ao, 0);
     assert!(stats.secs("primary").is_some() && stats.secs("hair bvh").is_some());
 }
+
+#[test]
+fn skin_bounds_are_built_only_for_frames_whose_gather_rays_meet_the_skin() {
+    let mut p = common::preset("default.toml");
+    common::shrink(&mut p, 32, 1);
+    p.file.render.passes = 2;
+    // Combined occlusion traces the skin: built once, on the first pass.
+    let (_, stats) = common::render(&p, Aov::Beauty);
+    assert!(
+        stats.secs("skin bounds").is_some(),
+        "{:?}",
+        stats.timings_secs
+    );
+    // Volumetric occlusion never asks the skin; the depth output never gathers.
+    let mut volumetric = p.clone();
+    volumetric.file.look.occlusion = "volumetric".into();
+    let (_, stats) = common::render(&volumetric, Aov::Beauty);
+    assert!(
+        stats.secs("skin bounds").is_none(),
+        "{:?}",
+        stats.timings_secs
+    );
+    let (_, stats) = common::render(&p, Aov::Depth);
+    assert!(
+        stats.secs("skin bounds").is_none(),
+        "{:?}",
+        stats.timings_secs
+    );
+}

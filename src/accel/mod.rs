@@ -29,8 +29,11 @@ pub struct HairBvh {
 
 pub struct SkinBvh {
     tris: TriBvh,
-    /// Planes no skin point lies above, for rays that provably miss.
+    /// Planes no skin point lies above and a ball inside, for rays the geometry
+    /// decides; built only for frames whose gather rays meet the skin
+    /// (`SceneAccel::build_skin_bounds`).
     bounds: Option<SkinBounds>,
+    bounds_built: bool,
 }
 
 /// Triangles in BVH order, each with an id (its index in a mesh, or its emitter).
@@ -312,9 +315,11 @@ impl SkinBvh {
             .map(|i| mesh.triangle(i))
             .collect();
         let ids: Vec<u32> = (0..tris.len() as u32).collect();
-        let tris = TriBvh::build(&tris, &ids)?;
-        let bounds = SkinBounds::new(mesh.positions.clone(), &mesh.indices);
-        Some(Self { tris, bounds })
+        TriBvh::build(&tris, &ids).map(|tris| Self {
+            tris,
+            bounds: None,
+            bounds_built: false,
+        })
     }
 
     fn closest(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
@@ -350,6 +355,17 @@ impl SceneAccel {
             }
         }
         accel
+    }
+
+    /// Builds the skin's bounds from `mesh` (the one the skin BVH was built from)
+    /// unless they are built already; the seconds it took, or None when there was
+    /// nothing to do.
+    pub fn build_skin_bounds(&mut self, mesh: &TriMesh) -> Option<f64> {
+        let skin = self.skin.as_mut().filter(|s| !s.bounds_built)?;
+        let t = Instant::now();
+        skin.bounds = SkinBounds::new(mesh.positions.clone(), &mesh.indices);
+        skin.bounds_built = true;
+        Some(t.elapsed().as_secs_f64())
     }
 
     /// The skin bounds' inner ball and bounding radius (the ball's is 0 when the
@@ -565,7 +581,8 @@ mod tests {
             ("concave", &pair, 0.4),
             ("open", &open, 0.3),
         ] {
-            let accel = SceneAccel::build(&Fur::default(), Some(mesh), false, true);
+            let mut accel = SceneAccel::build(&Fur::default(), Some(mesh), false, true);
+            accel.build_skin_bounds(mesh);
             let bounds = accel.skin.as_ref().and_then(|s| s.bounds.as_ref()).unwrap();
             let (mut decided, mut hits, n) = (0, 0, 40_000);
             for i in 0..n {

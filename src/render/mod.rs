@@ -540,6 +540,18 @@ impl Renderer {
         self.ensure_layout();
         let gathering = self.stats.plan.aov == Aov::Beauty
             && self.stats.plan.model == crate::shading::Model::ConeShell.name();
+        // Built on the first pass whose rays meet the skin, not with the BVH: a frame
+        // that never traces skin occlusion never pays for them.
+        if gathering && self.look.occlusion.traces_skin() {
+            if let Some(secs) = self
+                .scene
+                .skin
+                .as_ref()
+                .and_then(|mesh| self.accel.build_skin_bounds(mesh))
+            {
+                self.stats.time("skin bounds", secs);
+            }
+        }
         let Renderer {
             scene,
             look,
@@ -620,6 +632,18 @@ impl Renderer {
         self.ensure_layout();
         let gathering = self.stats.plan.aov == Aov::Beauty
             && self.stats.plan.model == crate::shading::Model::ConeShell.name();
+        // Built on the first pass whose rays meet the skin, not with the BVH: a frame
+        // that never traces skin occlusion never pays for them.
+        if gathering && self.look.occlusion.traces_skin() {
+            if let Some(secs) = self
+                .scene
+                .skin
+                .as_ref()
+                .and_then(|mesh| self.accel.build_skin_bounds(mesh))
+            {
+                self.stats.time("skin bounds", secs);
+            }
+        }
         if !gathering || self.behind == 0 || self.sums.is_empty() {
             return None;
         }
