@@ -363,7 +363,7 @@ impl SceneAccel {
     pub fn build_skin_bounds(&mut self, mesh: &TriMesh) -> Option<f64> {
         let skin = self.skin.as_mut().filter(|s| !s.bounds_built)?;
         let t = Instant::now();
-        skin.bounds = SkinBounds::new(mesh.positions.clone(), &mesh.indices);
+        skin.bounds = SkinBounds::new(&mesh.positions, &mesh.indices);
         skin.bounds_built = true;
         Some(t.elapsed().as_secs_f64())
     }
@@ -417,14 +417,17 @@ impl SceneAccel {
             .and_then(|s| s.closest(origin, dir, 0.0, f32::INFINITY))
     }
 
+    /// The BVH alone, without the skin's bounds: the reference they are tested
+    /// against (passes ask `skin_occluded_beyond`).
+    #[cfg(test)]
     pub fn skin_occluded(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
         self.skin
             .as_ref()
             .is_some_and(|s| s.occluded(origin, dir, tmin, tmax))
     }
 
-    /// `skin_occluded` from 0 for unit `dir`, with the BVH skipped where `plane`
-    /// (from `skin_plane`) or the skin's bounds decide the answer.
+    /// Whether the skin blocks unit `dir` from `origin` within (0, tmax), the BVH
+    /// skipped where `plane` (from `skin_plane`) or the skin's bounds decide it.
     #[inline]
     pub fn skin_occluded_beyond(
         &self,

@@ -196,14 +196,14 @@ pub struct SkinBounds {
 impl SkinBounds {
     /// None without points, or with a non-finite one: no plane can then be trusted.
     /// Indices out of range leave the inner ball out.
-    pub fn new(points: Vec<Vec3>, triangles: &[[u32; 3]]) -> Option<Self> {
+    pub fn new(points: &[Vec3], triangles: &[[u32; 3]]) -> Option<Self> {
         if points.is_empty() || !points.iter().all(|p| p.is_finite()) {
             return None;
         }
-        let (lo, hi) = bounds(&points);
+        let (lo, hi) = bounds(points);
         let centre = (lo + hi) * 0.5;
         let radius = points.iter().fold(0.0f32, |r, p| r.max(p.distance(centre)));
-        let inner_radius = inner_ball(&points, triangles, centre).map_or(0.0, |r| {
+        let inner_radius = inner_ball(points, triangles, centre).map_or(0.0, |r| {
             r * (1.0 - 1e-4) - 1e-5 * (radius + centre.abs().max_element())
         });
         let tree = SupportTree::new(points.iter().map(|p| *p - centre).collect());
@@ -489,10 +489,10 @@ mod tests {
 
     #[test]
     fn bad_points_build_nothing_and_bad_normals_clear_nothing() {
-        assert!(SkinBounds::new(Vec::new(), &[]).is_none());
+        assert!(SkinBounds::new(&[], &[]).is_none());
         let nan = vec![Vec3::ZERO, Vec3::new(f32::NAN, 0.0, 0.0)];
-        assert!(SkinBounds::new(nan, &[]).is_none());
-        let bounds = SkinBounds::new(vec![Vec3::ZERO, Vec3::ONE], &[[0, 1, 7]]).unwrap();
+        assert!(SkinBounds::new(&nan, &[]).is_none());
+        let bounds = SkinBounds::new(&[Vec3::ZERO, Vec3::ONE], &[[0, 1, 7]]).unwrap();
         assert_eq!(bounds.inner_radius, 0.0, "indices out of range: no ball");
         for n in [Vec3::new(f32::NAN, 0.0, 1.0), Vec3::ZERO] {
             assert!(!bounds.plane(n).clears(Vec3::splat(10.0), Vec3::Z));
@@ -515,7 +515,7 @@ mod tests {
     fn the_inner_ball_needs_a_closed_skin_around_its_centre() {
         use crate::scene::TriMesh;
         let sphere = TriMesh::sphere(Vec3::new(0.3, -0.2, 0.1), 2.0, 24);
-        let closed = SkinBounds::new(sphere.positions.clone(), &sphere.indices).unwrap();
+        let closed = SkinBounds::new(&sphere.positions, &sphere.indices).unwrap();
         // The faces' nearest approach to the centre: 2·cos of half a band's angle,
         // less a little more where the bands narrow towards the poles.
         assert!(
@@ -525,7 +525,7 @@ mod tests {
         );
         // One triangle fewer opens a hole: no ball.
         let open = &sphere.indices[1..];
-        let bounds = SkinBounds::new(sphere.positions.clone(), open).unwrap();
+        let bounds = SkinBounds::new(&sphere.positions, open).unwrap();
         assert_eq!(bounds.inner_radius, 0.0);
         // A closed skin whose bounds' centre is outside it (two spheres apart): no ball.
         let a = TriMesh::sphere(Vec3::new(-3.0, 0.0, 0.0), 1.0, 12);
@@ -535,7 +535,7 @@ mod tests {
         let n = a.positions.len() as u32;
         let mut tris = a.indices.clone();
         tris.extend(b.indices.iter().map(|t| t.map(|i| i + n)));
-        let apart = SkinBounds::new(points, &tris).unwrap();
+        let apart = SkinBounds::new(&points, &tris).unwrap();
         assert_eq!(apart.inner_radius, 0.0);
     }
 

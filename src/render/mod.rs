@@ -304,6 +304,28 @@ impl Renderer {
         })
     }
 
+    /// Whether passes gather at all: cone-shell beauty only.
+    fn gathers(&self) -> bool {
+        self.stats.plan.aov == Aov::Beauty
+            && self.stats.plan.model == crate::shading::Model::ConeShell.name()
+    }
+
+    /// The skin's bounds, built on the first pass whose rays meet the skin rather
+    /// than with the BVH: a frame that never traces skin occlusion never pays for them.
+    fn ensure_skin_bounds(&mut self) {
+        if !(self.gathers() && self.look.occlusion.traces_skin()) {
+            return;
+        }
+        if let Some(secs) = self
+            .scene
+            .skin
+            .as_ref()
+            .and_then(|mesh| self.accel.build_skin_bounds(mesh))
+        {
+            self.stats.time("skin bounds", secs);
+        }
+    }
+
     fn ensure_layout(&mut self) {
         if self.layout.is_some() {
             return;
@@ -538,20 +560,8 @@ impl Renderer {
         node_stride: Option<[usize; 2]>,
     ) -> Option<gather::PassOutcome> {
         self.ensure_layout();
-        let gathering = self.stats.plan.aov == Aov::Beauty
-            && self.stats.plan.model == crate::shading::Model::ConeShell.name();
-        // Built on the first pass whose rays meet the skin, not with the BVH: a frame
-        // that never traces skin occlusion never pays for them.
-        if gathering && self.look.occlusion.traces_skin() {
-            if let Some(secs) = self
-                .scene
-                .skin
-                .as_ref()
-                .and_then(|mesh| self.accel.build_skin_bounds(mesh))
-            {
-                self.stats.time("skin bounds", secs);
-            }
-        }
+        let gathering = self.gathers();
+        self.ensure_skin_bounds();
         let Renderer {
             scene,
             look,
@@ -630,20 +640,8 @@ impl Renderer {
         cancel: Option<&std::sync::atomic::AtomicBool>,
     ) -> Option<Image> {
         self.ensure_layout();
-        let gathering = self.stats.plan.aov == Aov::Beauty
-            && self.stats.plan.model == crate::shading::Model::ConeShell.name();
-        // Built on the first pass whose rays meet the skin, not with the BVH: a frame
-        // that never traces skin occlusion never pays for them.
-        if gathering && self.look.occlusion.traces_skin() {
-            if let Some(secs) = self
-                .scene
-                .skin
-                .as_ref()
-                .and_then(|mesh| self.accel.build_skin_bounds(mesh))
-            {
-                self.stats.time("skin bounds", secs);
-            }
-        }
+        let gathering = self.gathers();
+        self.ensure_skin_bounds();
         if !gathering || self.behind == 0 || self.sums.is_empty() {
             return None;
         }
