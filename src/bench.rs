@@ -154,6 +154,25 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
             frame.fragments.len(),
             all_secs / cov_secs
         );
+        if overlap == crate::render::coverage::Overlap::Masks {
+            // As the viewer re-rasterises while the camera moves: each frame in the
+            // last one's fragment memory.
+            let mut spare = frame.fragments;
+            let (warm_secs, _) = best_of(repeat, || {
+                let (frame, _) = crate::render::coverage::rasterise_reusing(
+                    &scene,
+                    &skin_accel,
+                    overlap,
+                    std::mem::take(&mut spare),
+                );
+                spare = frame.fragments;
+            });
+            let _ = writeln!(
+                out,
+                "  coverage, reused {:>9.3} ms   re-rasterised into the last frame's fragment memory, as the viewer does when the camera moves",
+                warm_secs * 1e3
+            );
+        }
         if let (Some(pool), crate::render::coverage::Overlap::Masks) = (&one_thread, overlap) {
             let (one_secs, _) = pool.install(|| {
                 best_of(repeat, || {

@@ -4,7 +4,7 @@
 
 mod common;
 
-use furgather::render::coverage::{rasterise, rasterise_with, Overlap};
+use furgather::render::coverage::{rasterise, rasterise_reusing, rasterise_with, Overlap};
 use furgather::render::{Aov, PrimaryMethod, RenderSettings};
 use furgather::scene::fur::Fur;
 use furgather::scene::{Camera, Scene};
@@ -56,6 +56,42 @@ fn coverage_is_the_same_for_any_thread_count() {
         "fragments differ between 1 and 3 threads"
     );
     assert_eq!(sa, sb);
+}
+
+#[test]
+fn a_frame_built_in_a_spare_list_is_the_frame_built_fresh() {
+    // The spare list holds another frame's fragments (another size, more of them):
+    // none of them may show through.
+    let (scene, accel) = small_scene(120);
+    let (wide, wide_accel) = small_scene(160);
+    let (fresh, sf) = rasterise(&scene, &accel, Overlap::Masks);
+    let (other, _) = rasterise(&wide, &wide_accel, Overlap::Masks);
+    assert!(other.fragments.len() > fresh.fragments.len());
+    let (reused, sr) = rasterise_reusing(&scene, &accel, Overlap::Masks, other.fragments);
+    assert_eq!(fresh.first, reused.first);
+    assert!(fresh.fragments == reused.fragments, "fragments differ");
+    assert_eq!(sf, sr);
+}
+
+#[test]
+fn a_renderer_moving_its_camera_rasterises_what_a_new_one_does() {
+    let p = small(120);
+    let settings = settings(&p, PrimaryMethod::Coverage, Overlap::Masks);
+    let mut moved = Renderer::new(p.scene().unwrap(), p.look(), settings.clone());
+    let frame_before = moved.primary().fragments.len();
+    let mut camera = moved.scene.camera.clone();
+    camera.position += Vec3::new(0.3, 0.2, 0.0);
+    moved.set_camera(camera.clone());
+    let mut scene = p.scene().unwrap();
+    scene.camera = camera;
+    let mut fresh = Renderer::new(scene, p.look(), settings);
+    let (a, b) = (moved.primary().clone(), fresh.primary().clone());
+    assert!(frame_before > 0 && !a.fragments.is_empty());
+    assert_eq!(a.first, b.first);
+    assert!(
+        a.fragments == b.fragments,
+        "fragments differ after the move"
+    );
 }
 
 #[test]

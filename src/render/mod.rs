@@ -150,6 +150,9 @@ pub struct Renderer {
     pub settings: RenderSettings,
     accel: SceneAccel,
     primary: Option<PrimaryFrame>,
+    /// The last primary frame's fragment list, emptied, for the next coverage
+    /// frame to build in: as the camera moves, each new frame reuses its memory.
+    spare_fragments: Vec<primary::Fragment>,
     layout: Option<CacheLayout>,
     /// Where each fragment reads the cache (follows `layout`).
     taps: Vec<[crate::cache::Taps; 2]>,
@@ -244,6 +247,7 @@ impl Renderer {
             settings,
             accel,
             primary: None,
+            spare_fragments: Vec::new(),
             layout: None,
             taps: Vec::new(),
             shaded: Vec::new(),
@@ -283,17 +287,25 @@ impl Renderer {
     pub fn primary(&mut self) -> &PrimaryFrame {
         let (scene, accel, settings, stats) =
             (&self.scene, &self.accel, &self.settings, &mut self.stats);
+        let spare = &mut self.spare_fragments;
         self.primary.get_or_insert_with(|| {
             let t = Instant::now();
             let frame = match settings.primary {
                 PrimaryMethod::Rays => {
+                    // Only coverage builds in the spare list; rays free it.
+                    drop(std::mem::take(spare));
                     let frame =
                         primary::trace(scene, accel, settings.samples_per_pixel, settings.seed);
                     stats.rays.primary += frame.fragments.len() as u64;
                     frame
                 }
                 PrimaryMethod::Coverage => {
-                    let (frame, c) = coverage::rasterise(scene, accel, settings.overlap);
+                    let (frame, c) = coverage::rasterise_reusing(
+                        scene,
+                        accel,
+                        settings.overlap,
+                        std::mem::take(spare),
+                    );
                     stats.rays.primary += c.rays;
                     stats.coverage = Some(c);
                     frame
@@ -448,7 +460,10 @@ impl Renderer {
     }
 
     fn reset_primary(&mut self) {
-        self.primary = None;
+        if let Some(frame) = self.primary.take() {
+            self.spare_fragments = frame.fragments;
+            self.spare_fragments.clear();
+        }
         self.layout = None;
         self.taps.clear();
         self.shaded.clear();

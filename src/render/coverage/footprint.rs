@@ -223,14 +223,26 @@ impl Edges {
     /// (conservative: a pixel crossed only by an edge's extension counts as crossed).
     #[inline]
     pub fn side(&self, x: i32, y: i32) -> PixelSide {
+        self.side_at(&self.distances(x, y))
+    }
+
+    /// Each edge's signed distance from the centre of pixel (x, y), inside ≥ 0:
+    /// what `side_at` and `area_at` read, computed once for both.
+    #[inline]
+    pub fn distances(&self, x: i32, y: i32) -> [f32; 4] {
         let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+        std::array::from_fn(|k| self.normal[k].dot(c) + self.offset[k])
+    }
+
+    /// `side` from the pixel's `distances`.
+    #[inline]
+    pub fn side_at(&self, dist: &[f32; 4]) -> PixelSide {
         let mut crossing = 0u8;
-        for k in 0..4 {
-            let d = self.normal[k].dot(c) + self.offset[k];
-            if d <= -self.reach[k] {
+        for (k, (&d, &reach)) in dist.iter().zip(&self.reach).enumerate() {
+            if d <= -reach {
                 return PixelSide::Outside;
             }
-            crossing |= ((d < self.reach[k]) as u8) << k;
+            crossing |= ((d < reach) as u8) << k;
         }
         if crossing == 0 {
             PixelSide::Inside
@@ -246,34 +258,40 @@ impl Edges {
     /// the pixel clipped by the edges that cross it (`square_inside`).
     #[inline]
     pub fn area_in_pixel(&self, x: i32, y: i32) -> f32 {
-        let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-        let mut crossing = [0usize; 4];
+        let dist = self.distances(x, y);
+        match self.side_at(&dist) {
+            PixelSide::Outside => 0.0,
+            PixelSide::Inside => 1.0,
+            PixelSide::Boundary(crossing) => self.area_at(x, y, &dist, crossing),
+        }
+    }
+
+    /// `area_in_pixel` of a boundary pixel, from its `distances` and the edges
+    /// that cross it (`side_at`).
+    #[inline]
+    pub fn area_at(&self, x: i32, y: i32, dist: &[f32; 4], crossing: u8) -> f32 {
+        let mut edges = [0usize; 4];
         let mut m = 0;
-        let mut dist = [0.0f32; 4];
-        for (k, slot) in dist.iter_mut().enumerate() {
-            let d = self.normal[k].dot(c) + self.offset[k];
-            if d <= -self.reach[k] {
-                return 0.0;
-            }
-            *slot = d;
-            if d < self.reach[k] {
-                crossing[m] = k;
+        for k in 0..4 {
+            if crossing & (1 << k) != 0 {
+                edges[m] = k;
                 m += 1;
             }
         }
         match m {
-            0 => 1.0,
             1 => {
-                let k = crossing[0];
+                let k = edges[0];
                 half_plane_area(self.normal[k], dist[k])
             }
-            2 if [crossing[0], crossing[1]] == self.long && self.apex_clear(c) => {
+            2 if [edges[0], edges[1]] == self.long
+                && self.apex_clear(Vec2::new(x as f32 + 0.5, y as f32 + 0.5)) =>
+            {
                 let [i, j] = self.long;
                 let a = half_plane_area(self.normal[i], dist[i]);
                 let b = half_plane_area(self.normal[j], dist[j]);
                 (a + b - 1.0).max(0.0)
             }
-            _ => square_inside(self, &crossing[..m], &dist),
+            _ => square_inside(self, &edges[..m], dist),
         }
     }
 

@@ -11,8 +11,9 @@
 //! The skin is found first, so segments wholly behind it are dropped before they
 //! are sorted (on paper.toml 278 k of 424 k segments on the image remain). The
 //! image is cut into bands of rows; segments are binned to the bands their
-//! footprint touches, nearest first, and each band is rasterised and resolved on
-//! its own, so the work is parallel and the result the same for any thread count.
+//! footprint touches, each band sorts its own nearest first, and each band is
+//! rasterised and resolved on its own, so the work is parallel and the result the
+//! same for any thread count.
 //! Because a band meets each pixel's fur roughly front to back, it can drop the
 //! segments that fur in front already hides whole: on paper.toml 1.34 M candidate
 //! pixels instead of 3.43 M, for the same fragments. Bands hand back compact
@@ -21,8 +22,10 @@
 //! Memory: every fur point projected (16 bytes per point), what each pixel centre
 //! sees of the skin (~40 bytes per pixel), the segment order (16 bytes per segment
 //! in front of the skin, while binning), the bins (12 bytes per segment and band it
-//! touches), one band's candidates at a time per thread, 16 bytes per pending
-//! fragment, and at most `MAX_FRAGMENTS` hair fragments per pixel in the output.
+//! touches), one band's sort keys, candidates and a copy of its segments at a time
+//! per thread, 16 bytes per pending fragment, and at most `MAX_FRAGMENTS` hair
+//! fragments per pixel in the output. The output may be built in the memory of the
+//! last frame's (`rasterise_reusing`).
 
 pub mod footprint;
 pub mod skin;
@@ -196,7 +199,19 @@ pub fn rasterise(
     accel: &SceneAccel,
     overlap: Overlap,
 ) -> (PrimaryFrame, CoverageStats) {
-    rasterise_with(scene, accel, overlap, true)
+    rasterise_reusing(scene, accel, overlap, Vec::new())
+}
+
+/// As `rasterise`, building the frame's fragments in `spare`'s memory (its
+/// contents are dropped): a renderer that re-rasterises as the camera moves hands
+/// back its last frame's list, so the new ~90 MB one costs no fresh pages.
+pub fn rasterise_reusing(
+    scene: &Scene,
+    accel: &SceneAccel,
+    overlap: Overlap,
+    spare: Vec<Fragment>,
+) -> (PrimaryFrame, CoverageStats) {
+    rasterise_all(scene, accel, overlap, true, spare)
 }
 
 /// Columns per tile of the farthest-skin grid (a tile is a band's rows high).
@@ -217,6 +232,16 @@ pub fn rasterise_with(
     accel: &SceneAccel,
     overlap: Overlap,
     cull_hidden: bool,
+) -> (PrimaryFrame, CoverageStats) {
+    rasterise_all(scene, accel, overlap, cull_hidden, Vec::new())
+}
+
+fn rasterise_all(
+    scene: &Scene,
+    accel: &SceneAccel,
+    overlap: Overlap,
+    cull_hidden: bool,
+    spare: Vec<Fragment>,
 ) -> (PrimaryFrame, CoverageStats) {
     let rays = scene.camera.rays();
     let (w, h) = (rays.width, rays.height);
@@ -260,7 +285,7 @@ pub fn rasterise_with(
     // meets each pixel's fur roughly front to back, and stops taking candidates for
     // a pixel once the fur in front of them hides it whole (`rasterise_band`).
     let screen = project_points(scene, &rays);
-    let mut order: Vec<Binned> = (0..fur.strand_count())
+    let order: Vec<Binned> = (0..fur.strand_count())
         .into_par_iter()
         .fold(Vec::new, |mut order: Vec<Binned>, s| {
             let range = fur.point_range(s);
@@ -284,8 +309,7 @@ pub fn rasterise_with(
                     continue;
                 }
                 order.push(Binned {
-                    // Non-negative, so the bits order as the values do.
-                    nearest_bits: nearest.max(0.0).to_bits(),
+                    nearest_bits: distance_bits(nearest),
                     point: i as u32,
                     strand: s as u32,
                     bands: (first as u16, last as u16),
@@ -297,11 +321,12 @@ pub fn rasterise_with(
             a.extend(b);
             a
         });
-    // A total order (ties by point), so the result never depends on the threads.
-    order.par_sort_unstable_by_key(|b| (b.nearest_bits as u64) << 32 | b.point as u64);
     let projected_segments = order.len() as u64;
-    // Each band's segments stay nearest first.
-    let (bins, starts) = bin_by_band(
+    // `order` runs by point (the folds keep their strands' order and the reduce
+    // joins them in turn), and binning keeps it, so each band sorting its own
+    // segments stably by distance puts them in one total order, nearest first and
+    // ties by point: the result never depends on the threads.
+    let (mut bins, starts) = bin_by_band(
         bands,
         order.iter().map(|b| {
             let seg = BandSegment {
@@ -313,14 +338,23 @@ pub fn rasterise_with(
         }),
     );
     drop(order);
+    let mut band_bins: Vec<&mut [BandSegment]> = Vec::with_capacity(bands);
+    let mut rest = bins.as_mut_slice();
+    for band in 0..bands {
+        let (this, next) = rest.split_at_mut(starts[band + 1] - starts[band]);
+        band_bins.push(this);
+        rest = next;
+    }
 
-    let outputs: Vec<(Vec<u32>, Vec<Pending>, CoverageStats)> = (0..bands)
+    let outputs: Vec<(Vec<u32>, Vec<Pending>, CoverageStats)> = band_bins
         .into_par_iter()
-        .map(|band| {
+        .enumerate()
+        .map(|(band, segments)| {
+            sort_by_nearest(segments);
             let rows = band * band_pixels..((band + 1) * band_pixels).min(skin_t.len());
             let input = BandInput {
                 band: band as u32,
-                segments: &bins[starts[band]..starts[band + 1]],
+                segments,
                 screen: &screen,
                 skin_t: &skin_t[rows],
                 skin_far: &skin_far[band * tiles_x..][..tiles_x],
@@ -359,9 +393,24 @@ pub fn rasterise_with(
     // ~90 MB on paper.toml, which a serial pass (with the page faults of the
     // fresh list) kept one core busy for 60 ms.
     let total = band_start[outputs.len()];
-    let mut fragments = Vec::with_capacity(total);
+    // The band of fragment j, found from the band of its block of `BLOCK`
+    // (`block_band`) by stepping over the few bands that end within the block.
+    const BLOCK: usize = 1024;
+    let mut block_band = Vec::with_capacity(total / BLOCK + 1);
+    let mut band = 0;
+    for block in 0..total.div_ceil(BLOCK) {
+        while band_start[band + 1] <= block * BLOCK {
+            band += 1;
+        }
+        block_band.push(band);
+    }
+    let mut fragments = spare;
+    fragments.clear();
     fragments.par_extend((0..total).into_par_iter().with_min_len(4096).map(|j| {
-        let band = band_start.partition_point(|&start| start <= j) - 1;
+        let mut band = block_band[j / BLOCK];
+        while band_start[band + 1] <= j {
+            band += 1;
+        }
         let p = outputs[band].1[j - band_start[band]];
         if p.strand != u32::MAX {
             return hair_fragment(scene, &rays, p);
@@ -393,6 +442,33 @@ pub fn rasterise_with(
         },
         stats,
     )
+}
+
+/// A distance's bits, which order as distances do: every distance not above 0
+/// (the eye within a strand's radius, −0, NaN) reads +0, since `f32::max` may keep
+/// a −0 whose bits would sort it last.
+fn distance_bits(d: f32) -> u32 {
+    if d > 0.0 {
+        d.to_bits()
+    } else {
+        0
+    }
+}
+
+/// Sorts a band's segments by distance, stably: they arrive by point, so this is
+/// the total order (nearest, point). By keys of distance bits (`distance_bits`)
+/// and place, which sort faster than the segments.
+fn sort_by_nearest(segments: &mut [BandSegment]) {
+    let mut keys: Vec<u64> = segments
+        .iter()
+        .enumerate()
+        .map(|(n, s)| (distance_bits(s.nearest) as u64) << 32 | n as u64)
+        .collect();
+    keys.sort_unstable();
+    let by_point = segments.to_vec();
+    for (slot, key) in segments.iter_mut().zip(keys) {
+        *slot = by_point[(key & u32::MAX as u64) as usize];
+    }
 }
 
 /// A stable counting sort of items into bands of rows: each `(item, first band,
@@ -542,22 +618,35 @@ fn rasterise_band(
         if behind_skin(skin_far, xa as usize, xb as usize, nearest) {
             continue;
         }
+        // Whether pixel k may still show this segment: in front of the skin there,
+        // and not behind fur that already hides it whole. Half the segments a band
+        // meets are hidden at every pixel; those cost no edges.
+        let open = |taken: &[u64], farthest: &[f32], k: usize| {
+            let hidden = cull_hidden && taken[k] == u64::MAX && nearest > farthest[k];
+            !(nearest > skin_t[k] || hidden)
+        };
+        let rows = (ya..=yb as u32).map(|y| ((y - y0) * w) as usize);
+        if !rows.clone().any(|line| {
+            (line + xa as usize..=line + xb as usize).any(|k| open(&taken, &farthest, k))
+        }) {
+            continue;
+        }
         let (a, b) = (fur.points[i], fur.points[i + 1]);
         let axis = e1.p - e0.p;
         let len2 = axis.length_squared();
         let edges = footprint.edges();
         for y in ya..=yb as u32 {
             for x in xa..=xb as u32 {
-                let (inside, crossing) = match edges.side(x as i32, y as i32) {
+                let k = ((y - y0) * w + x) as usize;
+                if !open(&taken, &farthest, k) {
+                    continue;
+                }
+                let dist = edges.distances(x as i32, y as i32);
+                let (inside, crossing) = match edges.side_at(&dist) {
                     footprint::PixelSide::Outside => continue,
                     footprint::PixelSide::Inside => (true, 0),
                     footprint::PixelSide::Boundary(crossing) => (false, crossing),
                 };
-                let k = ((y - y0) * w + x) as usize;
-                let hidden = cull_hidden && taken[k] == u64::MAX && nearest > farthest[k];
-                if nearest > skin_t[k] || hidden {
-                    continue;
-                }
                 // Where along the segment the pixel centre lies: on screen, then in
                 // 3D by perspective (1/z is linear on screen).
                 let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
@@ -581,7 +670,7 @@ fn rasterise_band(
                 let coverage = if inside {
                     1.0
                 } else {
-                    edges.area_in_pixel(x as i32, y as i32)
+                    edges.area_at(x as i32, y as i32, &dist, crossing)
                 };
                 // Nothing covered, nothing to composite (its mask, if any, has
                 // taken its positions already, as it would have done there).
@@ -768,4 +857,35 @@ fn hair_fragment(scene: &Scene, rays: &crate::scene::camera::CameraRays, p: Pend
 fn nearest(scene: &Scene, eye: Vec3, i: usize) -> f32 {
     let fur = &scene.fur;
     distance_to_segment(eye, fur.points[i], fur.points[i + 1]) - fur.radii[i].max(fur.radii[i + 1])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    #[test]
+    fn a_bands_segments_sort_nearest_first_with_ties_by_point() {
+        // Distances from a few values, so ties are common; negatives (the eye
+        // inside a strand's radius) all count as 0.
+        let mut rng = Rng::new(9);
+        let values = [-0.3, -0.0, 0.0, 0.5, 1.25, 1.25, 7.0];
+        let mut segments: Vec<BandSegment> = (0..5000)
+            .map(|n| BandSegment {
+                point: 3 * n + (rng.next_f32() * 3.0) as u32,
+                strand: n,
+                nearest: values[(rng.next_f32() * values.len() as f32) as usize % values.len()],
+            })
+            .collect();
+        let mut want = segments.clone();
+        let clamped = |d: f32| if d > 0.0 { d } else { 0.0 };
+        want.sort_by(|a, b| {
+            (clamped(a.nearest), a.point)
+                .partial_cmp(&(clamped(b.nearest), b.point))
+                .expect("no NaN")
+        });
+        sort_by_nearest(&mut segments);
+        let key = |s: &BandSegment| (s.nearest.to_bits(), s.point, s.strand);
+        assert!(segments.iter().map(key).eq(want.iter().map(key)));
+    }
 }
