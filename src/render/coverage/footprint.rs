@@ -360,11 +360,16 @@ impl Edges {
         }
         // Row r keeps columns lo..=hi: the bits below hi + 1 and from lo up, with
         // no branch (an empty row, lo > hi, keeps none).
-        let mut mask = 0u64;
+        // Whole numbers in [0, 8] by now: converted as i32, which vectorises
+        // where a saturating conversion to u32 does not.
+        let mut rows = [0u32; MASK_ROWS];
         for r in 0..MASK_ROWS {
-            let from = lo[r].min(8.0) as u32;
-            let below = (hi[r] + 1.0).max(0.0) as u32;
-            let row = (0xFFu32 >> (8 - below)) & (0xFFu32 << from) & 0xFF;
+            let from = lo[r].min(8.0) as i32 as u32;
+            let below = (hi[r] + 1.0).max(0.0) as i32 as u32;
+            rows[r] = (0xFFu32 >> (8 - below)) & (0xFFu32 << from) & 0xFF;
+        }
+        let mut mask = 0u64;
+        for (r, &row) in rows.iter().enumerate() {
             mask |= (row as u64) << (8 * r);
         }
         mask
