@@ -654,7 +654,10 @@ fn rasterise_band(
                 let inv_z = e0.inv_z + u * (e1.inv_z - e0.inv_z);
                 let s = (u * e1.inv_z / inv_z).clamp(0.0, 1.0);
                 let depth = (a.lerp(b, s) - rays.origin).length();
-                if depth > skin_t[k] {
+                // The segment's nearest point may lie well in front of the pixel
+                // it crosses here: hidden where its depth is beyond the full mask.
+                let behind_fur = cull_hidden && taken[k] == u64::MAX && depth > farthest[k];
+                if depth > skin_t[k] || behind_fur {
                     continue;
                 }
                 let mask = match (inside, overlap) {
@@ -664,8 +667,13 @@ fn rasterise_band(
                     }
                     (false, Overlap::Alpha) => 0,
                 };
-                taken[k] |= mask;
-                farthest[k] = farthest[k].max(depth);
+                // Once the pixel's mask is full its depth bound stays: every
+                // segment wholly beyond the candidates that filled it is hidden,
+                // whatever nearer ones arrive later.
+                if taken[k] != u64::MAX {
+                    taken[k] |= mask;
+                    farthest[k] = farthest[k].max(depth);
+                }
                 stats.candidates += 1;
                 let coverage = if inside {
                     1.0
