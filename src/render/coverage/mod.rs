@@ -625,8 +625,8 @@ fn rasterise_band(
             let hidden = cull_hidden && taken[k] == u64::MAX && nearest > farthest[k];
             !(nearest > skin_t[k] || hidden)
         };
-        let rows = (ya..=yb as u32).map(|y| ((y - y0) * w) as usize);
-        if !rows.clone().any(|line| {
+        let mut lines = (ya..=yb as u32).map(|y| ((y - y0) * w) as usize);
+        if !lines.any(|line| {
             (line + xa as usize..=line + xb as usize).any(|k| open(&taken, &farthest, k))
         }) {
             continue;
