@@ -153,8 +153,9 @@ fn the_skin_raster_sees_what_a_ray_through_each_pixel_centre_sees() {
             .flat_map(|y| (0..rays.width).map(move |x| (x, y)))
             .map(|(x, y)| rays.direction(x as f32 + 0.5, y as f32 + 0.5))
             .collect();
-        let (raster, _) = bins.band_hits(mesh, &rays, band, &dirs);
-        for (k, got) in raster.iter().enumerate() {
+        let mut raster: Vec<(Vec3, Option<Hit>)> = dirs.iter().map(|&d| (d, None)).collect();
+        bins.band_hits(mesh, &rays, band, &mut raster);
+        for (k, (_, got)) in raster.iter().enumerate() {
             let traced = accel.skin_closest(rays.origin, dirs[k]);
             match (got, traced) {
                 (None, None) => {}

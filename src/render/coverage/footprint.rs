@@ -319,6 +319,7 @@ impl Edges {
     /// As `mask_in_pixel`, testing only the edges of `crossing` (bit k for edge k;
     /// `side` gives them): an edge that holds the whole pixel on its inside
     /// excludes none of its positions, so leaving it out changes no bit.
+    #[inline]
     pub fn mask_in_pixel_crossed(&self, x: i32, y: i32, crossing: u8) -> u64 {
         const ROUND: f32 = 12_582_912.0;
         let (fx, fy) = (x as f32, y as f32);
@@ -360,19 +361,19 @@ impl Edges {
         }
         // Row r keeps columns lo..=hi: the bits below hi + 1 and from lo up, with
         // no branch (an empty row, lo > hi, keeps none).
-        // Whole numbers in [0, 8] by now: converted as i32, which vectorises
-        // where a saturating conversion to u32 does not.
-        let mut rows = [0u32; MASK_ROWS];
+        // Whole numbers in [0, 8] by now, read off the bits of their sum with
+        // ROUND (its mantissa then holds them exactly), not by a saturating
+        // conversion, which compiles to a compare-and-select chain per row.
+        const ROUND_BITS: u32 = 0x4B40_0000;
+        let mut rows = [0u8; MASK_ROWS];
         for r in 0..MASK_ROWS {
-            let from = lo[r].min(8.0) as i32 as u32;
-            let below = (hi[r] + 1.0).max(0.0) as i32 as u32;
-            rows[r] = (0xFFu32 >> (8 - below)) & (0xFFu32 << from) & 0xFF;
+            let from = (lo[r].min(8.0) + ROUND).to_bits().wrapping_sub(ROUND_BITS);
+            let below = ((hi[r] + 1.0).max(0.0) + ROUND)
+                .to_bits()
+                .wrapping_sub(ROUND_BITS);
+            rows[r] = ((0xFFu32 >> (8 - below)) & (0xFFu32 << from)) as u8;
         }
-        let mut mask = 0u64;
-        for (r, &row) in rows.iter().enumerate() {
-            mask |= (row as u64) << (8 * r);
-        }
-        mask
+        u64::from_le_bytes(rows)
     }
 }
 

@@ -260,26 +260,29 @@ fn rasterise_all(
         bounds: screen_bounds(scene.skin.as_ref(), &rays),
         bins: skin_bins.as_ref(),
     };
+    // What each pixel centre sees, its skin distance (infinite where it shows
+    // none), and the farthest of that per tile: a segment nearer nowhere than that
+    // is behind the skin wherever its bounds reach. All per band, in parallel.
+    let tiles_x = (w as usize).div_ceil(TILE);
     let mut centre: Vec<Centre> = vec![(Vec3::ZERO, None); (w * h) as usize];
+    let mut skin_t = vec![f32::INFINITY; (w * h) as usize];
+    let mut skin_far = vec![f32::NEG_INFINITY; tiles_x * bands];
     let (skin_rays, skin_tests) = centre
         .par_chunks_mut(band_pixels)
+        .zip(skin_t.par_chunks_mut(band_pixels))
+        .zip(skin_far.par_chunks_mut(tiles_x))
         .enumerate()
-        .map(|(band, out)| skin_band(scene, accel, &rays, skin_view, band as u32, out))
+        .map(|(band, ((out, t), far))| {
+            let counts = skin_band(scene, accel, &rays, skin_view, band as u32, out);
+            for (t_row, row) in t.chunks_mut(w as usize).zip(out.chunks(w as usize)) {
+                for (x, (t, (_, hit))) in t_row.iter_mut().zip(row).enumerate() {
+                    *t = hit.as_ref().map_or(f32::INFINITY, |h| h.t());
+                    far[x / TILE] = far[x / TILE].max(*t);
+                }
+            }
+            counts
+        })
         .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
-    // Skin distance per pixel (infinite where it shows none), and the farthest of
-    // it per tile: a segment nearer nowhere than that is behind the skin wherever
-    // its bounds reach.
-    let skin_t: Vec<f32> = centre
-        .iter()
-        .map(|(_, hit)| hit.as_ref().map_or(f32::INFINITY, |h| h.t()))
-        .collect();
-    let tiles_x = (w as usize).div_ceil(TILE);
-    let mut skin_far = vec![f32::NEG_INFINITY; tiles_x * bands];
-    for (k, &t) in skin_t.iter().enumerate() {
-        let (x, y) = (k % w as usize, k / w as usize);
-        let far = &mut skin_far[(y / BAND_ROWS as usize) * tiles_x + x / TILE];
-        *far = far.max(t);
-    }
 
     // Every segment on the image in front of the skin, nearest first: a band then
     // meets each pixel's fur roughly front to back, and stops taking candidates for
@@ -516,38 +519,34 @@ fn skin_band(
     band: u32,
     out: &mut [Centre],
 ) -> (u64, u64) {
-    let w = rays.width;
+    let w = rays.width as usize;
     let y0 = band * BAND_ROWS;
-    let dirs: Vec<Vec3> = (0..out.len())
-        .map(|k| {
-            let (x, y) = (k as u32 % w, y0 + k as u32 / w);
-            rays.direction(x as f32 + 0.5, y as f32 + 0.5)
-        })
-        .collect();
-    let (mut traced, mut tests) = (0, 0);
-    let hits: Vec<Option<crate::accel::Hit>> = match (skin.bins, scene.skin.as_ref()) {
-        (Some(bins), Some(mesh)) => {
-            let (hits, n) = bins.band_hits(mesh, rays, band, &dirs);
-            tests = n;
-            hits
+    // Row by row: a pixel's (x, y) from its index would cost two divisions each.
+    for (r, row) in out.chunks_mut(w).enumerate() {
+        let y = (y0 + r as u32) as f32 + 0.5;
+        for (x, slot) in row.iter_mut().enumerate() {
+            *slot = (rays.direction(x as f32 + 0.5, y), None);
         }
-        _ => (0..out.len())
-            .map(|k| {
-                let (x, y) = (k as u32 % w, y0 + k as u32 / w);
-                let (lo, hi) = skin.bounds;
-                let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-                if c.cmplt(lo).any() || c.cmpgt(hi).any() {
-                    return None;
-                }
-                traced += 1;
-                accel.skin_closest(rays.origin, dirs[k])
-            })
-            .collect(),
-    };
-    for ((slot, dir), hit) in out.iter_mut().zip(dirs).zip(hits) {
-        *slot = (dir, hit);
     }
-    (traced, tests)
+    match (skin.bins, scene.skin.as_ref()) {
+        (Some(bins), Some(mesh)) => (0, bins.band_hits(mesh, rays, band, out)),
+        _ => {
+            let mut traced = 0;
+            let (lo, hi) = skin.bounds;
+            for (r, row) in out.chunks_mut(w).enumerate() {
+                let y = (y0 + r as u32) as f32 + 0.5;
+                for (x, (dir, hit)) in row.iter_mut().enumerate() {
+                    let c = Vec2::new(x as f32 + 0.5, y);
+                    if c.cmplt(lo).any() || c.cmpgt(hi).any() {
+                        continue;
+                    }
+                    traced += 1;
+                    *hit = accel.skin_closest(rays.origin, *dir);
+                }
+            }
+            (traced, 0)
+        }
+    }
 }
 
 /// How a band composites: the overlap rule, and whether hidden segments are culled.
@@ -618,29 +617,23 @@ fn rasterise_band(
         if behind_skin(skin_far, xa as usize, xb as usize, nearest) {
             continue;
         }
-        // Whether pixel k may still show this segment: in front of the skin there,
-        // and not behind fur that already hides it whole. Half the segments a band
-        // meets are hidden at every pixel; those cost no edges.
-        let open = |taken: &[u64], farthest: &[f32], k: usize| {
-            let hidden = cull_hidden && taken[k] == u64::MAX && nearest > farthest[k];
-            !(nearest > skin_t[k] || hidden)
-        };
-        let mut lines = (ya..=yb as u32).map(|y| ((y - y0) * w) as usize);
-        if !lines.any(|line| {
-            (line + xa as usize..=line + xb as usize).any(|k| open(&taken, &farthest, k))
-        }) {
-            continue;
-        }
         let (a, b) = (fur.points[i], fur.points[i + 1]);
         let axis = e1.p - e0.p;
         let len2 = axis.length_squared();
-        let edges = footprint.edges();
+        // Built at the first pixel that may still show the segment: half the
+        // segments a band meets are hidden at every pixel, and cost no edges.
+        let mut edges = None;
         for y in ya..=yb as u32 {
+            let line = ((y - y0) * w) as usize;
             for x in xa..=xb as u32 {
-                let k = ((y - y0) * w + x) as usize;
-                if !open(&taken, &farthest, k) {
+                let k = line + x as usize;
+                // In front of the skin there, and not behind fur that already
+                // hides the pixel whole.
+                let hidden = cull_hidden && taken[k] == u64::MAX && nearest > farthest[k];
+                if nearest > skin_t[k] || hidden {
                     continue;
                 }
+                let edges = edges.get_or_insert_with(|| footprint.edges());
                 let dist = edges.distances(x as i32, y as i32);
                 let (inside, crossing) = match edges.side_at(&dist) {
                     footprint::PixelSide::Outside => continue,

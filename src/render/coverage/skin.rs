@@ -68,19 +68,19 @@ impl TriangleBins {
         })
     }
 
-    /// The nearest skin hit through the centre of every pixel of `band`, row-major,
-    /// given each centre's ray direction (`dirs`, one per pixel of the band).
+    /// The nearest skin hit through the centre of every pixel of `band`, row-major:
+    /// `centres` holds each centre's ray direction and takes its hit (None where
+    /// no triangle is hit). Returns the triangle tests made.
     pub fn band_hits(
         &self,
         mesh: &TriMesh,
         rays: &CameraRays,
         band: u32,
-        dirs: &[Vec3],
-    ) -> (Vec<Option<Hit>>, u64) {
+        centres: &mut [(Vec3, Option<Hit>)],
+    ) -> u64 {
         let w = rays.width;
         let y0 = band * self.band_rows;
         let y1 = (y0 + self.band_rows).min(rays.height);
-        let mut hits: Vec<Option<Hit>> = vec![None; dirs.len()];
         let mut tests = 0u64;
         let band = band as usize;
         for &t in &self.triangles[self.starts[band]..self.starts[band + 1]] {
@@ -103,11 +103,11 @@ impl TriangleBins {
                     if outside.misses(Vec2::new(x as f32 + 0.5, y as f32 + 0.5)) {
                         continue;
                     }
-                    let k = ((y - y0) * w + x) as usize;
-                    let best = hits[k].as_ref().map_or(f32::INFINITY, |h| h.t());
+                    let (dir, hit) = &mut centres[((y - y0) * w + x) as usize];
+                    let best = hit.as_ref().map_or(f32::INFINITY, |h| h.t());
                     tests += 1;
-                    if let Some(h) = triangle::intersect(&tri, rays.origin, dirs[k], 0.0, best) {
-                        hits[k] = Some(Hit::Skin {
+                    if let Some(h) = triangle::intersect(&tri, rays.origin, *dir, 0.0, best) {
+                        *hit = Some(Hit::Skin {
                             t: h.t,
                             tri: t,
                             u: h.u,
@@ -117,7 +117,7 @@ impl TriangleBins {
                 }
             }
         }
-        (hits, tests)
+        tests
     }
 }
 
