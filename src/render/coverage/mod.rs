@@ -620,6 +620,11 @@ fn rasterise_band(
         let (a, b) = (fur.points[i], fur.points[i + 1]);
         let axis = e1.p - e0.p;
         let len2 = axis.length_squared();
+        // Whether a point `d` away is hidden at pixel k: behind the skin there, or
+        // behind fur that already fills the pixel's mask.
+        let hidden_at = |taken: &[u64], farthest: &[f32], k: usize, d: f32| {
+            d > skin_t[k] || (cull_hidden && taken[k] == u64::MAX && d > farthest[k])
+        };
         // Built at the first pixel that may still show the segment: half the
         // segments a band meets are hidden at every pixel, and cost no edges.
         let mut edges = None;
@@ -627,10 +632,7 @@ fn rasterise_band(
             let line = ((y - y0) * w) as usize;
             for x in xa..=xb as u32 {
                 let k = line + x as usize;
-                // In front of the skin there, and not behind fur that already
-                // hides the pixel whole.
-                let hidden = cull_hidden && taken[k] == u64::MAX && nearest > farthest[k];
-                if nearest > skin_t[k] || hidden {
+                if hidden_at(&taken, &farthest, k, nearest) {
                     continue;
                 }
                 let edges = edges.get_or_insert_with(|| footprint.edges());
@@ -648,9 +650,8 @@ fn rasterise_band(
                 let s = (u * e1.inv_z / inv_z).clamp(0.0, 1.0);
                 let depth = (a.lerp(b, s) - rays.origin).length();
                 // The segment's nearest point may lie well in front of the pixel
-                // it crosses here: hidden where its depth is beyond the full mask.
-                let behind_fur = cull_hidden && taken[k] == u64::MAX && depth > farthest[k];
-                if depth > skin_t[k] || behind_fur {
+                // it crosses here: tested again at its depth there.
+                if hidden_at(&taken, &farthest, k, depth) {
                     continue;
                 }
                 let mask = match (inside, overlap) {
