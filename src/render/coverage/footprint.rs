@@ -221,7 +221,9 @@ pub enum PixelSide {
 impl Edges {
     /// Whether pixel (x, y) is wholly outside, wholly inside, or crossed by an edge
     /// (conservative: a pixel crossed only by an edge's extension counts as crossed).
-    #[inline]
+    /// The raster computes `distances` once for this and the area (`side_at`); the
+    /// tests ask per pixel.
+    #[cfg(test)]
     pub fn side(&self, x: i32, y: i32) -> PixelSide {
         self.side_at(&self.distances(x, y))
     }
@@ -255,8 +257,10 @@ impl Edges {
     /// gives it, but in closed form where only one edge crosses the pixel, or only
     /// the two long sides (the strip between them then covers A₁ + A₂ − 1 exactly,
     /// when the pixel lies wholly on the quad's side of the sides' apex); elsewhere
-    /// the pixel clipped by the edges that cross it (`square_inside`).
-    #[inline]
+    /// the pixel clipped by the edges that cross it (`square_inside`). The raster
+    /// composes the same steps with the distances it already has; the tests ask
+    /// per pixel.
+    #[cfg(test)]
     pub fn area_in_pixel(&self, x: i32, y: i32) -> f32 {
         let dist = self.distances(x, y);
         match self.side_at(&dist) {
