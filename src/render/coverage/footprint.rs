@@ -3,6 +3,8 @@
 //! Exact coverage of a pixel by it (polygon clipping), and the A-buffer mask of the
 //! sub-pixel positions it covers.
 
+use std::sync::OnceLock;
+
 use glam::Vec2;
 
 /// A convex quad in pixel coordinates (x right, y down), vertices in the order that
@@ -10,6 +12,8 @@ use glam::Vec2;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Footprint {
     pub v: [Vec2; 4],
+    /// The edges across the ends: at the first point, then at the second.
+    pub ends: [u8; 2],
 }
 
 /// Sub-pixel positions of a coverage mask: 8 rows of 8, row r at y = (r + ½)/8 and
@@ -19,6 +23,52 @@ pub const MASK_ROWS: usize = 8;
 const ROW_SHIFT: [f32; MASK_ROWS] = [
     0.0625, 0.5625, 0.3125, 0.8125, 0.1875, 0.6875, 0.4375, 0.9375,
 ];
+
+/// Directions in the table of edge masks (`mask_table`), over half a turn: the
+/// other half reads the complement.
+const MASK_ANGLES: usize = 256;
+/// Signed distances from the pixel centre in the table, over ±`MASK_REACH`.
+const MASK_DISTANCES: usize = 128;
+/// The farthest an edge crossing a pixel lies from its centre (half its diagonal).
+const MASK_REACH: f32 = 0.707_2;
+/// How far from an edge a mask position may fall on the wrong side of it: the
+/// table's direction (within half a bin, ≤ 0.0078 rad at the coarsest, over ≤ 0.62
+/// px from the centre) and distance (within half a step of 0.0111 px).
+pub const MASK_RESOLUTION: f32 = 0.0105;
+
+/// The mask of the positions on the inside of an edge, for every direction (as the
+/// pseudo-angle of `mask_direction`) and distance: looked up per crossing edge
+/// and combined with AND, it costs a load where the row-by-row test cost ~230
+/// instructions per pixel.
+fn mask_table() -> &'static [u64] {
+    static TABLE: OnceLock<Vec<u64>> = OnceLock::new();
+    TABLE.get_or_init(|| {
+        let mut table = Vec::with_capacity(MASK_ANGLES * MASK_DISTANCES);
+        for a in 0..MASK_ANGLES {
+            let t = 1.0 - (2 * a + 1) as f32 / MASK_ANGLES as f32;
+            let n = Vec2::new(t, 1.0 - t.abs()).normalize();
+            for i in 0..MASK_DISTANCES {
+                let d = -MASK_REACH + 2.0 * MASK_REACH * i as f32 / (MASK_DISTANCES - 1) as f32;
+                let inside =
+                    (0..64).filter(|&bit| n.dot(mask_position(bit) - Vec2::splat(0.5)) + d >= 0.0);
+                table.push(inside.fold(0u64, |m, bit| m | 1 << bit));
+            }
+        }
+        table
+    })
+}
+
+/// Where an edge of unit normal `n` reads the mask table: its row, and whether it
+/// reads it flipped (negated distance, complemented mask) since the table holds
+/// the half turn of normals with y > 0 (or y = 0, x > 0). Directions are binned
+/// by the pseudo-angle x/(|x| + y), which needs no trigonometry.
+fn mask_direction(n: Vec2) -> (u32, bool) {
+    let flip = n.y < 0.0 || (n.y == 0.0 && n.x < 0.0);
+    let n = if flip { -n } else { n };
+    let t = n.x / (n.x.abs() + n.y);
+    let a = (((1.0 - t) * 0.5 * MASK_ANGLES as f32) as usize).min(MASK_ANGLES - 1);
+    ((a * MASK_DISTANCES) as u32, flip)
+}
 
 /// The pixel-local position of mask bit `8·row + column`.
 pub fn mask_position(bit: u32) -> Vec2 {
@@ -32,6 +82,7 @@ pub fn mask_position(bit: u32) -> Vec2 {
 impl Footprint {
     /// The quad of a segment from `p0` (half width `w0`) to `p1` (half width `w1`),
     /// all in pixels. None when it has no area or is not finite.
+    #[inline]
     pub fn segment(p0: Vec2, w0: f32, p1: Vec2, w1: f32) -> Option<Self> {
         if !(p0.is_finite() && p1.is_finite() && w0.is_finite() && w1.is_finite()) {
             return None;
@@ -40,7 +91,7 @@ impl Footprint {
         let n = Vec2::new(-axis.y, axis.x).try_normalize()?;
         let (w0, w1) = (w0.max(0.0), w1.max(0.0));
         let v = [p0 - n * w0, p1 - n * w1, p1 + n * w1, p0 + n * w0];
-        let quad = Self { v };
+        let quad = Self { v, ends: [3, 1] };
         let area = quad.signed_area();
         if area == 0.0 || !area.is_finite() {
             return None;
@@ -48,6 +99,7 @@ impl Footprint {
         Some(if area < 0.0 {
             Self {
                 v: [v[0], v[3], v[2], v[1]],
+                ends: [0, 2],
             }
         } else {
             quad
@@ -139,7 +191,9 @@ impl Footprint {
             normal: [Vec2::ZERO; 4],
             offset: [0.0; 4],
             reach: [0.0; 4],
-            run: [(0.0, 0.0, 0.0); 4],
+            mask_row: [0; 4],
+            mask_flip: [0.0; 4],
+            table: mask_table(),
             long: [0, 2],
             apex: None,
         };
@@ -153,27 +207,20 @@ impl Footprint {
                 e.normal[k] = n;
                 e.offset[k] = -n.dot(a);
                 e.reach[k] = 0.5 * (n.x.abs() + n.y.abs());
+                let (row, flip) = mask_direction(n);
+                e.mask_row[k] = row;
+                e.mask_flip[k] = if flip { -1.0 } else { 1.0 };
             } else {
                 // A pointed end (zero width): this edge excludes nothing.
                 e.offset[k] = f32::INFINITY;
             }
-            e.run[k] = if d.y != 0.0 {
-                // Boundary x at height y: x = (d.x·y + k)/d.y with k = d.y·a.x − d.x·a.y.
-                let inv = 1.0 / d.y;
-                (d.x * inv, (d.y * a.x - d.x * a.y) * inv, -d.y)
-            } else {
-                // Horizontal (or none): inside is y on one side, per d.x's sign.
-                (a.y, d.x, 0.0)
-            };
         }
-        // The two long sides are the edges joining the ends (`segment` builds the
-        // quad end, side, end, side, possibly reversed); where they meet, beyond the
-        // narrow end, is the apex of the wedge they bound.
-        let side = |k: usize| (self.v[(k + 1) % 4] - self.v[k]).length();
-        e.long = if side(0) + side(2) >= side(1) + side(3) {
-            [0, 2]
-        } else {
+        // The two long sides are the edges joining the ends; where they meet,
+        // beyond the narrow end, is the apex of the wedge they bound.
+        e.long = if self.ends.contains(&0) {
             [1, 3]
+        } else {
+            [0, 2]
         };
         let [i, j] = e.long;
         let (a, b) = (self.v[i], self.v[(i + 1) % 4]);
@@ -191,8 +238,87 @@ impl Footprint {
     }
 }
 
+/// A footprint's two long sides as lines x(y) through a point with slope dx/dy,
+/// each bounding a row's columns from below or above (None for a side too near
+/// horizontal to bound them usefully), for the columns a row may touch.
+#[derive(Clone, Copy, Debug)]
+pub struct Sides([Option<Side>; 2]);
+
+#[derive(Clone, Copy, Debug)]
+struct Side {
+    a: Vec2,
+    dxdy: f32,
+    /// Inside is x ≥ x(y) (else x ≤ x(y)).
+    lower: bool,
+    /// From x at a row's top to the bound it sets over the row: x at the top or
+    /// at the bottom, whichever lets more in, with a margin for rounding.
+    widen: f32,
+}
+
+impl Footprint {
+    pub fn sides(&self) -> Sides {
+        let long = if self.ends.contains(&0) {
+            [1, 3]
+        } else {
+            [0, 2]
+        };
+        Sides(long.map(|k| {
+            let (a, b) = (self.v[k], self.v[(k + 1) % 4]);
+            let dxdy = (b.x - a.x) / (b.y - a.y);
+            // Inside is d.perp_dot(p − a) ≥ 0 for d = b − a: x ≥ x(y) when d.y < 0.
+            let lower = b.y < a.y;
+            let widen = if lower {
+                dxdy.min(0.0) - 1e-3
+            } else {
+                dxdy.max(0.0) + 1e-3
+            };
+            (dxdy.abs() < 1e3).then_some(Side {
+                a,
+                dxdy,
+                lower,
+                widen,
+            })
+        }))
+    }
+}
+
+impl Sides {
+    /// Of columns `xa..=xb`, those whose pixel in row y may meet the strip
+    /// between the sides (their half-planes alone, both ends open): each side
+    /// bounds the columns on its inside by where it crosses the row's top or
+    /// bottom, whichever lets more in, with a margin for rounding. Empty as
+    /// (1, 0).
+    #[inline]
+    pub fn columns(&self, y: f32, xa: u32, xb: u32) -> (u32, u32) {
+        let (mut lo, mut hi) = (xa as f32, xb as f32);
+        for side in self.0.iter().flatten() {
+            let bound = side.a.x + (y - side.a.y) * side.dxdy + side.widen;
+            if side.lower {
+                lo = lo.max(bound);
+            } else {
+                hi = hi.min(bound);
+            }
+        }
+        // Both within xa..=xb by now, so the conversions cannot saturate.
+        let (from, to) = (lo.floor() as i32, hi.floor() as i32);
+        if to < from {
+            return (1, 0);
+        }
+        (from as u32, to as u32)
+    }
+}
+
+impl Edges {
+    /// Drops edge k, which then excludes nothing: a strand's segments that meet
+    /// at a gentle joint are one ribbon there, each extended past the joint, and
+    /// the pixels near it are split between them by who owns their centres.
+    pub fn open(&mut self, k: usize) {
+        self.offset[k] = f32::INFINITY;
+    }
+}
+
 /// A quad's four edges: unit normals and offsets (signed distance n·p + c, inside
-/// ≥ 0), and per edge how its boundary crosses a row (`mask_in_pixel`).
+/// ≥ 0), and where each reads the mask table (`mask_at`).
 #[derive(Clone, Copy, Debug)]
 pub struct Edges {
     normal: [Vec2; 4],
@@ -200,9 +326,10 @@ pub struct Edges {
     /// Half the pixel's extent along each normal: an edge crosses a pixel whose
     /// centre lies within this distance of it.
     reach: [f32; 4],
-    /// (dx/dy, x at y = 0, −dy) of the boundary x(y); for a horizontal edge
-    /// (y of the edge, dx, 0).
-    run: [(f32, f32, f32); 4],
+    /// Each edge's row of the mask table, and −1 where it reads it flipped (else 1).
+    mask_row: [u32; 4],
+    mask_flip: [f32; 4],
+    table: &'static [u64],
     /// The two long sides, and where their lines meet with the direction from there
     /// towards the quad (None when they are parallel).
     long: [usize; 2],
@@ -312,72 +439,36 @@ impl Edges {
         }
     }
 
-    /// The mask of `mask_position`s of pixel (x, y) inside the quad: per row, each
-    /// edge allows a contiguous run of columns, and the row keeps their overlap.
-    /// All eight rows of an edge are computed together in floats (the loops
-    /// vectorise), rounding by the 1.5·2²³ trick rather than a libm call.
+    /// The mask of `mask_position`s of pixel (x, y) inside the quad, up to
+    /// `MASK_RESOLUTION` (`mask_at`).
     pub fn mask_in_pixel(&self, x: i32, y: i32) -> u64 {
-        self.mask_in_pixel_crossed(x, y, 0b1111)
+        let dist = self.distances(x, y);
+        match self.side_at(&dist) {
+            PixelSide::Outside => 0,
+            PixelSide::Inside => u64::MAX,
+            PixelSide::Boundary(crossing) => self.mask_at(&dist, crossing),
+        }
     }
 
-    /// As `mask_in_pixel`, testing only the edges of `crossing` (bit k for edge k;
-    /// `side` gives them): an edge that holds the whole pixel on its inside
-    /// excludes none of its positions, so leaving it out changes no bit.
+    /// The mask of a boundary pixel from its `distances` and the edges that cross
+    /// it (`side_at`): each crossing edge's mask from the table, at its direction
+    /// and nearest tabled distance, combined; the other edges hold the whole pixel
+    /// on their inside and exclude nothing.
     #[inline]
-    pub fn mask_in_pixel_crossed(&self, x: i32, y: i32, crossing: u8) -> u64 {
-        const ROUND: f32 = 12_582_912.0;
-        let (fx, fy) = (x as f32, y as f32);
-        let mut lo = [0.0f32; MASK_ROWS];
-        let mut hi = [7.0f32; MASK_ROWS];
-        for (k, &(dxdy, x0, minus_dy)) in self.run.iter().enumerate() {
-            if crossing & (1 << k) == 0 {
-                continue;
-            }
-            if minus_dy == 0.0 {
-                // Horizontal: (edge y, dx) — a row is inside when dx·(py − y) ≥ 0.
-                for (r, h) in hi.iter_mut().enumerate() {
-                    let py = fy + (r as f32 + 0.5) / 8.0;
-                    if x0 * (py - dxdy) < 0.0 {
-                        *h = -1.0;
-                    }
-                }
-                continue;
-            }
-            // Boundary column of row r: i* = 8·(x(py_r) − x) − shift_r.
-            let base = 8.0 * (dxdy * (fy + 0.0625) + x0 - fx);
-            let mut at = [0.0f32; MASK_ROWS];
-            for r in 0..MASK_ROWS {
-                at[r] = (base + dxdy * r as f32 - ROW_SHIFT[r]).clamp(-2.0, 10.0);
-            }
-            if minus_dy > 0.0 {
-                for r in 0..MASK_ROWS {
-                    let near = (at[r] + ROUND) - ROUND;
-                    let ceil = if near < at[r] { near + 1.0 } else { near };
-                    lo[r] = lo[r].max(ceil);
-                }
-            } else {
-                for r in 0..MASK_ROWS {
-                    let near = (at[r] + ROUND) - ROUND;
-                    let floor = if near > at[r] { near - 1.0 } else { near };
-                    hi[r] = hi[r].min(floor);
-                }
+    pub fn mask_at(&self, dist: &[f32; 4], crossing: u8) -> u64 {
+        const SCALE: f32 = (MASK_DISTANCES - 1) as f32 / (2.0 * MASK_REACH);
+        let mut mask = u64::MAX;
+        for (k, &d) in dist.iter().enumerate() {
+            if crossing & (1 << k) != 0 {
+                let flip = self.mask_flip[k];
+                // |distance| < reach ≤ MASK_REACH here, so the index is in range;
+                // `min` keeps a rounding at the very edge in the table.
+                let i = ((flip * d + MASK_REACH) * SCALE + 0.5) as usize;
+                let m = self.table[self.mask_row[k] as usize + i.min(MASK_DISTANCES - 1)];
+                mask &= if flip < 0.0 { !m } else { m };
             }
         }
-        // Row r keeps columns lo..=hi: the bits below hi + 1 and from lo up, with
-        // no branch (an empty row, lo > hi, keeps none).
-        // Whole numbers in [0, 8] by now, read off the bits of their sum with
-        // ROUND (its mantissa then holds them exactly), not by a saturating
-        // conversion, which compiles to a compare-and-select chain per row.
-        const ROUND_BITS: u32 = 0x4B40_0000;
-        let mut rows = [0u8; MASK_ROWS];
-        for r in 0..MASK_ROWS {
-            let from = (lo[r].min(8.0) + ROUND).to_bits().wrapping_sub(ROUND_BITS);
-            let below = ((hi[r] + 1.0).max(0.0) + ROUND)
-                .to_bits()
-                .wrapping_sub(ROUND_BITS);
-            rows[r] = ((0xFFu32 >> (8 - below)) & (0xFFu32 << from)) as u8;
-        }
-        u64::from_le_bytes(rows)
+        mask
     }
 }
 
@@ -567,7 +658,7 @@ mod tests {
     }
 
     #[test]
-    fn mask_bits_are_exactly_the_positions_inside() {
+    fn mask_bits_are_the_positions_inside_up_to_the_tables_resolution() {
         let mut rng = Rng::new(5);
         for _ in 0..500 {
             let c = Vec2::new(rng.next_f32() * 2.0 - 0.5, rng.next_f32() * 2.0 - 0.5);
@@ -581,10 +672,11 @@ mod tests {
             let mask = f.mask_in_pixel(0, 0);
             for bit in 0..64 {
                 let p = mask_position(bit);
-                // Positions within rounding of an edge may go either way.
+                // Positions within the table's resolution of an edge may go
+                // either way.
                 let near_edge = (0..4).any(|k| {
                     let (a, b) = (f.v[k], f.v[(k + 1) % 4]);
-                    ((b - a).perp_dot(p - a) / (b - a).length()).abs() < 1e-4
+                    ((b - a).perp_dot(p - a) / (b - a).length()).abs() < MASK_RESOLUTION
                 });
                 if !near_edge {
                     assert_eq!(mask >> bit & 1 == 1, f.contains(p), "bit {bit} of {f:?}");
@@ -594,9 +686,11 @@ mod tests {
     }
 
     #[test]
-    fn masks_from_the_crossing_edges_alone_are_the_full_masks() {
+    fn pixels_called_outside_or_inside_hold_no_or_every_position_inside() {
+        // The raster takes a pixel's mask as empty or full without the table
+        // when `side_at` says it lies outside or inside: that must be exact.
         let mut rng = Rng::new(31);
-        let mut partial = 0;
+        let (mut outside, mut inside) = (0, 0);
         for _ in 0..500 {
             let f = quad(
                 Vec2::new(rng.next_f32() * 4.0, rng.next_f32() * 4.0),
@@ -608,22 +702,70 @@ mod tests {
             let e = f.edges();
             for y in -6..10 {
                 for x in -6..10 {
+                    let positions = (0..64).map(|bit| {
+                        let p = mask_position(bit) + Vec2::new(x as f32, y as f32);
+                        f.contains(p)
+                    });
                     match e.side(x, y) {
-                        PixelSide::Outside => assert_eq!(e.mask_in_pixel(x, y), 0),
-                        PixelSide::Inside => assert_eq!(e.mask_in_pixel(x, y), u64::MAX),
-                        PixelSide::Boundary(crossing) => {
-                            partial += (crossing != 0b1111) as u32;
-                            assert_eq!(
-                                e.mask_in_pixel_crossed(x, y, crossing),
-                                e.mask_in_pixel(x, y),
-                                "{f:?} pixel ({x}, {y}), edges {crossing:04b}"
-                            );
+                        PixelSide::Outside => {
+                            outside += 1;
+                            assert!(!positions.into_iter().any(|p| p), "{f:?} ({x}, {y})");
                         }
+                        PixelSide::Inside => {
+                            inside += 1;
+                            assert!(positions.into_iter().all(|p| p), "{f:?} ({x}, {y})");
+                        }
+                        PixelSide::Boundary(_) => {}
                     }
                 }
             }
         }
-        assert!(partial > 1000, "edges were left out ({partial} pixels)");
+        assert!(
+            outside > 1000 && inside > 1000,
+            "{outside} outside, {inside} inside"
+        );
+    }
+
+    #[test]
+    fn table_masks_hold_as_many_positions_as_exact_ones_on_average() {
+        // Rounding an edge to the table's direction and distance moves positions
+        // across it both ways: per edge crossing a pixel, the mean of (table −
+        // exact) positions on its inside is 0 within 4 standard errors of the
+        // measured spread, for the edges that read the table as it is and for
+        // those that read it flipped (apart, since a bias of one would cancel
+        // the other's).
+        let mut rng = Rng::new(77);
+        let mut diffs = [Vec::new(), Vec::new()];
+        for _ in 0..3000 {
+            let f = quad(
+                Vec2::new(rng.next_f32(), rng.next_f32()),
+                rng.next_f32() * 6.3,
+                0.2 + 4.0 * rng.next_f32(),
+                0.05 + rng.next_f32(),
+                0.2 + rng.next_f32(),
+            );
+            let e = f.edges();
+            let dist = e.distances(0, 0);
+            for k in 0..4 {
+                if e.offset[k].is_infinite() || dist[k].abs() >= e.reach[k] {
+                    continue;
+                }
+                let inside = |bit: u32| e.normal[k].dot(mask_position(bit)) + e.offset[k] >= 0.0;
+                let exact = (0..64).filter(|&bit| inside(bit)).count() as f64;
+                let table = e.mask_at(&dist, 1 << k).count_ones() as f64;
+                diffs[(e.mask_flip[k] < 0.0) as usize].push(table - exact);
+            }
+        }
+        for d in &diffs {
+            let n = d.len() as f64;
+            let mean = d.iter().sum::<f64>() / n;
+            let sd = (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+            assert!(n > 1000.0 && sd > 0.0, "{n} edges, spread {sd}");
+            assert!(
+                mean.abs() <= 4.0 * sd / n.sqrt(),
+                "mean {mean}, sd {sd}, n {n}"
+            );
+        }
     }
 
     #[test]

@@ -8,6 +8,18 @@
 //! the ray tracer's intersection test (`skin`), or a traced ray where they cannot
 //! be projected.
 //!
+//! A strand's segments that meet at a gentle bend (under 30° on screen) are one
+//! ribbon there: the end each has at the joint is left open, its strip runs on
+//! past it, and a pixel near the joint belongs to the segment on whose side of
+//! the bisector its centre lies (`joint`, `Piece`). So a pixel gets one candidate
+//! of a strand, not one of each segment, and its area the closed forms of one or
+//! two long sides, not a clipping of the square; on paper.toml 13% fewer
+//! candidates and fragments, and a ninth of the clippings. What this gives up:
+//! past the bisector a pixel sees its owner's strip, not the next one's, which
+//! parts from it at the bend's angle θ — at most 0.52·tan θ of a pixel (tested
+//! against the exact mitred ribbon). The strand's own ends, and sharper bends,
+//! are cut as before.
+//!
 //! The skin is found first, so segments wholly behind it are dropped before they
 //! are sorted (on paper.toml 278 k of 424 k segments on the image remain). The
 //! image is cut into bands of rows; segments are binned to the bands their
@@ -19,7 +31,7 @@
 //! pixels instead of 3.43 M, for the same fragments. Bands hand back compact
 //! pending fragments, and each `Fragment` is built once, in its place in the frame.
 //!
-//! Memory: every fur point projected (16 bytes per point), what each pixel centre
+//! Memory: every fur point projected, and its joint (32 bytes per point), what each pixel centre
 //! sees of the skin (~40 bytes per pixel), the segment order (16 bytes per segment
 //! in front of the skin, while binning), the bins (12 bytes per segment and band it
 //! touches), one band's sort keys, candidates and a copy of its segments at a time
@@ -114,12 +126,15 @@ struct BandSegment {
 
 /// A fur point on the image, projected once for both segments it ends: pixel
 /// position, 1/depth (which interpolates linearly on screen; 0 where the point is
-/// on or behind the camera plane) and its radius in pixels.
+/// on or behind the camera plane), its radius in pixels, and its `joint`. Kept
+/// together since a band meets its segments in no order of theirs, and each
+/// array read there is a cache miss.
 #[derive(Clone, Copy, Debug, Default)]
 struct ScreenPoint {
     p: Vec2,
     inv_z: f32,
     radius_px: f32,
+    joint: Option<(Vec2, f32)>,
 }
 
 /// A pixel one segment's footprint covers, before compositing: its exact area
@@ -171,6 +186,7 @@ fn project_points(scene: &Scene, rays: &crate::scene::camera::CameraRays) -> Vec
                     p: Vec2::new(x, y),
                     inv_z: 1.0 / z,
                     radius_px: radius * rays.focal_px / z,
+                    joint: None,
                 },
                 _ => ScreenPoint::default(),
             }
@@ -191,6 +207,129 @@ fn footprint_of(screen: &[ScreenPoint], i: usize) -> Option<(Footprint, ScreenPo
         a,
         b,
     ))
+}
+
+/// A strand that bends by less than this at a point (cosine of the angle on
+/// screen) is one ribbon there (`joint`).
+const JOINT_COS: f32 = 0.866_025_4;
+
+/// The most a strand's radius may change per pixel of its length on screen
+/// about a joint (`joint`).
+const MAX_TAPER: f32 = 0.25;
+
+/// The line splitting the pixels near point `j` of a strand (`range`) between
+/// the segments that meet there, as (unit normal, offset), positive on the tip's
+/// side: the bisector of their directions on screen. None where they are not one
+/// ribbon: at the strand's ends, behind the camera, at a pointed joint, or where
+/// it bends by more than `JOINT_COS` (the two quads then each keep their end).
+/// Both segments compute it from the same points in the same way, so they split
+/// the pixels between them exactly.
+fn joint(screen: &[ScreenPoint], range: &std::ops::Range<usize>, j: usize) -> Option<(Vec2, f32)> {
+    if j <= range.start || j + 1 >= range.end {
+        return None;
+    }
+    joint_at(screen, j)
+}
+
+/// `joint` at a point known to be within its strand.
+fn joint_at(screen: &[ScreenPoint], j: usize) -> Option<(Vec2, f32)> {
+    let (a, b, c) = (screen[j - 1], screen[j], screen[j + 1]);
+    let valid = |q: ScreenPoint| q.inv_z > 0.0 && q.radius_px.is_finite();
+    if !(valid(a) && valid(b) && valid(c) && b.radius_px > 0.0) {
+        return None;
+    }
+    let (l0, l1) = ((b.p - a.p).length(), (c.p - b.p).length());
+    // A strip run on past its end widens or narrows as it tapers: capped at a
+    // quarter pixel per pixel, so the bounds can allow for it (`bounds_of`).
+    let tapers = |l: f32, q: ScreenPoint| (q.radius_px - b.radius_px).abs() <= MAX_TAPER * l;
+    if !(l0 > 0.0 && l1 > 0.0 && tapers(l0, a) && tapers(l1, c)) {
+        return None;
+    }
+    let (d0, d1) = ((b.p - a.p) / l0, (c.p - b.p) / l1);
+    let cos = d0.dot(d1);
+    if cos.is_nan() || cos < JOINT_COS {
+        return None;
+    }
+    let m = (d0 + d1).try_normalize()?;
+    Some((m, -m.dot(b.p)))
+}
+
+/// A segment as the raster treats it: its footprint and end points (with the
+/// joints at which it continues into its neighbours as one ribbon, `joint`).
+struct Piece {
+    footprint: Footprint,
+    e0: ScreenPoint,
+    e1: ScreenPoint,
+}
+
+impl Piece {
+    /// Whether the pixel centred at `c` is this segment's, not a neighbour's.
+    #[inline]
+    fn owns(&self, c: Vec2) -> bool {
+        let g = |j: Option<(Vec2, f32)>| j.map(|(m, o)| m.dot(c) + o);
+        g(self.e0.joint).is_none_or(|g| g >= 0.0) && g(self.e1.joint).is_none_or(|g| g < 0.0)
+    }
+
+    /// The footprint's edges, open at the joints.
+    fn edges(&self) -> footprint::Edges {
+        let mut e = self.footprint.edges();
+        for (end, point) in [self.e0, self.e1].iter().enumerate() {
+            if point.joint.is_some() {
+                e.open(self.footprint.ends[end] as usize);
+            }
+        }
+        e
+    }
+}
+
+/// Sets every point's `joint` (None at strands' ends).
+fn find_joints(scene: &Scene, screen: &mut [ScreenPoint]) {
+    let fur = &scene.fur;
+    let mut joints = vec![None; screen.len()];
+    joints
+        .par_chunks_mut(4096)
+        .enumerate()
+        .for_each(|(chunk, out)| {
+            // The strand of the chunk's first point, then stepped along.
+            let start = chunk * 4096;
+            let mut strand = fur.first_point.partition_point(|&f| f as usize <= start) - 1;
+            for (n, slot) in out.iter_mut().enumerate() {
+                let j = start + n;
+                while fur.first_point[strand + 1] as usize <= j {
+                    strand += 1;
+                }
+                *slot = joint(screen, &fur.point_range(strand), j);
+            }
+        });
+    for (point, joint) in screen.iter_mut().zip(joints) {
+        point.joint = joint;
+    }
+}
+
+/// The segment from point `i` to `i + 1`, None as for `footprint_of`.
+#[inline]
+fn piece_of(screen: &[ScreenPoint], i: usize) -> Option<Piece> {
+    let (footprint, e0, e1) = footprint_of(screen, i)?;
+    Some(Piece { footprint, e0, e1 })
+}
+
+/// The bounds of every pixel whose centre a segment may own: its footprint's,
+/// and at a joint a box about the end holding the strip run on past it that far.
+/// Past a joint the strip reaches the squares of the pixels it owns there: those
+/// lie within 0.71/cos 15° of the bisector, whose corner on each side lies within
+/// w·tan 15° of the quad's, so within 0.3·w + 0.85 of the end along the axis,
+/// where the strip is at most w + ¼ of that wide (`MAX_TAPER`).
+#[inline]
+fn bounds_of(footprint: &Footprint, e0: &ScreenPoint, e1: &ScreenPoint) -> (Vec2, Vec2) {
+    let (mut lo, mut hi) = footprint.bounds();
+    for end in [e0, e1] {
+        if end.joint.is_some() {
+            let half = Vec2::splat(1.4 * end.radius_px + 1.07);
+            lo = lo.min(end.p - half);
+            hi = hi.max(end.p + half);
+        }
+    }
+    (lo, hi)
 }
 
 /// Rasterises the fur and composites it over one centre ray per pixel.
@@ -287,16 +426,17 @@ fn rasterise_all(
     // Every segment on the image in front of the skin, nearest first: a band then
     // meets each pixel's fur roughly front to back, and stops taking candidates for
     // a pixel once the fur in front of them hides it whole (`rasterise_band`).
-    let screen = project_points(scene, &rays);
+    let mut screen = project_points(scene, &rays);
+    find_joints(scene, &mut screen);
     let order: Vec<Binned> = (0..fur.strand_count())
         .into_par_iter()
         .fold(Vec::new, |mut order: Vec<Binned>, s| {
             let range = fur.point_range(s);
             for i in range.start..range.end.saturating_sub(1) {
-                let Some((footprint, ..)) = footprint_of(&screen, i) else {
+                let Some((footprint, e0, e1)) = footprint_of(&screen, i) else {
                     continue;
                 };
-                let (lo, hi) = footprint.bounds();
+                let (lo, hi) = bounds_of(&footprint, &e0, &e1);
                 if hi.x < 0.0 || hi.y < 0.0 || lo.x >= w as f32 || lo.y >= h as f32 {
                     continue;
                 }
@@ -602,10 +742,11 @@ fn rasterise_band(
     let mut cands: Vec<Candidate> = Vec::with_capacity(4 * segments.len());
     for (segment, seg) in segments.iter().enumerate() {
         let i = seg.point as usize;
-        let Some((footprint, e0, e1)) = footprint_of(screen, i) else {
+        let Some(piece) = piece_of(screen, i) else {
             continue;
         };
-        let (lo, hi) = footprint.bounds();
+        let (e0, e1) = (piece.e0, piece.e1);
+        let (lo, hi) = bounds_of(&piece.footprint, &e0, &e1);
         let xa = lo.x.floor().max(0.0) as u32;
         let xb = (hi.x.floor() as i64).min(w as i64 - 1);
         let ya = (lo.y.floor().max(y0 as f32)) as u32;
@@ -628,14 +769,20 @@ fn rasterise_band(
         // Built at the first pixel that may still show the segment: half the
         // segments a band meets are hidden at every pixel, and cost no edges.
         let mut edges = None;
+        let sides = piece.footprint.sides();
         for y in ya..=yb as u32 {
             let line = ((y - y0) * w) as usize;
-            for x in xa..=xb as u32 {
+            let (xa, xb) = sides.columns(y as f32, xa, xb as u32);
+            for x in xa..=xb {
                 let k = line + x as usize;
                 if hidden_at(&taken, &farthest, k, nearest) {
                     continue;
                 }
-                let edges = edges.get_or_insert_with(|| footprint.edges());
+                let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                if !piece.owns(c) {
+                    continue;
+                }
+                let edges = edges.get_or_insert_with(|| piece.edges());
                 let dist = edges.distances(x as i32, y as i32);
                 let (inside, crossing) = match edges.side_at(&dist) {
                     footprint::PixelSide::Outside => continue,
@@ -644,7 +791,6 @@ fn rasterise_band(
                 };
                 // Where along the segment the pixel centre lies: on screen, then in
                 // 3D by perspective (1/z is linear on screen).
-                let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
                 let u = ((c - e0.p).dot(axis) / len2).clamp(0.0, 1.0);
                 let inv_z = e0.inv_z + u * (e1.inv_z - e0.inv_z);
                 let s = (u * e1.inv_z / inv_z).clamp(0.0, 1.0);
@@ -656,9 +802,7 @@ fn rasterise_band(
                 }
                 let mask = match (inside, overlap) {
                     (true, _) => u64::MAX,
-                    (false, Overlap::Masks) => {
-                        edges.mask_in_pixel_crossed(x as i32, y as i32, crossing)
-                    }
+                    (false, Overlap::Masks) => edges.mask_at(&dist, crossing),
                     (false, Overlap::Alpha) => 0,
                 };
                 // Once the pixel's mask is full its depth bound stays: every
@@ -865,6 +1009,184 @@ fn nearest(scene: &Scene, eye: Vec3, i: usize) -> f32 {
 mod tests {
     use super::*;
     use crate::rng::Rng;
+    use crate::scene::fur::Fur;
+    use crate::scene::Camera;
+
+    /// One strand through `points` (in the plane z = 0, facing the camera) of
+    /// constant radius on a 96×72 image with nothing else.
+    fn strand_scene(points: Vec<Vec3>, radius: f32) -> Scene {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/default.toml");
+        let mut p = crate::Preset::load(&path).expect("default preset");
+        p.file.fur.strands = Some(0);
+        let mut scene = p.scene().expect("scene");
+        let radii = vec![radius; points.len()];
+        scene.fur = Fur::from_polylines(vec![(points, radii, Vec3::Z, Vec3::ONE)]);
+        scene.skin = None;
+        scene.camera = Camera {
+            position: Vec3::new(0.0, 0.0, 4.0),
+            target: Vec3::ZERO,
+            up: Vec3::Y,
+            fov_deg: 30.0,
+            width: 96,
+            height: 72,
+        };
+        scene
+    }
+
+    /// Each pixel's hair coverage.
+    fn coverage_of(scene: &Scene, overlap: Overlap) -> Vec<f32> {
+        let accel = SceneAccel::default();
+        let (frame, _) = rasterise(scene, &accel, overlap);
+        (0..frame.pixel_count())
+            .map(|i| {
+                let hair = frame
+                    .pixel(i)
+                    .iter()
+                    .filter(|f| f.kind == FragmentKind::Strand);
+                hair.map(|f| f.weight).sum()
+            })
+            .collect()
+    }
+
+    /// Points along a polyline from (-1.6, -0.3) turning by `turn_deg` at each of
+    /// its `segments - 1` joints, 3.2 units long in all.
+    fn polyline(segments: usize, turn_deg: f32) -> Vec<Vec3> {
+        let step = 3.2 / segments as f32;
+        let mut heading = -turn_deg.to_radians() * (segments as f32 - 1.0) / 2.0;
+        let mut p = Vec3::new(-1.6, -0.3, 0.0);
+        let mut points = vec![p];
+        for _ in 0..segments {
+            p += Vec3::new(heading.cos(), heading.sin(), 0.0) * step;
+            points.push(p);
+            heading += turn_deg.to_radians();
+        }
+        points
+    }
+
+    #[test]
+    fn a_straight_strand_of_many_segments_covers_what_one_segment_does() {
+        // The joints split their pixels between the two segments exactly: no
+        // pixel counted twice (which alpha compositing would show; masks would
+        // hide it), none left out.
+        for overlap in Overlap::ALL {
+            let one = coverage_of(&strand_scene(polyline(1, 0.0), 0.03), overlap);
+            let many = coverage_of(&strand_scene(polyline(7, 0.0), 0.03), overlap);
+            assert!(one.iter().sum::<f32>() > 50.0);
+            for (i, (a, b)) in one.iter().zip(&many).enumerate() {
+                assert!(
+                    (a - b).abs() < 1e-4,
+                    "{overlap:?} pixel {i}: {a} one segment, {b} seven"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_bent_strand_covers_its_mitred_ribbon() {
+        // The reference: the strand's ribbon mitred at each joint (each segment's
+        // quad cut by the bisectors at its ends), its exact area in every pixel.
+        // The raster gives a pixel near a joint the strip of the segment owning
+        // its centre, extended past the joint: the two strips part at the bend's
+        // angle θ, so over the ≤ 0.71 px of the pixel past the bisector each side
+        // is off by at most ∫ t·tan θ dt ≤ 0.26·tan θ.
+        let turn_deg = 12.0f32;
+        let points = polyline(9, turn_deg);
+        let scene = strand_scene(points.clone(), 0.03);
+        let got = coverage_of(&scene, Overlap::Masks);
+        let rays = scene.camera.rays();
+        let screen: Vec<(Vec2, f32)> = points
+            .iter()
+            .map(|&q| {
+                let (x, y) = rays.project(q).expect("in front");
+                (Vec2::new(x, y), 0.03 * rays.focal_px / rays.view_depth(q))
+            })
+            .collect();
+        // Each segment's quad, its ends on the bisectors (or square at the strand's).
+        let n = screen.len();
+        let dir = |k: usize| (screen[k + 1].0 - screen[k].0).normalize();
+        let cut = |j: usize| -> Vec2 {
+            if j == 0 {
+                dir(0)
+            } else if j == n - 1 {
+                dir(n - 2)
+            } else {
+                (dir(j - 1) + dir(j)).normalize()
+            }
+        };
+        let mut want = vec![0.0f32; got.len()];
+        for k in 0..n - 1 {
+            let (d, normal) = (dir(k), dir(k).perp());
+            // Where a side, offset by ±w from the axis, meets the line through
+            // point j across `cut(j)`.
+            let corner = |j: usize, side: f32| {
+                let (p, w) = screen[j];
+                let m = cut(j);
+                let a = screen[k].0 + normal * side * w;
+                a + d * (m.dot(p - a) / m.dot(d))
+            };
+            let v = [
+                corner(k, -1.0),
+                corner(k + 1, -1.0),
+                corner(k + 1, 1.0),
+                corner(k, 1.0),
+            ];
+            let area: f32 = (0..4).map(|i| v[i].perp_dot(v[(i + 1) % 4])).sum();
+            let v = if area < 0.0 {
+                [v[0], v[3], v[2], v[1]]
+            } else {
+                v
+            };
+            let quad = Footprint { v, ends: [3, 1] };
+            for (i, want) in want.iter_mut().enumerate() {
+                *want += quad.area_in_pixel((i % 96) as i32, (i / 96) as i32);
+            }
+        }
+        let bound = 2.0 * 0.26 * turn_deg.to_radians().tan() + 1e-4;
+        let mut worst = 0.0f32;
+        for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+            assert!(
+                (g - w).abs() <= bound,
+                "pixel {i}: {g} against the ribbon's {w}"
+            );
+            worst = worst.max((g - w).abs());
+        }
+        let (total_got, total_want) = (got.iter().sum::<f32>(), want.iter().sum::<f32>());
+        assert!(total_want > 50.0);
+        assert!(
+            (total_got - total_want).abs() < 1e-3 * total_want,
+            "{total_got} against {total_want} (worst pixel off by {worst})"
+        );
+    }
+
+    #[test]
+    fn only_gentle_bends_join_segments_into_one_ribbon() {
+        let at = |x: f32, y: f32| ScreenPoint {
+            p: Vec2::new(x, y),
+            inv_z: 0.25,
+            radius_px: 0.5,
+            joint: None,
+        };
+        let bend = |deg: f32| {
+            let t = deg.to_radians();
+            vec![
+                at(0.0, 0.0),
+                at(10.0, 0.0),
+                at(10.0 + 10.0 * t.cos(), 10.0 * t.sin()),
+            ]
+        };
+        assert!(joint(&bend(20.0), &(0..3), 1).is_some());
+        assert!(joint(&bend(40.0), &(0..3), 1).is_none());
+        // A strand's own ends are never joints.
+        assert!(joint(&bend(0.0), &(0..3), 0).is_none());
+        assert!(joint(&bend(0.0), &(0..3), 2).is_none());
+        // Nor is a point behind the camera, or one of no width.
+        let mut behind = bend(0.0);
+        behind[2].inv_z = 0.0;
+        assert!(joint(&behind, &(0..3), 1).is_none());
+        let mut pointed = bend(0.0);
+        pointed[1].radius_px = 0.0;
+        assert!(joint(&pointed, &(0..3), 1).is_none());
+    }
 
     #[test]
     fn a_bands_segments_sort_nearest_first_with_ties_by_point() {
