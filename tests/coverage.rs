@@ -283,7 +283,11 @@ fn a_pixel_covered_by_opaque_strands_reads_one() {
 fn masks_track_ray_traced_coverage_closer_than_alpha() {
     // Coverage (alpha) of every pixel from 256 stratified rays is the reference; its
     // per-pixel standard deviation is at most 1/(2·16) per pixel, and over the
-    // ~10⁴ object pixels the mean's is below 2e-4.
+    // ~10⁴ object pixels the mean's is below 2e-4. Per pixel, masks are off by
+    // 0.017 (RMS) and alpha by 0.037. The means no longer tell the rules apart:
+    // since a strand's segments share their joint pixels (one fragment, not
+    // two), alpha no longer loses coverage there, and both means lie within
+    // 0.002 of the rays'.
     let p = small(160);
     let scene = p.scene().unwrap();
     let mut r = Renderer::new(
@@ -305,17 +309,23 @@ fn masks_track_ray_traced_coverage_closer_than_alpha() {
     };
     let accel = coverage_accel(&scene);
     let image = |overlap| furgather::render::aov::coverage(&rasterise(&scene, &accel, overlap).0);
-    let (m, a, want) = (
-        mean(&image(Overlap::Masks)),
-        mean(&image(Overlap::Alpha)),
-        mean(&reference),
-    );
+    let (masks, alpha) = (image(Overlap::Masks), image(Overlap::Alpha));
+    let (m, a, want) = (mean(&masks), mean(&alpha), mean(&reference));
+    // Per pixel, against the reference: its own noise adds at most (1/32)² to
+    // each mean square, the same for both rules.
+    let rms = |img: &furgather::Image| {
+        let sq = object
+            .iter()
+            .map(|&i| (img.pixels[i].x as f64 - reference.pixels[i].x as f64).powi(2));
+        (sq.sum::<f64>() / object.len() as f64).sqrt()
+    };
+    let (rms_m, rms_a) = (rms(&masks), rms(&alpha));
     // Alpha treats side-by-side strands as if they overlapped at random, so it
     // leaves more of the pixel showing through than there is.
     assert!(a < want, "alpha {a} vs rays {want}");
     assert!(
-        (m - want).abs() < (a - want).abs(),
-        "masks {m}, alpha {a}, rays {want}"
+        rms_m < rms_a,
+        "per pixel: masks {rms_m}, alpha {rms_a} (means {m}, {a}, rays {want})"
     );
     assert!((m - want).abs() < 0.01, "masks {m} vs rays {want}");
 }

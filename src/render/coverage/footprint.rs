@@ -1,7 +1,8 @@
 //! A strand segment's footprint on the image: the tapered quad between its two
 //! projected end points, each end as wide as the strand's projected diameter there.
 //! Exact coverage of a pixel by it (polygon clipping), and the A-buffer mask of the
-//! sub-pixel positions it covers.
+//! sub-pixel positions it covers, each crossing edge's read from a table of
+//! directions and distances (to within `MASK_RESOLUTION` of the edge, unbiased).
 
 use std::sync::OnceLock;
 
