@@ -170,28 +170,48 @@ struct Pending {
 /// What a pixel centre sees without the hair: its ray direction and skin hit.
 type Centre = (Vec3, Option<crate::accel::Hit>);
 
-/// Every fur point on the image, for `footprint_of`.
+/// Every fur point on the image with its `joint`, for `footprint_of`: strands in
+/// runs, each run's points projected and then joined while they are at hand.
 fn project_points(scene: &Scene, rays: &crate::scene::camera::CameraRays) -> Vec<ScreenPoint> {
+    const RUN: usize = 512;
     let fur = &scene.fur;
-    fur.points
-        .par_iter()
-        .zip(fur.radii.par_iter())
-        .with_min_len(4096)
-        .map(|(&a, &radius)| {
+    let mut screen = vec![ScreenPoint::default(); fur.points.len()];
+    let strands = fur.strand_count();
+    let mut runs = Vec::with_capacity(strands.div_ceil(RUN));
+    let mut rest = screen.as_mut_slice();
+    for s0 in (0..strands).step_by(RUN) {
+        let s1 = (s0 + RUN).min(strands);
+        let points = (fur.first_point[s1] - fur.first_point[s0]) as usize;
+        let (run, next) = rest.split_at_mut(points);
+        runs.push((s0..s1, run));
+        rest = next;
+    }
+    runs.into_par_iter().for_each(|(run_strands, out)| {
+        let base = fur.first_point[run_strands.start] as usize;
+        for (n, slot) in out.iter_mut().enumerate() {
+            let (a, radius) = (fur.points[base + n], fur.radii[base + n]);
             let z = rays.view_depth(a);
-            // Segments reaching behind the camera are left out rather than clipped:
-            // fur never straddles the eye in a look-development framing.
-            match rays.project(a) {
-                Some((x, y)) if z > 1e-6 => ScreenPoint {
+            // Segments reaching behind the camera are left out rather than
+            // clipped: fur never straddles the eye in a look-development framing.
+            if let Some((x, y)) = rays.project(a).filter(|_| z > 1e-6) {
+                *slot = ScreenPoint {
                     p: Vec2::new(x, y),
                     inv_z: 1.0 / z,
                     radius_px: radius * rays.focal_px / z,
                     joint: None,
-                },
-                _ => ScreenPoint::default(),
+                };
             }
-        })
-        .collect()
+        }
+        for strand in run_strands {
+            let range = fur.point_range(strand);
+            let local = range.start - base..range.end - base;
+            for j in local.clone() {
+                let joint = joint(out, &local, j);
+                out[j].joint = joint;
+            }
+        }
+    });
+    screen
 }
 
 /// The footprint of the segment from point `i` to `i + 1`, None when an end is
@@ -279,30 +299,6 @@ impl Piece {
             }
         }
         e
-    }
-}
-
-/// Sets every point's `joint` (None at strands' ends).
-fn find_joints(scene: &Scene, screen: &mut [ScreenPoint]) {
-    let fur = &scene.fur;
-    let mut joints = vec![None; screen.len()];
-    joints
-        .par_chunks_mut(4096)
-        .enumerate()
-        .for_each(|(chunk, out)| {
-            // The strand of the chunk's first point, then stepped along.
-            let start = chunk * 4096;
-            let mut strand = fur.first_point.partition_point(|&f| f as usize <= start) - 1;
-            for (n, slot) in out.iter_mut().enumerate() {
-                let j = start + n;
-                while fur.first_point[strand + 1] as usize <= j {
-                    strand += 1;
-                }
-                *slot = joint(screen, &fur.point_range(strand), j);
-            }
-        });
-    for (point, joint) in screen.iter_mut().zip(joints) {
-        point.joint = joint;
     }
 }
 
@@ -426,8 +422,7 @@ fn rasterise_all(
     // Every segment on the image in front of the skin, nearest first: a band then
     // meets each pixel's fur roughly front to back, and stops taking candidates for
     // a pixel once the fur in front of them hides it whole (`rasterise_band`).
-    let mut screen = project_points(scene, &rays);
-    find_joints(scene, &mut screen);
+    let screen = project_points(scene, &rays);
     let order: Vec<Binned> = (0..fur.strand_count())
         .into_par_iter()
         .fold(Vec::new, |mut order: Vec<Binned>, s| {
