@@ -248,11 +248,6 @@ fn joint(screen: &[ScreenPoint], range: &std::ops::Range<usize>, j: usize) -> Op
     if j <= range.start || j + 1 >= range.end {
         return None;
     }
-    joint_at(screen, j)
-}
-
-/// `joint` at a point known to be within its strand.
-fn joint_at(screen: &[ScreenPoint], j: usize) -> Option<(Vec2, f32)> {
     let (a, b, c) = (screen[j - 1], screen[j], screen[j + 1]);
     let valid = |q: ScreenPoint| q.inv_z > 0.0 && q.radius_px.is_finite();
     if !(valid(a) && valid(b) && valid(c) && b.radius_px > 0.0) {
