@@ -216,13 +216,9 @@ impl Footprint {
                 e.offset[k] = f32::INFINITY;
             }
         }
-        // The two long sides are the edges joining the ends; where they meet,
-        // beyond the narrow end, is the apex of the wedge they bound.
-        e.long = if self.ends.contains(&0) {
-            [1, 3]
-        } else {
-            [0, 2]
-        };
+        // Where the long sides meet, beyond the narrow end, is the apex of the
+        // wedge they bound.
+        e.long = self.long_sides();
         let [i, j] = e.long;
         let (a, b) = (self.v[i], self.v[(i + 1) % 4]);
         let (c, d) = (self.v[j], self.v[(j + 1) % 4]);
@@ -257,13 +253,17 @@ struct Side {
 }
 
 impl Footprint {
-    pub fn sides(&self) -> Sides {
-        let long = if self.ends.contains(&0) {
+    /// The two long sides: the edges joining the ends.
+    fn long_sides(&self) -> [usize; 2] {
+        if self.ends.contains(&0) {
             [1, 3]
         } else {
             [0, 2]
-        };
-        Sides(long.map(|k| {
+        }
+    }
+
+    pub fn sides(&self) -> Sides {
+        Sides(self.long_sides().map(|k| {
             let (a, b) = (self.v[k], self.v[(k + 1) % 4]);
             let dxdy = (b.x - a.x) / (b.y - a.y);
             // Inside is d.perp_dot(p − a) ≥ 0 for d = b − a: x ≥ x(y) when d.y < 0.
@@ -309,15 +309,6 @@ impl Sides {
     }
 }
 
-impl Edges {
-    /// Drops edge k, which then excludes nothing: a strand's segments that meet
-    /// at a gentle joint are one ribbon there, each extended past the joint, and
-    /// the pixels near it are split between them by who owns their centres.
-    pub fn open(&mut self, k: usize) {
-        self.offset[k] = f32::INFINITY;
-    }
-}
-
 /// A quad's four edges: unit normals and offsets (signed distance n·p + c, inside
 /// ≥ 0), and where each reads the mask table (`mask_at`).
 #[derive(Clone, Copy, Debug)]
@@ -347,6 +338,13 @@ pub enum PixelSide {
 }
 
 impl Edges {
+    /// Drops edge k, which then excludes nothing: a strand's segments that meet
+    /// at a gentle joint are one ribbon there, each extended past the joint, and
+    /// the pixels near it are split between them by who owns their centres.
+    pub fn open(&mut self, k: usize) {
+        self.offset[k] = f32::INFINITY;
+    }
+
     /// Whether pixel (x, y) is wholly outside, wholly inside, or crossed by an edge
     /// (conservative: a pixel crossed only by an edge's extension counts as crossed).
     /// The raster computes `distances` once for this and the area (`side_at`); the
