@@ -31,13 +31,14 @@
 //! pixels instead of 3.43 M, for the same fragments. Bands hand back compact
 //! pending fragments, and each `Fragment` is built once, in its place in the frame.
 //!
-//! Memory: every fur point projected, and its joint (32 bytes per point), what each pixel centre
-//! sees of the skin (~40 bytes per pixel), the segment order (16 bytes per segment
-//! in front of the skin, while binning), the bins (12 bytes per segment and band it
-//! touches), one band's sort keys, candidates and a copy of its segments at a time
-//! per thread, 16 bytes per pending fragment, and at most `MAX_FRAGMENTS` hair
-//! fragments per pixel in the output. The output may be built in the memory of the
-//! last frame's (`rasterise_reusing`).
+//! Memory: every fur point projected, with its joint (32 bytes per point), what
+//! each pixel centre sees of the skin (~40 bytes per pixel), the segment order (16
+//! bytes per segment in front of the skin, while binning), the bins (12 bytes per
+//! segment and band it touches), one band's sort keys, candidates and a copy of its
+//! segments at a time per thread, 16 bytes per pending fragment, the mask table
+//! (256 KB, once per process), and at most `MAX_FRAGMENTS` hair fragments per pixel
+//! in the output. The output may be built in the memory of the last frame's
+//! (`rasterise_reusing`).
 
 pub mod footprint;
 pub mod skin;
