@@ -68,6 +68,12 @@ impl CameraRays {
 
     /// Image position (pixels) of a world point in front of the camera.
     pub fn project(&self, p: Vec3) -> Option<(f32, f32)> {
+        self.project_with_depth(p).map(|(x, y, _)| (x, y))
+    }
+
+    /// `project` and `view_depth` of a world point in front of the camera, from
+    /// one transform into the camera's frame.
+    pub fn project_with_depth(&self, p: Vec3) -> Option<(f32, f32, f32)> {
         let c = self.world_from_camera.transpose() * (p - self.origin);
         if c.z >= 0.0 {
             return None;
@@ -77,6 +83,7 @@ impl CameraRays {
         Some((
             (sx + 1.0) * 0.5 * self.width as f32,
             (1.0 - sy) * 0.5 * self.height as f32,
+            -c.z,
         ))
     }
 }

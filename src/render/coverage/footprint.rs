@@ -6,7 +6,7 @@
 
 use std::sync::OnceLock;
 
-use glam::Vec2;
+use glam::{Vec2, Vec4};
 
 /// A convex quad in pixel coordinates (x right, y down), vertices in the order that
 /// gives a positive shoelace area.
@@ -92,21 +92,17 @@ impl Footprint {
         let n = Vec2::new(-axis.y, axis.x).try_normalize()?;
         let (w0, w1) = (w0.max(0.0), w1.max(0.0));
         let v = [p0 - n * w0, p1 - n * w1, p1 + n * w1, p0 + n * w0];
-        let quad = Self { v, ends: [3, 1] };
-        let area = quad.signed_area();
+        // With n the axis turned a quarter turn, this winding is positive and the
+        // area is |axis|·(w0 + w1) (half the cross product of the diagonals), so
+        // no shoelace sum is needed to tell.
+        let area = axis.length() * (w0 + w1);
         if area == 0.0 || !area.is_finite() {
             return None;
         }
-        Some(if area < 0.0 {
-            Self {
-                v: [v[0], v[3], v[2], v[1]],
-                ends: [0, 2],
-            }
-        } else {
-            quad
-        })
+        Some(Self { v, ends: [3, 1] })
     }
 
+    #[cfg(test)]
     fn signed_area(&self) -> f32 {
         shoelace(&self.v)
     }
@@ -188,17 +184,31 @@ impl Footprint {
 
     /// The quad's edges as line equations, for the per-pixel tests of a raster.
     pub fn edges(&self) -> Edges {
+        self.edges_open([false; 2])
+    }
+
+    /// The quad's edges, with the ends marked in `open` (at the first point, at
+    /// the second) dropped: they then exclude nothing. A strand's segments that
+    /// meet at a gentle joint are one ribbon there, each extended past the joint,
+    /// and the pixels near it are split between them by who owns their centres.
+    pub fn edges_open(&self, open: [bool; 2]) -> Edges {
         let mut e = Edges {
             normal: [Vec2::ZERO; 4],
             offset: [0.0; 4],
             reach: [0.0; 4],
             mask_row: [0; 4],
             mask_flip: [0.0; 4],
+            half_plane: [HalfPlane::default(); 4],
             table: mask_table(),
             long: [0, 2],
             apex: None,
+            lanes: Lanes::default(),
         };
         for k in 0..4 {
+            if (0..2).any(|end| open[end] && self.ends[end] as usize == k) {
+                e.offset[k] = f32::INFINITY;
+                continue;
+            }
             let (a, b) = (self.v[k], self.v[(k + 1) % 4]);
             let d = b - a;
             // Inside: d.perp_dot(p − a) ≥ 0, i.e. n·p + c ≥ 0 with n = (−d.y, d.x).
@@ -211,6 +221,7 @@ impl Footprint {
                 let (row, flip) = mask_direction(n);
                 e.mask_row[k] = row;
                 e.mask_flip[k] = if flip { -1.0 } else { 1.0 };
+                e.half_plane[k] = HalfPlane::new(n);
             } else {
                 // A pointed end (zero width): this edge excludes nothing.
                 e.offset[k] = f32::INFINITY;
@@ -231,6 +242,12 @@ impl Footprint {
             let towards = (0.25 * (a + b + c + d) - apex).try_normalize();
             e.apex = towards.map(|dir| (apex, dir));
         }
+        e.lanes = Lanes {
+            nx: Vec4::from_array(e.normal.map(|n| n.x)),
+            ny: Vec4::from_array(e.normal.map(|n| n.y)),
+            offset: Vec4::from_array(e.offset),
+            reach: Vec4::from_array(e.reach),
+        };
         e
     }
 }
@@ -321,11 +338,24 @@ pub struct Edges {
     /// Each edge's row of the mask table, and −1 where it reads it flipped (else 1).
     mask_row: [u32; 4],
     mask_flip: [f32; 4],
+    /// Each edge's `HalfPlane`, for the area it leaves of a pixel it crosses.
+    half_plane: [HalfPlane; 4],
     table: &'static [u64],
     /// The two long sides, and where their lines meet with the direction from there
     /// towards the quad (None when they are parallel).
     long: [usize; 2],
     apex: Option<(Vec2, Vec2)>,
+    /// The normals, offsets and reaches again, an edge per lane, so that a
+    /// pixel's four distances and its side of each edge take one vector operation.
+    lanes: Lanes,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct Lanes {
+    nx: Vec4,
+    ny: Vec4,
+    offset: Vec4,
+    reach: Vec4,
 }
 
 /// Where a pixel lies against a footprint; for a boundary pixel, which edges
@@ -338,13 +368,6 @@ pub enum PixelSide {
 }
 
 impl Edges {
-    /// Drops edge k, which then excludes nothing: a strand's segments that meet
-    /// at a gentle joint are one ribbon there, each extended past the joint, and
-    /// the pixels near it are split between them by who owns their centres.
-    pub fn open(&mut self, k: usize) {
-        self.offset[k] = f32::INFINITY;
-    }
-
     /// Whether pixel (x, y) is wholly outside, wholly inside, or crossed by an edge
     /// (conservative: a pixel crossed only by an edge's extension counts as crossed).
     /// The raster computes `distances` once for this and the area (`side_at`); the
@@ -358,20 +381,19 @@ impl Edges {
     /// what `side_at` and `area_at` read, computed once for both.
     #[inline]
     pub fn distances(&self, x: i32, y: i32) -> [f32; 4] {
-        let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-        std::array::from_fn(|k| self.normal[k].dot(c) + self.offset[k])
+        let l = &self.lanes;
+        let (cx, cy) = (x as f32 + 0.5, y as f32 + 0.5);
+        (l.nx * cx + l.ny * cy + l.offset).to_array()
     }
 
     /// `side` from the pixel's `distances`.
     #[inline]
     pub fn side_at(&self, dist: &[f32; 4]) -> PixelSide {
-        let mut crossing = 0u8;
-        for (k, (&d, &reach)) in dist.iter().zip(&self.reach).enumerate() {
-            if d <= -reach {
-                return PixelSide::Outside;
-            }
-            crossing |= ((d < reach) as u8) << k;
+        let (d, reach) = (Vec4::from_array(*dist), self.lanes.reach);
+        if d.cmple(-reach).any() {
+            return PixelSide::Outside;
         }
+        let crossing = d.cmplt(reach).bitmask() as u8;
         if crossing == 0 {
             PixelSide::Inside
         } else {
@@ -400,29 +422,25 @@ impl Edges {
     /// that cross it (`side_at`).
     #[inline]
     pub fn area_at(&self, x: i32, y: i32, dist: &[f32; 4], crossing: u8) -> f32 {
+        let [i, j] = self.long;
+        if crossing.count_ones() == 1 {
+            let k = crossing.trailing_zeros() as usize;
+            return self.half_plane[k].area(dist[k]);
+        }
+        if crossing == (1 << i | 1 << j)
+            && self.apex_clear(Vec2::new(x as f32 + 0.5, y as f32 + 0.5))
+        {
+            let a = self.half_plane[i].area(dist[i]);
+            let b = self.half_plane[j].area(dist[j]);
+            return (a + b - 1.0).max(0.0);
+        }
         let mut edges = [0usize; 4];
         let mut m = 0;
-        for k in 0..4 {
-            if crossing & (1 << k) != 0 {
-                edges[m] = k;
-                m += 1;
-            }
+        for (k, slot) in (0..4).filter(|k| crossing & (1 << k) != 0).zip(&mut edges) {
+            *slot = k;
+            m += 1;
         }
-        match m {
-            1 => {
-                let k = edges[0];
-                half_plane_area(self.normal[k], dist[k])
-            }
-            2 if [edges[0], edges[1]] == self.long
-                && self.apex_clear(Vec2::new(x as f32 + 0.5, y as f32 + 0.5)) =>
-            {
-                let [i, j] = self.long;
-                let a = half_plane_area(self.normal[i], dist[i]);
-                let b = half_plane_area(self.normal[j], dist[j]);
-                (a + b - 1.0).max(0.0)
-            }
-            _ => square_inside(self, &edges[..m], dist),
-        }
+        square_inside(self, &edges[..m], dist)
     }
 
     /// Whether the pixel centred at `c` lies wholly on the quad's side of the line
@@ -457,18 +475,29 @@ impl Edges {
     pub fn mask_at(&self, dist: &[f32; 4], crossing: u8) -> u64 {
         const SCALE: f32 = (MASK_DISTANCES - 1) as f32 / (2.0 * MASK_REACH);
         let mut mask = u64::MAX;
-        for (k, &d) in dist.iter().enumerate() {
-            if crossing & (1 << k) != 0 {
-                let flip = self.mask_flip[k];
-                // |distance| < reach ≤ MASK_REACH here, so the index is in range;
-                // `min` keeps a rounding at the very edge in the table.
-                let i = ((flip * d + MASK_REACH) * SCALE + 0.5) as usize;
-                let m = self.table[self.mask_row[k] as usize + i.min(MASK_DISTANCES - 1)];
-                mask &= if flip < 0.0 { !m } else { m };
-            }
+        let mut bits = crossing;
+        while bits != 0 {
+            let k = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            let (d, flip) = (dist[k], self.mask_flip[k]);
+            // |distance| < reach ≤ MASK_REACH here, so the index is in range;
+            // the clamp keeps a rounding at the very edge in the table.
+            let i = ((flip * d + MASK_REACH) * SCALE).clamp(0.0, (MASK_DISTANCES - 1) as f32);
+            let i = round_small(i).min(MASK_DISTANCES - 1);
+            let m = self.table[self.mask_row[k] as usize + i];
+            mask &= if flip < 0.0 { !m } else { m };
         }
         mask
     }
+}
+
+/// `x` rounded to the nearest whole number (ties to even), for 0 ≤ x < 2²²: the
+/// rounding the float itself does when 1.5·2²³ is added, read off its low bits.
+/// A checked conversion costs several times as many instructions, and this one
+/// runs for every edge crossing every candidate pixel.
+#[inline]
+fn round_small(x: f32) -> usize {
+    ((x + 12_582_912.0).to_bits() & 0x3F_FFFF) as usize
 }
 
 /// Area of the pixel inside the half-planes of the edges that cross it (`dist`:
@@ -511,32 +540,57 @@ fn square_inside(edges: &Edges, crossing: &[usize], dist: &[f32; 4]) -> f32 {
     shoelace(&poly[..n]).clamp(0.0, 1.0)
 }
 
-/// Area of the unit pixel on the inside (n·p + c ≥ 0) of a line whose signed
-/// distance from the pixel centre is `d`, for unit `n`: one minus the distribution
-/// of n·(p − centre) over the square, which is trapezoidal in its argument.
-#[inline]
-fn half_plane_area(n: Vec2, d: f32) -> f32 {
-    let (mut a, mut b) = (n.x.abs(), n.y.abs());
-    if a < b {
-        std::mem::swap(&mut a, &mut b);
+/// The area of the unit pixel on the inside (n·p + c ≥ 0) of a line of unit
+/// normal n, as a function of its signed distance d from the pixel centre: one
+/// minus the distribution of n·(p − centre) over the square, which is
+/// trapezoidal. What depends on n alone is worked out once per edge: the half
+/// extent h of n·(p − centre), the smaller component b of |n|, 1/a for the
+/// larger, and 1/(2ab) (0 where b is too small to divide by: the distribution is
+/// then uniform).
+#[derive(Clone, Copy, Debug, Default)]
+struct HalfPlane {
+    h: f32,
+    b: f32,
+    inv_a: f32,
+    inv_2ab: f32,
+}
+
+impl HalfPlane {
+    fn new(n: Vec2) -> Self {
+        let (a, b) = (n.x.abs().max(n.y.abs()), n.x.abs().min(n.y.abs()));
+        Self {
+            h: 0.5 * (a + b),
+            b,
+            inv_a: 1.0 / a,
+            inv_2ab: if b < 1e-6 { 0.0 } else { 1.0 / (2.0 * a * b) },
+        }
     }
-    let h = 0.5 * (a + b);
-    // Outside is u < −d, u = n·(p − centre) ∈ [−h, h].
-    let x = -d;
-    let below = if x <= -h {
-        0.0
-    } else if x >= h {
-        1.0
-    } else if b < 1e-6 {
-        (x + h) / a
-    } else if x < b - h {
-        (x + h) * (x + h) / (2.0 * a * b)
-    } else if x <= h - b {
-        0.5 * b / a + (x + h - b) / a
-    } else {
-        1.0 - (h - x) * (h - x) / (2.0 * a * b)
-    };
-    (1.0 - below).clamp(0.0, 1.0)
+
+    #[inline]
+    fn area(&self, d: f32) -> f32 {
+        let Self {
+            h,
+            b,
+            inv_a,
+            inv_2ab,
+        } = *self;
+        // Outside is u < −d, u = n·(p − centre) ∈ [−h, h].
+        let x = -d;
+        let below = if x <= -h {
+            0.0
+        } else if x >= h {
+            1.0
+        } else if inv_2ab == 0.0 {
+            (x + h) * inv_a
+        } else if x < b - h {
+            (x + h) * (x + h) * inv_2ab
+        } else if x <= h - b {
+            (x + h - 0.5 * b) * inv_a
+        } else {
+            1.0 - (h - x) * (h - x) * inv_2ab
+        };
+        (1.0 - below).clamp(0.0, 1.0)
+    }
 }
 
 fn shoelace(p: &[Vec2]) -> f32 {
@@ -640,6 +694,25 @@ mod tests {
         // Far away: nothing.
         assert_eq!(f.area_in_pixel(40, 40), 0.0);
         assert_eq!(f.mask_in_pixel(40, 40), 0);
+    }
+
+    #[test]
+    fn a_segments_quad_winds_positively_in_every_direction() {
+        // `segment` takes the winding (and so which side of each edge is inside)
+        // from its construction, not from the shoelace sum it once checked.
+        for k in 0..360 {
+            let a = (k as f32).to_radians();
+            let p0 = Vec2::new(10.3, 7.9);
+            let p1 = p0 + 3.7 * Vec2::new(a.cos(), a.sin());
+            let f = Footprint::segment(p0, 0.6, p1, 0.2).expect("quad");
+            let expected = 3.7 * (0.6 + 0.2);
+            assert!(
+                (f.signed_area() - expected).abs() < 1e-4,
+                "{k}°: {}",
+                f.signed_area()
+            );
+            assert!(f.contains(0.5 * (p0 + p1)), "{k}°");
+        }
     }
 
     #[test]

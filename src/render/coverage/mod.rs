@@ -107,22 +107,25 @@ pub struct CoverageStats {
     pub capped_pixels: u64,
 }
 
-/// A segment on the image, for binning: its nearest distance from the eye (as
-/// bits), first point, strand and the bands its footprint's rows touch.
+/// A segment on the image, for binning: its nearest depth (as bits), first
+/// point, strand, and the bands and columns its bounds touch.
 #[derive(Clone, Copy, Debug)]
 struct Binned {
     nearest_bits: u32,
     point: u32,
     strand: u32,
     bands: (u16, u16),
+    columns: (u16, u16),
 }
 
-/// A segment as a band receives it: first point, strand, and its nearest distance.
+/// A segment as a band receives it: first point, strand, and its nearest depth.
 #[derive(Clone, Copy, Debug, Default)]
 struct BandSegment {
     point: u32,
     strand: u32,
     nearest: f32,
+    /// The first and last columns its bounds reach.
+    columns: (u16, u16),
 }
 
 /// A fur point on the image, projected once for both segments it ends: pixel
@@ -147,6 +150,9 @@ struct Candidate {
     /// none under alpha compositing).
     mask: u64,
     pixel: u32,
+    /// View depth (along the camera's axis) of the segment's axis where it is
+    /// nearest the pixel centre: along one pixel's ray it orders as distance
+    /// does, and it needs no square root.
     depth: f32,
     /// Index into the band's segments (`BandInput::segments`).
     segment: u32,
@@ -191,10 +197,9 @@ fn project_points(scene: &Scene, rays: &crate::scene::camera::CameraRays) -> Vec
         let base = fur.first_point[run_strands.start] as usize;
         for (n, slot) in out.iter_mut().enumerate() {
             let (a, radius) = (fur.points[base + n], fur.radii[base + n]);
-            let z = rays.view_depth(a);
             // Segments reaching behind the camera are left out rather than
             // clipped: fur never straddles the eye in a look-development framing.
-            if let Some((x, y)) = rays.project(a).filter(|_| z > 1e-6) {
+            if let Some((x, y, z)) = rays.project_with_depth(a).filter(|q| q.2 > 1e-6) {
                 *slot = ScreenPoint {
                     p: Vec2::new(x, y),
                     inv_z: 1.0 / z,
@@ -286,15 +291,70 @@ impl Piece {
         g(self.e0.joint).is_none_or(|g| g >= 0.0) && g(self.e1.joint).is_none_or(|g| g < 0.0)
     }
 
+    /// Where each joint's line crosses the rows, for `OwnedColumns`.
+    fn owned_columns(&self) -> OwnedColumns {
+        let bound = |joint: Option<(Vec2, f32)>, sign: f32| {
+            let (m, o) = joint?;
+            // Owned where sign·(m·c + o) ≥ 0: c.x ≥ x(c.y) where sign·m.x > 0,
+            // else c.x ≤ x(c.y), x(c.y) = −(o + m.y·c.y)/m.x.
+            let mx = sign * m.x;
+            (mx.abs() >= 1e-6).then(|| JointBound {
+                x0: -o / m.x,
+                dxdy: -m.y / m.x,
+                lower: mx > 0.0,
+            })
+        };
+        OwnedColumns([bound(self.e0.joint, 1.0), bound(self.e1.joint, -1.0)])
+    }
+
     /// The footprint's edges, open at the joints.
     fn edges(&self) -> footprint::Edges {
-        let mut e = self.footprint.edges();
-        for (end, point) in [self.e0, self.e1].iter().enumerate() {
-            if point.joint.is_some() {
-                e.open(self.footprint.ends[end] as usize);
+        let open = [self.e0.joint.is_some(), self.e1.joint.is_some()];
+        self.footprint.edges_open(open)
+    }
+}
+
+/// A joint's line as the columns of pixel centres on one side of it:
+/// x(y) = x0 + y·dxdy, owned at and above it if `lower`, else at and below it.
+#[derive(Clone, Copy, Debug)]
+struct JointBound {
+    x0: f32,
+    dxdy: f32,
+    lower: bool,
+}
+
+/// The columns of a row whose pixel centres a segment may own (`Piece::owns`),
+/// by its joints' lines (none where a line runs too near vertical on screen to
+/// bound a row; `owns` decides those pixels alone).
+#[derive(Clone, Copy, Debug)]
+struct OwnedColumns([Option<JointBound>; 2]);
+
+impl OwnedColumns {
+    /// Of columns `xa..=xb` of row y, those whose centres may be owned, loosened
+    /// by a hundredth of a pixel for rounding, as `owns` decides exactly. Empty
+    /// as (1, 0).
+    #[inline]
+    fn columns(&self, y: f32, xa: u32, xb: u32) -> (u32, u32) {
+        if xb < xa {
+            return (1, 0);
+        }
+        let (mut lo, mut hi) = (xa as f32, xb as f32);
+        let cy = y + 0.5;
+        for b in self.0.iter().flatten() {
+            // The column whose centre x + ½ is at the line.
+            let x = b.x0 + cy * b.dxdy - 0.5;
+            if b.lower {
+                lo = lo.max((x - 0.01).ceil());
+            } else {
+                hi = hi.min((x + 0.01).floor());
             }
         }
-        e
+        // lo and hi start as whole numbers and stay finite (`max` and `min` drop
+        // a NaN bound).
+        if lo > hi {
+            return (1, 0);
+        }
+        (lo as u32, hi as u32)
     }
 }
 
@@ -391,10 +451,11 @@ fn rasterise_all(
         bounds: screen_bounds(scene.skin.as_ref(), &rays),
         bins: skin_bins.as_ref(),
     };
-    // What each pixel centre sees, its skin distance (infinite where it shows
-    // none), and the farthest of that per tile: a segment nearer nowhere than that
+    // What each pixel centre sees, its skin's view depth (infinite where it
+    // shows none), and the farthest of that per tile: a segment nearer nowhere than that
     // is behind the skin wherever its bounds reach. All per band, in parallel.
     let tiles_x = (w as usize).div_ceil(TILE);
+    let view_axis = -rays.world_from_camera.z_axis;
     let mut centre: Vec<Centre> = vec![(Vec3::ZERO, None); (w * h) as usize];
     let mut skin_t = vec![f32::INFINITY; (w * h) as usize];
     let mut skin_far = vec![f32::NEG_INFINITY; tiles_x * bands];
@@ -406,8 +467,10 @@ fn rasterise_all(
         .map(|(band, ((out, t), far))| {
             let counts = skin_band(scene, accel, &rays, skin_view, band as u32, out);
             for (t_row, row) in t.chunks_mut(w as usize).zip(out.chunks(w as usize)) {
-                for (x, (t, (_, hit))) in t_row.iter_mut().zip(row).enumerate() {
-                    *t = hit.as_ref().map_or(f32::INFINITY, |h| h.t());
+                for (x, (t, (dir, hit))) in t_row.iter_mut().zip(row).enumerate() {
+                    *t = hit
+                        .as_ref()
+                        .map_or(f32::INFINITY, |h| h.t() * dir.dot(view_axis));
                     far[x / TILE] = far[x / TILE].max(*t);
                 }
             }
@@ -434,7 +497,8 @@ fn rasterise_all(
                 let (xa, xb) = (lo.x.max(0.0) as usize, hi.x.min(w as f32 - 1.0) as usize);
                 let first = (lo.y.max(0.0) as u32) / BAND_ROWS;
                 let last = (hi.y.min(h as f32 - 1.0) as u32) / BAND_ROWS;
-                let nearest = nearest(scene, rays.origin, i);
+                // The nearest depth of its axis, which every candidate's is at least.
+                let nearest = 1.0 / e0.inv_z.max(e1.inv_z);
                 let hidden = (first..=last).all(|band| {
                     let row = &skin_far[band as usize * tiles_x..][..tiles_x];
                     behind_skin(row, xa, xb, nearest)
@@ -447,6 +511,7 @@ fn rasterise_all(
                     point: i as u32,
                     strand: s as u32,
                     bands: (first as u16, last as u16),
+                    columns: (xa as u16, xb as u16),
                 });
             }
             order
@@ -467,6 +532,7 @@ fn rasterise_all(
                 point: b.point,
                 strand: b.strand,
                 nearest: f32::from_bits(b.nearest_bits),
+                columns: b.columns,
             };
             (seg, b.bands.0 as usize, b.bands.1 as usize)
         }),
@@ -497,7 +563,7 @@ fn rasterise_all(
                 overlap,
                 cull_hidden,
             };
-            rasterise_band(scene, &rays, input, how)
+            rasterise_band(&rays, input, how)
         })
         .collect();
     drop(bins);
@@ -591,14 +657,39 @@ fn distance_bits(d: f32) -> u32 {
 
 /// Sorts a band's segments by distance, stably: they arrive by point, so this is
 /// the total order (nearest, point). By keys of distance bits (`distance_bits`)
-/// and place, which sort faster than the segments.
+/// and place, a byte of the distance at a time from the lowest (a radix sort:
+/// each pass keeps the order of the last among equal bytes), skipping the bytes
+/// all keys share — the exponent's, mostly. On paper.toml 49 M instructions a
+/// frame where the comparison sort of the keys took 79 M, and no mispredicted
+/// branches.
 fn sort_by_nearest(segments: &mut [BandSegment]) {
+    let n = segments.len();
     let mut keys: Vec<u64> = segments
         .iter()
         .enumerate()
         .map(|(n, s)| (distance_bits(s.nearest) as u64) << 32 | n as u64)
         .collect();
-    keys.sort_unstable();
+    let mut spare = vec![0u64; n];
+    for shift in [32, 40, 48, 56] {
+        let byte = |key: u64| ((key >> shift) & 0xFF) as usize;
+        let mut starts = [0usize; 256];
+        for &key in &keys {
+            starts[byte(key)] += 1;
+        }
+        if starts.contains(&n) {
+            continue;
+        }
+        let mut next = 0;
+        for slot in starts.iter_mut() {
+            (*slot, next) = (next, next + *slot);
+        }
+        for &key in &keys {
+            let slot = &mut starts[byte(key)];
+            spare[*slot] = key;
+            *slot += 1;
+        }
+        std::mem::swap(&mut keys, &mut spare);
+    }
     let by_point = segments.to_vec();
     for (slot, key) in segments.iter_mut().zip(keys) {
         *slot = by_point[(key & u32::MAX as u64) as usize];
@@ -698,7 +789,6 @@ struct BandInput<'a> {
 }
 
 fn rasterise_band(
-    scene: &Scene,
     rays: &crate::scene::camera::CameraRays,
     input: BandInput<'_>,
     how: How,
@@ -714,7 +804,6 @@ fn rasterise_band(
         skin_t,
         skin_far,
     } = input;
-    let fur = &scene.fur;
     let w = rays.width;
     let y0 = band * BAND_ROWS;
     let y1 = (y0 + BAND_ROWS).min(rays.height);
@@ -727,12 +816,28 @@ fn rasterise_band(
     // Segments arrive nearest first, so most hidden ones are caught.
     let mut taken = vec![0u64; pixels];
     let mut farthest = vec![0.0f32; pixels];
+    // Per pixel, the depth beyond which it is hidden: its skin's, and once its
+    // mask is full the nearer of that and the fur's farthest. One load a visit.
+    let mut hide = skin_t.to_vec();
+    // Per tile of the band (`TILE` columns of its rows), the depth beyond which
+    // all of it is hidden: its farthest skin, until every pixel's mask is full,
+    // then the farthest of the skin or fur bound of each pixel. A segment beyond
+    // that over every tile its bounds reach is dropped before it is projected.
+    let mut tile_hide = skin_far.to_vec();
+    let rows = (y1 - y0) as usize;
+    let mut tile_open: Vec<usize> = (0..tile_hide.len())
+        .map(|t| rows * (TILE.min(w as usize - t * TILE)))
+        .collect();
 
     // Candidates: every pixel a footprint covers and is not hidden in, with its
     // depth, mask and exact area.
     let mut cands: Vec<Candidate> = Vec::with_capacity(4 * segments.len());
     for (segment, seg) in segments.iter().enumerate() {
         let i = seg.point as usize;
+        let (ta, tb) = (seg.columns.0 as usize / TILE, seg.columns.1 as usize / TILE);
+        if tile_hide[ta..=tb].iter().all(|&f| f < seg.nearest) {
+            continue;
+        }
         let Some(piece) = piece_of(screen, i) else {
             continue;
         };
@@ -746,27 +851,20 @@ fn rasterise_band(
             continue;
         }
         let nearest = seg.nearest;
-        if behind_skin(skin_far, xa as usize, xb as usize, nearest) {
-            continue;
-        }
-        let (a, b) = (fur.points[i], fur.points[i + 1]);
         let axis = e1.p - e0.p;
-        let len2 = axis.length_squared();
-        // Whether a point `d` away is hidden at pixel k: behind the skin there, or
-        // behind fur that already fills the pixel's mask.
-        let hidden_at = |taken: &[u64], farthest: &[f32], k: usize, d: f32| {
-            d > skin_t[k] || (cull_hidden && taken[k] == u64::MAX && d > farthest[k])
-        };
+        let axis_scaled = axis / axis.length_squared();
         // Built at the first pixel that may still show the segment: half the
         // segments a band meets are hidden at every pixel, and cost no edges.
         let mut edges = None;
         let sides = piece.footprint.sides();
+        let owned = piece.owned_columns();
         for y in ya..=yb as u32 {
             let line = ((y - y0) * w) as usize;
             let (xa, xb) = sides.columns(y as f32, xa, xb as u32);
+            let (xa, xb) = owned.columns(y as f32, xa, xb);
             for x in xa..=xb {
                 let k = line + x as usize;
-                if hidden_at(&taken, &farthest, k, nearest) {
+                if nearest > hide[k] {
                     continue;
                 }
                 let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
@@ -782,13 +880,12 @@ fn rasterise_band(
                 };
                 // Where along the segment the pixel centre lies: on screen, then in
                 // 3D by perspective (1/z is linear on screen).
-                let u = ((c - e0.p).dot(axis) / len2).clamp(0.0, 1.0);
-                let inv_z = e0.inv_z + u * (e1.inv_z - e0.inv_z);
-                let s = (u * e1.inv_z / inv_z).clamp(0.0, 1.0);
-                let depth = (a.lerp(b, s) - rays.origin).length();
+                let u = (c - e0.p).dot(axis_scaled).clamp(0.0, 1.0);
+                let depth = 1.0 / (e0.inv_z + u * (e1.inv_z - e0.inv_z));
+                let s = (u * e1.inv_z * depth).clamp(0.0, 1.0);
                 // The segment's nearest point may lie well in front of the pixel
                 // it crosses here: tested again at its depth there.
-                if hidden_at(&taken, &farthest, k, depth) {
+                if depth > hide[k] {
                     continue;
                 }
                 let mask = match (inside, overlap) {
@@ -802,6 +899,14 @@ fn rasterise_band(
                 if taken[k] != u64::MAX {
                     taken[k] |= mask;
                     farthest[k] = farthest[k].max(depth);
+                    if cull_hidden && taken[k] == u64::MAX {
+                        hide[k] = hide[k].min(farthest[k]);
+                        let t = x as usize / TILE;
+                        tile_open[t] -= 1;
+                        if tile_open[t] == 0 {
+                            tile_hide[t] = tile_hidden_beyond(&hide, w as usize, t);
+                        }
+                    }
                 }
                 stats.candidates += 1;
                 let coverage = if inside {
@@ -912,11 +1017,17 @@ fn rasterise_band(
     (counts, out, stats)
 }
 
-/// Distance from `p` to the segment from `a` to `b`.
-fn distance_to_segment(p: Vec3, a: Vec3, b: Vec3) -> f32 {
-    let ab = b - a;
-    let t = ((p - a).dot(ab) / ab.length_squared().max(f32::MIN_POSITIVE)).clamp(0.0, 1.0);
-    (a + ab * t - p).length()
+/// The depth beyond which everything in tile `t` of a band is hidden, given
+/// each of its pixels' (`hide`, rows of `w`): the farthest of those.
+fn tile_hidden_beyond(hide: &[f32], w: usize, t: usize) -> f32 {
+    let columns = t * TILE..(t * TILE + TILE).min(w);
+    let mut beyond = f32::NEG_INFINITY;
+    for row in hide.chunks(w) {
+        for &h in &row[columns.clone()] {
+            beyond = beyond.max(h);
+        }
+    }
+    beyond
 }
 
 /// Where on the image the skin can appear: its bounding box's projection, padded
@@ -987,13 +1098,6 @@ fn hair_fragment(scene: &Scene, rays: &crate::scene::camera::CameraRays, p: Pend
             radius,
         },
     }
-}
-
-/// The nearest a segment's surface comes to `eye`: the distance to its axis less
-/// its larger radius. Every point of the segment's footprint lies at least this far.
-fn nearest(scene: &Scene, eye: Vec3, i: usize) -> f32 {
-    let fur = &scene.fur;
-    distance_to_segment(eye, fur.points[i], fur.points[i + 1]) - fur.radii[i].max(fur.radii[i + 1])
 }
 
 #[cfg(test)]
@@ -1190,6 +1294,7 @@ mod tests {
                 point: 3 * n + (rng.next_f32() * 3.0) as u32,
                 strand: n,
                 nearest: values[(rng.next_f32() * values.len() as f32) as usize % values.len()],
+                columns: (0, 0),
             })
             .collect();
         let mut want = segments.clone();
