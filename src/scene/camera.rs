@@ -68,12 +68,6 @@ impl CameraRays {
 
     /// Image position (pixels) of a world point in front of the camera.
     pub fn project(&self, p: Vec3) -> Option<(f32, f32)> {
-        self.project_with_depth(p).map(|(x, y, _)| (x, y))
-    }
-
-    /// `project` and `view_depth` of a world point in front of the camera, from
-    /// one transform into the camera's frame.
-    pub fn project_with_depth(&self, p: Vec3) -> Option<(f32, f32, f32)> {
         let c = self.world_from_camera.transpose() * (p - self.origin);
         if c.z >= 0.0 {
             return None;
@@ -83,7 +77,22 @@ impl CameraRays {
         Some((
             (sx + 1.0) * 0.5 * self.width as f32,
             (1.0 - sy) * 0.5 * self.height as f32,
-            -c.z,
+        ))
+    }
+
+    /// As `project` (to within rounding: one division, not four) with the
+    /// point's view depth, for the rasteriser's half a million fur points a frame.
+    pub fn project_with_depth(&self, p: Vec3) -> Option<(f32, f32, f32)> {
+        let c = self.world_from_camera.transpose() * (p - self.origin);
+        if c.z >= 0.0 {
+            return None;
+        }
+        let depth = -c.z;
+        let inv = 1.0 / depth;
+        Some((
+            (c.x * inv * self.focal_px) + 0.5 * self.width as f32,
+            0.5 * self.height as f32 - (c.y * inv * self.focal_px),
+            depth,
         ))
     }
 }
@@ -91,6 +100,31 @@ impl CameraRays {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn projection_with_depth_agrees_with_projection_and_view_depth() {
+        let cam = Camera {
+            position: Vec3::new(1.0, 2.0, 5.0),
+            target: Vec3::ZERO,
+            up: Vec3::Y,
+            fov_deg: 40.0,
+            width: 320,
+            height: 200,
+        };
+        let rays = cam.rays();
+        for k in 0..200 {
+            let t = k as f32 * 0.1;
+            let p = Vec3::new(t.sin() * 1.5, (1.3 * t).cos(), 0.7 * (0.7 * t).sin());
+            let (x, y) = rays.project(p).expect("in front");
+            let (x1, y1, z) = rays.project_with_depth(p).expect("in front");
+            assert!(
+                (x - x1).abs() < 1e-3 && (y - y1).abs() < 1e-3,
+                "{x},{y} vs {x1},{y1}"
+            );
+            assert_eq!(z, rays.view_depth(p));
+        }
+        assert!(rays.project_with_depth(Vec3::new(1.0, 2.0, 6.0)).is_none());
+    }
 
     #[test]
     fn centre_pixel_looks_at_the_target_and_projection_inverts_it() {

@@ -89,13 +89,17 @@ impl Footprint {
             return None;
         }
         let axis = p1 - p0;
-        let n = Vec2::new(-axis.y, axis.x).try_normalize()?;
+        let len = axis.length();
+        let n = Vec2::new(-axis.y, axis.x) * (1.0 / len);
+        if !n.is_finite() {
+            return None;
+        }
         let (w0, w1) = (w0.max(0.0), w1.max(0.0));
         let v = [p0 - n * w0, p1 - n * w1, p1 + n * w1, p0 + n * w0];
         // With n the axis turned a quarter turn, this winding is positive and the
         // area is |axis|·(w0 + w1) (half the cross product of the diagonals), so
         // no shoelace sum is needed to tell.
-        let area = axis.length() * (w0 + w1);
+        let area = len * (w0 + w1);
         if area == 0.0 || !area.is_finite() {
             return None;
         }

@@ -200,10 +200,11 @@ fn project_points(scene: &Scene, rays: &crate::scene::camera::CameraRays) -> Vec
             // Segments reaching behind the camera are left out rather than
             // clipped: fur never straddles the eye in a look-development framing.
             if let Some((x, y, z)) = rays.project_with_depth(a).filter(|q| q.2 > 1e-6) {
+                let inv_z = 1.0 / z;
                 *slot = ScreenPoint {
                     p: Vec2::new(x, y),
-                    inv_z: 1.0 / z,
-                    radius_px: radius * rays.focal_px / z,
+                    inv_z,
+                    radius_px: radius * rays.focal_px * inv_z,
                     joint: None,
                 };
             }
@@ -224,7 +225,12 @@ fn project_points(scene: &Scene, rays: &crate::scene::camera::CameraRays) -> Vec
 /// behind the camera or it has no area.
 #[inline]
 fn footprint_of(screen: &[ScreenPoint], i: usize) -> Option<(Footprint, ScreenPoint, ScreenPoint)> {
-    let (a, b) = (screen[i], screen[i + 1]);
+    footprint_from(screen[i], screen[i + 1])
+}
+
+/// `footprint_of` from the segment's two points.
+#[inline]
+fn footprint_from(a: ScreenPoint, b: ScreenPoint) -> Option<(Footprint, ScreenPoint, ScreenPoint)> {
     if a.inv_z <= 0.0 || b.inv_z <= 0.0 {
         return None;
     }
@@ -266,7 +272,7 @@ fn joint(screen: &[ScreenPoint], range: &std::ops::Range<usize>, j: usize) -> Op
     if !(l0 > 0.0 && l1 > 0.0 && tapers(l0, a) && tapers(l1, c)) {
         return None;
     }
-    let (d0, d1) = ((b.p - a.p) / l0, (c.p - b.p) / l1);
+    let (d0, d1) = ((b.p - a.p) * (1.0 / l0), (c.p - b.p) * (1.0 / l1));
     let cos = d0.dot(d1);
     if cos.is_nan() || cos < JOINT_COS {
         return None;
@@ -358,10 +364,11 @@ impl OwnedColumns {
     }
 }
 
-/// The segment from point `i` to `i + 1`, None as for `footprint_of`.
+/// The segment between points `a` and `b` (in order along the strand), None as
+/// for `footprint_of`.
 #[inline]
-fn piece_of(screen: &[ScreenPoint], i: usize) -> Option<Piece> {
-    let (footprint, e0, e1) = footprint_of(screen, i)?;
+fn piece_from(a: ScreenPoint, b: ScreenPoint) -> Option<Piece> {
+    let (footprint, e0, e1) = footprint_from(a, b)?;
     Some(Piece { footprint, e0, e1 })
 }
 
@@ -832,105 +839,123 @@ fn rasterise_band(
     // Candidates: every pixel a footprint covers and is not hidden in, with its
     // depth, mask and exact area.
     let mut cands: Vec<Candidate> = Vec::with_capacity(4 * segments.len());
-    for (segment, seg) in segments.iter().enumerate() {
-        let i = seg.point as usize;
+    // Whether a segment is beyond every tile its columns reach (`tile_hide` only
+    // ever comes nearer, so a segment found hidden stays hidden).
+    let tiles_hide = |tile_hide: &[f32], seg: &BandSegment| {
         let (ta, tb) = (seg.columns.0 as usize / TILE, seg.columns.1 as usize / TILE);
-        if tile_hide[ta..=tb].iter().all(|&f| f < seg.nearest) {
-            continue;
+        tile_hide[ta..=tb].iter().all(|&f| f < seg.nearest)
+    };
+    // A band meets its segments in no order of theirs, so each one's points are
+    // a cache miss: they are read for a run of segments at a time, in a loop of
+    // loads alone that keeps many misses in flight, before the run is drawn.
+    const RUN: usize = 32;
+    let mut ends = [None; RUN];
+    for (run, run_segments) in segments.chunks(RUN).enumerate() {
+        for (slot, seg) in ends.iter_mut().zip(run_segments) {
+            let i = seg.point as usize;
+            *slot = (!tiles_hide(&tile_hide, seg)).then(|| (screen[i], screen[i + 1]));
         }
-        let Some(piece) = piece_of(screen, i) else {
-            continue;
-        };
-        let (e0, e1) = (piece.e0, piece.e1);
-        let (lo, hi) = bounds_of(&piece.footprint, &e0, &e1);
-        let xa = lo.x.floor().max(0.0) as u32;
-        let xb = (hi.x.floor() as i64).min(w as i64 - 1);
-        let ya = (lo.y.floor().max(y0 as f32)) as u32;
-        let yb = (hi.y.floor() as i64).min(y1 as i64 - 1);
-        if xb < xa as i64 || yb < ya as i64 {
-            continue;
-        }
-        let nearest = seg.nearest;
-        let axis = e1.p - e0.p;
-        let axis_scaled = axis / axis.length_squared();
-        // Built at the first pixel that may still show the segment: half the
-        // segments a band meets are hidden at every pixel, and cost no edges.
-        let mut edges = None;
-        let sides = piece.footprint.sides();
-        let owned = piece.owned_columns();
-        for y in ya..=yb as u32 {
-            let line = ((y - y0) * w) as usize;
-            let (xa, xb) = sides.columns(y as f32, xa, xb as u32);
-            let (xa, xb) = owned.columns(y as f32, xa, xb);
-            for x in xa..=xb {
-                let k = line + x as usize;
-                if nearest > hide[k] {
-                    continue;
-                }
-                let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-                if !piece.owns(c) {
-                    continue;
-                }
-                let edges = edges.get_or_insert_with(|| piece.edges());
-                let dist = edges.distances(x as i32, y as i32);
-                let (inside, crossing) = match edges.side_at(&dist) {
-                    footprint::PixelSide::Outside => continue,
-                    footprint::PixelSide::Inside => (true, 0),
-                    footprint::PixelSide::Boundary(crossing) => (false, crossing),
-                };
-                // Where along the segment the pixel centre lies: on screen, then in
-                // 3D by perspective (1/z is linear on screen).
-                let u = (c - e0.p).dot(axis_scaled).clamp(0.0, 1.0);
-                let depth = 1.0 / (e0.inv_z + u * (e1.inv_z - e0.inv_z));
-                let s = (u * e1.inv_z * depth).clamp(0.0, 1.0);
-                // The segment's nearest point may lie well in front of the pixel
-                // it crosses here: tested again at its depth there.
-                if depth > hide[k] {
-                    continue;
-                }
-                let mask = match (inside, overlap) {
-                    (true, _) => u64::MAX,
-                    (false, Overlap::Masks) => edges.mask_at(&dist, crossing),
-                    (false, Overlap::Alpha) => 0,
-                };
-                // Once the pixel's mask is full its depth bound stays: every
-                // segment wholly beyond the candidates that filled it is hidden,
-                // whatever nearer ones arrive later.
-                if taken[k] != u64::MAX {
-                    taken[k] |= mask;
-                    farthest[k] = farthest[k].max(depth);
-                    if cull_hidden && taken[k] == u64::MAX {
-                        hide[k] = hide[k].min(farthest[k]);
-                        let t = x as usize / TILE;
-                        tile_open[t] -= 1;
-                        if tile_open[t] == 0 {
-                            tile_hide[t] = tile_hidden_beyond(&hide, w as usize, t);
+        for (j, seg) in run_segments.iter().enumerate() {
+            let segment = run * RUN + j;
+            let Some((a, b)) = ends[j] else {
+                continue;
+            };
+            if tiles_hide(&tile_hide, seg) {
+                continue;
+            }
+            let Some(piece) = piece_from(a, b) else {
+                continue;
+            };
+            let (e0, e1) = (piece.e0, piece.e1);
+            let (lo, hi) = bounds_of(&piece.footprint, &e0, &e1);
+            let xa = lo.x.floor().max(0.0) as u32;
+            let xb = (hi.x.floor() as i64).min(w as i64 - 1);
+            let ya = (lo.y.floor().max(y0 as f32)) as u32;
+            let yb = (hi.y.floor() as i64).min(y1 as i64 - 1);
+            if xb < xa as i64 || yb < ya as i64 {
+                continue;
+            }
+            let nearest = seg.nearest;
+            let axis = e1.p - e0.p;
+            let axis_scaled = axis / axis.length_squared();
+            // Built at the first pixel that may still show the segment: half the
+            // segments a band meets are hidden at every pixel, and cost no edges.
+            let mut edges = None;
+            let sides = piece.footprint.sides();
+            let owned = piece.owned_columns();
+            for y in ya..=yb as u32 {
+                let line = ((y - y0) * w) as usize;
+                let (xa, xb) = sides.columns(y as f32, xa, xb as u32);
+                let (xa, xb) = owned.columns(y as f32, xa, xb);
+                for x in xa..=xb {
+                    let k = line + x as usize;
+                    if nearest > hide[k] {
+                        continue;
+                    }
+                    let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                    if !piece.owns(c) {
+                        continue;
+                    }
+                    let edges = edges.get_or_insert_with(|| piece.edges());
+                    let dist = edges.distances(x as i32, y as i32);
+                    let (inside, crossing) = match edges.side_at(&dist) {
+                        footprint::PixelSide::Outside => continue,
+                        footprint::PixelSide::Inside => (true, 0),
+                        footprint::PixelSide::Boundary(crossing) => (false, crossing),
+                    };
+                    // Where along the segment the pixel centre lies: on screen, then in
+                    // 3D by perspective (1/z is linear on screen).
+                    let u = (c - e0.p).dot(axis_scaled).clamp(0.0, 1.0);
+                    let depth = 1.0 / (e0.inv_z + u * (e1.inv_z - e0.inv_z));
+                    let s = (u * e1.inv_z * depth).clamp(0.0, 1.0);
+                    // The segment's nearest point may lie well in front of the pixel
+                    // it crosses here: tested again at its depth there.
+                    if depth > hide[k] {
+                        continue;
+                    }
+                    let mask = match (inside, overlap) {
+                        (true, _) => u64::MAX,
+                        (false, Overlap::Masks) => edges.mask_at(&dist, crossing),
+                        (false, Overlap::Alpha) => 0,
+                    };
+                    // Once the pixel's mask is full its depth bound stays: every
+                    // segment wholly beyond the candidates that filled it is hidden,
+                    // whatever nearer ones arrive later.
+                    if taken[k] != u64::MAX {
+                        taken[k] |= mask;
+                        farthest[k] = farthest[k].max(depth);
+                        if cull_hidden && taken[k] == u64::MAX {
+                            hide[k] = hide[k].min(farthest[k]);
+                            let t = x as usize / TILE;
+                            tile_open[t] -= 1;
+                            if tile_open[t] == 0 {
+                                tile_hide[t] = tile_hidden_beyond(&hide, w as usize, t);
+                            }
                         }
                     }
+                    stats.candidates += 1;
+                    let coverage = if inside {
+                        1.0
+                    } else {
+                        edges.area_at(x as i32, y as i32, &dist, crossing)
+                    };
+                    // Nothing covered, nothing to composite (its mask, if any, has
+                    // taken its positions already, as it would have done there).
+                    if coverage <= 0.0 {
+                        continue;
+                    }
+                    cands.push(Candidate {
+                        mask,
+                        pixel: k as u32,
+                        depth,
+                        segment: segment as u32,
+                        s,
+                        coverage,
+                    });
                 }
-                stats.candidates += 1;
-                let coverage = if inside {
-                    1.0
-                } else {
-                    edges.area_at(x as i32, y as i32, &dist, crossing)
-                };
-                // Nothing covered, nothing to composite (its mask, if any, has
-                // taken its positions already, as it would have done there).
-                if coverage <= 0.0 {
-                    continue;
-                }
-                cands.push(Candidate {
-                    mask,
-                    pixel: k as u32,
-                    depth,
-                    segment: segment as u32,
-                    s,
-                    coverage,
-                });
             }
         }
     }
-
     // By pixel (counting sort), then front to back within each pixel; ties go by
     // segment, so the order never depends on threads.
     let mut first = vec![0u32; pixels + 1];
