@@ -218,7 +218,7 @@ impl Footprint {
             // Inside: d.perp_dot(p − a) ≥ 0, i.e. n·p + c ≥ 0 with n = (−d.y, d.x).
             let len = d.length();
             if len > 0.0 {
-                let n = Vec2::new(-d.y, d.x) / len;
+                let n = Vec2::new(-d.y, d.x) * (1.0 / len);
                 e.normal[k] = n;
                 e.offset[k] = -n.dot(a);
                 e.reach[k] = 0.5 * (n.x.abs() + n.y.abs());
@@ -239,7 +239,7 @@ impl Footprint {
         let (c, d) = (self.v[j], self.v[(j + 1) % 4]);
         let (r, q) = (b - a, d - c);
         let denom = r.perp_dot(q);
-        if denom.abs() > 1e-12 * r.length() * q.length() {
+        if denom.abs() > 1e-12 * (r.length_squared() * q.length_squared()).sqrt() {
             let t = (c - a).perp_dot(q) / denom;
             let apex = a + r * t;
             // Towards the quad from the apex: to the midpoint of the sides.
@@ -562,11 +562,12 @@ struct HalfPlane {
 impl HalfPlane {
     fn new(n: Vec2) -> Self {
         let (a, b) = (n.x.abs().max(n.y.abs()), n.x.abs().min(n.y.abs()));
+        let inv_a = 1.0 / a;
         Self {
             h: 0.5 * (a + b),
             b,
-            inv_a: 1.0 / a,
-            inv_2ab: if b < 1e-6 { 0.0 } else { 1.0 / (2.0 * a * b) },
+            inv_a,
+            inv_2ab: if b < 1e-6 { 0.0 } else { 0.5 * inv_a / b },
         }
     }
 
