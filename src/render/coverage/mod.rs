@@ -28,14 +28,21 @@
 //! same for any thread count.
 //! Because a band meets each pixel's fur roughly front to back, it can drop the
 //! segments that fur in front already hides whole: on paper.toml 1.34 M candidate
-//! pixels instead of 3.43 M, for the same fragments. Bands hand back compact
-//! pending fragments, and each `Fragment` is built once, in its place in the frame.
+//! pixels instead of 3.43 M, for the same fragments. A band keeps per pixel the
+//! depth beyond which it is hidden, and per tile of `TILE` columns the farthest
+//! of those, so a segment beyond every tile it reaches is dropped before its
+//! points are read (on paper.toml 185 k of the 509 k a band meets). Depths are
+//! view depths (along the camera's axis): along one pixel's ray they order as
+//! distances do, and they come from the interpolated 1/z with no square root.
+//! Bands hand back compact pending fragments, and each `Fragment` is built once,
+//! in its place in the frame.
 //!
 //! Memory: every fur point projected, with its joint (32 bytes per point), what
-//! each pixel centre sees of the skin (~40 bytes per pixel), the segment order (16
-//! bytes per segment in front of the skin, while binning), the bins (12 bytes per
-//! segment and band it touches), one band's sort keys, candidates and a copy of its
-//! segments at a time per thread, 16 bytes per pending fragment, the mask table
+//! each pixel centre sees of the skin (~40 bytes per pixel), the segment order (20
+//! bytes per segment in front of the skin, while binning), the bins (16 bytes per
+//! segment and band it touches), one band's sort keys, candidates, per-pixel and
+//! per-tile depth bounds and a copy of its segments at a time per thread, 16 bytes
+//! per pending fragment, the mask table
 //! (256 KB, once per process), and at most `MAX_FRAGMENTS` hair fragments per pixel
 //! in the output. The output may be built in the memory of the last frame's
 //! (`rasterise_reusing`).
