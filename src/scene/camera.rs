@@ -101,16 +101,21 @@ impl CameraRays {
 mod tests {
     use super::*;
 
-    #[test]
-    fn projection_with_depth_agrees_with_projection_and_view_depth() {
-        let cam = Camera {
+    /// A camera off every axis, on a non-square image.
+    fn off_axis_camera() -> Camera {
+        Camera {
             position: Vec3::new(1.0, 2.0, 5.0),
             target: Vec3::ZERO,
             up: Vec3::Y,
             fov_deg: 40.0,
             width: 320,
             height: 200,
-        };
+        }
+    }
+
+    #[test]
+    fn projection_with_depth_agrees_with_projection_and_view_depth() {
+        let cam = off_axis_camera();
         let rays = cam.rays();
         for k in 0..200 {
             let t = k as f32 * 0.1;
@@ -128,14 +133,7 @@ mod tests {
 
     #[test]
     fn centre_pixel_looks_at_the_target_and_projection_inverts_it() {
-        let cam = Camera {
-            position: Vec3::new(1.0, 2.0, 5.0),
-            target: Vec3::ZERO,
-            up: Vec3::Y,
-            fov_deg: 40.0,
-            width: 320,
-            height: 200,
-        };
+        let cam = off_axis_camera();
         let rays = cam.rays();
         let d = rays.direction(160.0, 100.0);
         assert!(d.dot((cam.target - cam.position).normalize()) > 0.99999);
