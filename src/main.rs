@@ -10,6 +10,12 @@ mod report_cli;
 use clap::{Parser, Subcommand};
 use furgather::{Aov, Error, Preset, Renderer};
 
+/// mimalloc keeps the pages of freed blocks for the next frame's, where glibc's
+/// malloc hands large ones back and faults them in again: a coverage frame
+/// allocates some 60 MB of scratch (`bench`, measured side by side).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(
     name = "furgather",
