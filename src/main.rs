@@ -12,7 +12,8 @@ use furgather::{Aov, Error, Preset, Renderer};
 
 /// mimalloc keeps the pages of freed blocks for the next frame's, where glibc's
 /// malloc hands large ones back and faults them in again: a coverage frame
-/// allocates some 60 MB of scratch (`bench`, measured side by side).
+/// allocates tens of megabytes of scratch and its fragment list (`bench` on
+/// paper.toml, side by side: 119–122 → 103–106 ms).
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
