@@ -13,8 +13,6 @@ use glam::{Vec2, Vec4};
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Footprint {
     pub v: [Vec2; 4],
-    /// The edges across the ends: at the first point, then at the second.
-    pub ends: [u8; 2],
 }
 
 /// Sub-pixel positions of a coverage mask: 8 rows of 8, row r at y = (r + ½)/8 and
@@ -103,7 +101,7 @@ impl Footprint {
         if area == 0.0 || !area.is_finite() {
             return None;
         }
-        Some(Self { v, ends: [3, 1] })
+        Some(Self { v })
     }
 
     #[cfg(test)]
@@ -204,12 +202,11 @@ impl Footprint {
             mask_flip: [0.0; 4],
             half_plane: [HalfPlane::default(); 4],
             table: mask_table(),
-            long: [0, 2],
             apex: None,
             lanes: Lanes::default(),
         };
         for k in 0..4 {
-            if (0..2).any(|end| open[end] && self.ends[end] as usize == k) {
+            if (0..2).any(|end| open[end] && Self::ENDS[end] == k) {
                 e.offset[k] = f32::INFINITY;
                 continue;
             }
@@ -233,8 +230,7 @@ impl Footprint {
         }
         // Where the long sides meet, beyond the narrow end, is the apex of the
         // wedge they bound.
-        e.long = self.long_sides();
-        let [i, j] = e.long;
+        let [i, j] = Self::LONG;
         let (a, b) = (self.v[i], self.v[(i + 1) % 4]);
         let (c, d) = (self.v[j], self.v[(j + 1) % 4]);
         let (r, q) = (b - a, d - c);
@@ -274,17 +270,14 @@ struct Side {
 }
 
 impl Footprint {
+    /// The edges across the ends, at the first point and at the second, as
+    /// `segment` winds the quad (first end, side, second end, side).
+    const ENDS: [usize; 2] = [3, 1];
     /// The two long sides: the edges joining the ends.
-    fn long_sides(&self) -> [usize; 2] {
-        if self.ends.contains(&0) {
-            [1, 3]
-        } else {
-            [0, 2]
-        }
-    }
+    const LONG: [usize; 2] = [0, 2];
 
     pub fn sides(&self) -> Sides {
-        Sides(self.long_sides().map(|k| {
+        Sides(Self::LONG.map(|k| {
             let (a, b) = (self.v[k], self.v[(k + 1) % 4]);
             let dxdy = (b.x - a.x) / (b.y - a.y);
             // Inside is d.perp_dot(p − a) ≥ 0 for d = b − a: x ≥ x(y) when d.y < 0.
@@ -345,9 +338,8 @@ pub struct Edges {
     /// Each edge's `HalfPlane`, for the area it leaves of a pixel it crosses.
     half_plane: [HalfPlane; 4],
     table: &'static [u64],
-    /// The two long sides, and where their lines meet with the direction from there
-    /// towards the quad (None when they are parallel).
-    long: [usize; 2],
+    /// Where the long sides' lines (`Footprint::LONG`) meet, with the direction
+    /// from there towards the quad (None when they are parallel).
     apex: Option<(Vec2, Vec2)>,
     /// The normals, offsets and reaches again, an edge per lane, so that a
     /// pixel's four distances and its side of each edge take one vector operation.
@@ -426,7 +418,7 @@ impl Edges {
     /// that cross it (`side_at`).
     #[inline]
     pub fn area_at(&self, x: i32, y: i32, dist: &[f32; 4], crossing: u8) -> f32 {
-        let [i, j] = self.long;
+        let [i, j] = Footprint::LONG;
         if crossing.count_ones() == 1 {
             let k = crossing.trailing_zeros() as usize;
             return self.half_plane[k].area(dist[k]);

@@ -184,7 +184,7 @@ struct Pending {
 /// What a pixel centre sees without the hair: its ray direction and skin hit.
 type Centre = (Vec3, Option<crate::accel::Hit>);
 
-/// Every fur point on the image with its `joint`, for `footprint_of`: strands in
+/// Every fur point on the image with its `joint`, for `piece_from`: strands in
 /// runs, each run's points projected and then joined while they are at hand.
 fn project_points(scene: &Scene, rays: &crate::scene::camera::CameraRays) -> Vec<ScreenPoint> {
     const RUN: usize = 512;
@@ -228,24 +228,14 @@ fn project_points(scene: &Scene, rays: &crate::scene::camera::CameraRays) -> Vec
     screen
 }
 
-/// The footprint of the segment from point `i` to `i + 1`, None when an end is
+/// The footprint of the segment between points `a` and `b`, None when an end is
 /// behind the camera or it has no area.
 #[inline]
-fn footprint_of(screen: &[ScreenPoint], i: usize) -> Option<(Footprint, ScreenPoint, ScreenPoint)> {
-    footprint_from(screen[i], screen[i + 1])
-}
-
-/// `footprint_of` from the segment's two points.
-#[inline]
-fn footprint_from(a: ScreenPoint, b: ScreenPoint) -> Option<(Footprint, ScreenPoint, ScreenPoint)> {
+fn footprint_of(a: ScreenPoint, b: ScreenPoint) -> Option<Footprint> {
     if a.inv_z <= 0.0 || b.inv_z <= 0.0 {
         return None;
     }
-    Some((
-        Footprint::segment(a.p, a.radius_px, b.p, b.radius_px)?,
-        a,
-        b,
-    ))
+    Footprint::segment(a.p, a.radius_px, b.p, b.radius_px)
 }
 
 /// A strand that bends by less than this at a point (cosine of the angle on
@@ -375,8 +365,11 @@ impl OwnedColumns {
 /// for `footprint_of`.
 #[inline]
 fn piece_from(a: ScreenPoint, b: ScreenPoint) -> Option<Piece> {
-    let (footprint, e0, e1) = footprint_from(a, b)?;
-    Some(Piece { footprint, e0, e1 })
+    Some(Piece {
+        footprint: footprint_of(a, b)?,
+        e0: a,
+        e1: b,
+    })
 }
 
 /// The bounds of every pixel whose centre a segment may own: its footprint's,
@@ -422,11 +415,12 @@ pub fn rasterise_reusing(
 /// Columns per tile of the farthest-skin grid (a tile is a band's rows high).
 const TILE: usize = 8;
 
-/// Whether a segment whose nearest point is `nearest` away lies behind the skin
-/// over columns `xa..=xb` of one band, given the farthest skin per tile of that
-/// band's rows (`far`).
-fn behind_skin(far: &[f32], xa: usize, xb: usize, nearest: f32) -> bool {
-    far[xa / TILE..=xb / TILE].iter().all(|&f| f < nearest)
+/// Whether a segment whose nearest depth is `nearest` is hidden over columns
+/// `xa..=xb` of one band, given per tile of that band's rows the depth beyond
+/// which all of it is hidden (`beyond`: the farthest skin while binning, the
+/// band's `tile_hide` while rasterising).
+fn hidden_over_tiles(beyond: &[f32], xa: usize, xb: usize, nearest: f32) -> bool {
+    beyond[xa / TILE..=xb / TILE].iter().all(|&f| f < nearest)
 }
 
 /// As `rasterise`; with `cull_hidden` false every pixel a footprint touches in
@@ -501,7 +495,8 @@ fn rasterise_all(
         .fold(Vec::new, |mut order: Vec<Binned>, s| {
             let range = fur.point_range(s);
             for i in range.start..range.end.saturating_sub(1) {
-                let Some((footprint, e0, e1)) = footprint_of(&screen, i) else {
+                let (e0, e1) = (screen[i], screen[i + 1]);
+                let Some(footprint) = footprint_of(e0, e1) else {
                     continue;
                 };
                 let (lo, hi) = bounds_of(&footprint, &e0, &e1);
@@ -515,7 +510,7 @@ fn rasterise_all(
                 let nearest = 1.0 / e0.inv_z.max(e1.inv_z);
                 let hidden = (first..=last).all(|band| {
                     let row = &skin_far[band as usize * tiles_x..][..tiles_x];
-                    behind_skin(row, xa, xb, nearest)
+                    hidden_over_tiles(row, xa, xb, nearest)
                 });
                 if hidden {
                     continue;
@@ -836,7 +831,7 @@ fn rasterise_band(
     // Per tile of the band (`TILE` columns of its rows), the depth beyond which
     // all of it is hidden: its farthest skin, until every pixel's mask is full,
     // then the farthest of the skin or fur bound of each pixel. A segment beyond
-    // that over every tile its bounds reach is dropped before it is projected.
+    // that over every tile its bounds reach is dropped before its points are read.
     let mut tile_hide = skin_far.to_vec();
     let rows = (y1 - y0) as usize;
     let mut tile_open: Vec<usize> = (0..tile_hide.len())
@@ -849,8 +844,8 @@ fn rasterise_band(
     // Whether a segment is beyond every tile its columns reach (`tile_hide` only
     // ever comes nearer, so a segment found hidden stays hidden).
     let tiles_hide = |tile_hide: &[f32], seg: &BandSegment| {
-        let (ta, tb) = (seg.columns.0 as usize / TILE, seg.columns.1 as usize / TILE);
-        tile_hide[ta..=tb].iter().all(|&f| f < seg.nearest)
+        let (xa, xb) = seg.columns;
+        hidden_over_tiles(tile_hide, xa as usize, xb as usize, seg.nearest)
     };
     // A band meets its segments in no order of theirs, so each one's points are
     // a cache miss: they are read for a run of segments at a time, in a loop of
@@ -1263,7 +1258,7 @@ mod tests {
             } else {
                 v
             };
-            let quad = Footprint { v, ends: [3, 1] };
+            let quad = Footprint { v };
             for (i, want) in want.iter_mut().enumerate() {
                 *want += quad.area_in_pixel((i % 96) as i32, (i / 96) as i32);
             }
