@@ -10,10 +10,15 @@
 
 use glam::{Vec2, Vec3};
 
+use rayon::prelude::*;
+
+use super::band::TILE;
+use super::{Centre, BAND_ROWS};
 use crate::accel::triangle;
 use crate::accel::Hit;
+use crate::accel::SceneAccel;
 use crate::scene::camera::CameraRays;
-use crate::scene::TriMesh;
+use crate::scene::{Scene, TriMesh};
 
 /// The skin's triangles by band of rows.
 pub struct TriangleBins {
@@ -164,6 +169,154 @@ impl ScreenEdges {
                 .any(|&(start, dir)| dir.perp_dot(c - start) < -Self::SLACK_PX)
         })
     }
+}
+
+/// What every pixel centre sees without the hair, found band by band in parallel:
+/// the skin's depth there culls the hair behind it.
+pub(super) struct SkinPass {
+    /// Per pixel (row-major), its centre's ray direction and skin hit.
+    pub(super) centre: Vec<Centre>,
+    /// Per pixel, the skin's view depth (infinite where it shows none).
+    pub(super) depth: Vec<f32>,
+    /// Per band, per tile of `TILE` columns of its rows, the farthest `depth`: a
+    /// segment nearer nowhere than that is behind the skin wherever its bounds
+    /// reach there.
+    farthest: Vec<f32>,
+    tiles_x: usize,
+    /// Rays traced (where the triangles could not be projected).
+    pub(super) rays_traced: u64,
+    /// Triangle tests of the raster.
+    pub(super) triangle_tests: u64,
+}
+
+impl SkinPass {
+    /// `farthest` over the tiles of one band.
+    pub(super) fn band_farthest(&self, band: usize) -> &[f32] {
+        &self.farthest[band * self.tiles_x..][..self.tiles_x]
+    }
+}
+
+pub(super) fn skin_pass(scene: &Scene, accel: &SceneAccel, rays: &CameraRays) -> SkinPass {
+    let (w, h) = (rays.width, rays.height);
+    let bands = h.div_ceil(BAND_ROWS) as usize;
+    let band_pixels = (BAND_ROWS * w) as usize;
+    let bins = scene
+        .skin
+        .as_ref()
+        .filter(|_| accel.skin.is_some())
+        .and_then(|mesh| TriangleBins::new(mesh, rays, BAND_ROWS));
+    let view = SkinView {
+        bounds: screen_bounds(scene.skin.as_ref(), rays),
+        bins: bins.as_ref(),
+    };
+    let tiles_x = (w as usize).div_ceil(TILE);
+    let view_axis = -rays.world_from_camera.z_axis;
+    let mut centre: Vec<Centre> = vec![(Vec3::ZERO, None); (w * h) as usize];
+    let mut depth = vec![f32::INFINITY; (w * h) as usize];
+    let mut farthest = vec![f32::NEG_INFINITY; tiles_x * bands];
+    let (rays_traced, triangle_tests) = centre
+        .par_chunks_mut(band_pixels)
+        .zip(depth.par_chunks_mut(band_pixels))
+        .zip(farthest.par_chunks_mut(tiles_x))
+        .enumerate()
+        .map(|(band, ((out, depth), far))| {
+            let counts = skin_band(scene, accel, rays, view, band as u32, out);
+            for (d_row, row) in depth.chunks_mut(w as usize).zip(out.chunks(w as usize)) {
+                for (x, (d, (dir, hit))) in d_row.iter_mut().zip(row).enumerate() {
+                    *d = hit
+                        .as_ref()
+                        .map_or(f32::INFINITY, |h| h.t() * dir.dot(view_axis));
+                    far[x / TILE] = far[x / TILE].max(*d);
+                }
+            }
+            counts
+        })
+        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    SkinPass {
+        centre,
+        depth,
+        farthest,
+        tiles_x,
+        rays_traced,
+        triangle_tests,
+    }
+}
+
+/// Where a band finds the skin: the screen bounds it can appear in, and its
+/// triangles by band (None: trace a ray per pixel centre instead).
+#[derive(Clone, Copy)]
+struct SkinView<'a> {
+    bounds: (Vec2, Vec2),
+    bins: Option<&'a TriangleBins>,
+}
+
+/// What the pixel centres of `band` see of the skin, into `out` (the band's
+/// pixels, row-major). Returns (rays traced, triangle tests).
+fn skin_band(
+    scene: &Scene,
+    accel: &SceneAccel,
+    rays: &CameraRays,
+    skin: SkinView<'_>,
+    band: u32,
+    out: &mut [Centre],
+) -> (u64, u64) {
+    let w = rays.width as usize;
+    let y0 = band * BAND_ROWS;
+    // Row by row: a pixel's (x, y) from its index would cost two divisions each.
+    for (r, row) in out.chunks_mut(w).enumerate() {
+        let y = (y0 + r as u32) as f32 + 0.5;
+        for (x, slot) in row.iter_mut().enumerate() {
+            *slot = (rays.direction(x as f32 + 0.5, y), None);
+        }
+    }
+    match (skin.bins, scene.skin.as_ref()) {
+        (Some(bins), Some(mesh)) => (0, bins.band_hits(mesh, rays, band, out)),
+        _ => {
+            let mut traced = 0;
+            let (lo, hi) = skin.bounds;
+            for (r, row) in out.chunks_mut(w).enumerate() {
+                let y = (y0 + r as u32) as f32 + 0.5;
+                for (x, (dir, hit)) in row.iter_mut().enumerate() {
+                    let c = Vec2::new(x as f32 + 0.5, y);
+                    if c.cmplt(lo).any() || c.cmpgt(hi).any() {
+                        continue;
+                    }
+                    traced += 1;
+                    *hit = accel.skin_closest(rays.origin, *dir);
+                }
+            }
+            (traced, 0)
+        }
+    }
+}
+
+/// Where on the image the skin can appear: its bounding box's projection, padded
+/// by a pixel (everything when a corner is behind the camera; nothing without skin).
+fn screen_bounds(skin: Option<&crate::scene::TriMesh>, rays: &CameraRays) -> (Vec2, Vec2) {
+    let Some(mesh) = skin.filter(|m| !m.positions.is_empty()) else {
+        return (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+    };
+    let (mut lo3, mut hi3) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    for p in &mesh.positions {
+        lo3 = lo3.min(*p);
+        hi3 = hi3.max(*p);
+    }
+    let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+    for k in 0..8 {
+        let corner = Vec3::new(
+            if k & 1 == 0 { lo3.x } else { hi3.x },
+            if k & 2 == 0 { lo3.y } else { hi3.y },
+            if k & 4 == 0 { lo3.z } else { hi3.z },
+        );
+        match rays.project(corner) {
+            Some((x, y)) if rays.view_depth(corner) > 0.0 => {
+                lo = lo.min(Vec2::new(x, y));
+                hi = hi.max(Vec2::new(x, y));
+            }
+            _ => return (Vec2::splat(f32::NEG_INFINITY), Vec2::splat(f32::INFINITY)),
+        }
+    }
+    (lo - Vec2::ONE, hi + Vec2::ONE)
 }
 
 #[cfg(test)]

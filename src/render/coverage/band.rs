@@ -1,0 +1,415 @@
+//! One band of rows: its segments sorted nearest first, drawn into candidate
+//! pixels with their exact areas and masks (dropping what the fur in front already
+//! hides whole), and each pixel's candidates resolved front to back into pending
+//! fragments. A band reads nothing another band writes, so bands run in parallel
+//! and give the same result on any thread count.
+
+use glam::Vec2;
+
+use super::footprint;
+use super::piece::{bounds_of, piece_from, ScreenPoint};
+use super::{CoverageStats, Overlap, Pending, BAND_ROWS, MAX_FRAGMENTS, OPAQUE};
+use crate::scene::camera::CameraRays;
+
+/// A segment as a band receives it: first point, strand, and its nearest depth.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct BandSegment {
+    pub(super) point: u32,
+    pub(super) strand: u32,
+    pub(super) nearest: f32,
+    /// The first and last columns its bounds reach.
+    pub(super) columns: (u16, u16),
+}
+
+/// A pixel one segment's footprint covers, before compositing: its exact area
+/// is computed while the footprint's edges are at hand, so compositing reads
+/// only this.
+#[derive(Clone, Copy, Debug)]
+struct Candidate {
+    /// The footprint's mask in the pixel (all set where it covers the pixel whole;
+    /// none under alpha compositing).
+    mask: u64,
+    pixel: u32,
+    /// View depth (along the camera's axis) of the segment's axis where it is
+    /// nearest the pixel centre: along one pixel's ray it orders as distance
+    /// does, and it needs no square root.
+    depth: f32,
+    /// Index into the band's segments (`BandInput::segments`).
+    segment: u32,
+    /// Fraction along the segment (in 3D) nearest the pixel centre.
+    s: f32,
+    /// Area of the pixel the footprint covers.
+    coverage: f32,
+}
+
+/// Columns per tile of the farthest-skin grid (a tile is a band's rows high).
+pub(super) const TILE: usize = 8;
+
+/// Whether a segment whose nearest depth is `nearest` is hidden over columns
+/// `xa..=xb` of one band, given per tile of that band's rows the depth beyond
+/// which all of it is hidden (`beyond`: the farthest skin while binning, the
+/// band's `tile_hide` while rasterising).
+pub(super) fn hidden_over_tiles(beyond: &[f32], xa: usize, xb: usize, nearest: f32) -> bool {
+    beyond[xa / TILE..=xb / TILE].iter().all(|&f| f < nearest)
+}
+
+/// A distance's bits, which order as distances do: every distance not above 0
+/// (the eye within a strand's radius, −0, NaN) reads +0, since `f32::max` may keep
+/// a −0 whose bits would sort it last.
+pub(super) fn distance_bits(d: f32) -> u32 {
+    if d > 0.0 {
+        d.to_bits()
+    } else {
+        0
+    }
+}
+
+/// Sorts a band's segments by distance, stably: they arrive by point, so this is
+/// the total order (nearest, point). By keys of distance bits (`distance_bits`)
+/// and place, a byte of the distance at a time from the lowest (a radix sort:
+/// each pass keeps the order of the last among equal bytes), skipping the bytes
+/// all keys share — the exponent's, mostly. On paper.toml 49 M instructions a
+/// frame where the comparison sort of the keys took 79 M, and no mispredicted
+/// branches.
+pub(super) fn sort_by_nearest(segments: &mut [BandSegment]) {
+    let n = segments.len();
+    let mut keys: Vec<u64> = segments
+        .iter()
+        .enumerate()
+        .map(|(n, s)| (distance_bits(s.nearest) as u64) << 32 | n as u64)
+        .collect();
+    let mut spare = vec![0u64; n];
+    for shift in [32, 40, 48, 56] {
+        let byte = |key: u64| ((key >> shift) & 0xFF) as usize;
+        let mut starts = [0usize; 256];
+        for &key in &keys {
+            starts[byte(key)] += 1;
+        }
+        if starts.contains(&n) {
+            continue;
+        }
+        let mut next = 0;
+        for slot in starts.iter_mut() {
+            (*slot, next) = (next, next + *slot);
+        }
+        for &key in &keys {
+            let slot = &mut starts[byte(key)];
+            spare[*slot] = key;
+            *slot += 1;
+        }
+        std::mem::swap(&mut keys, &mut spare);
+    }
+    let by_point = segments.to_vec();
+    for (slot, key) in segments.iter_mut().zip(keys) {
+        *slot = by_point[(key & u32::MAX as u64) as usize];
+    }
+}
+
+/// How a band composites: the overlap rule, and whether hidden segments are culled.
+#[derive(Clone, Copy)]
+pub(super) struct How {
+    pub(super) overlap: Overlap,
+    pub(super) cull_hidden: bool,
+}
+
+/// What one band rasterises: its segments (nearest first), the projected points,
+/// and the skin's distance per pixel and farthest per tile of its rows.
+pub(super) struct BandInput<'a> {
+    pub(super) band: u32,
+    pub(super) segments: &'a [BandSegment],
+    pub(super) screen: &'a [ScreenPoint],
+    pub(super) skin_t: &'a [f32],
+    pub(super) skin_far: &'a [f32],
+}
+
+pub(super) fn rasterise_band(
+    rays: &CameraRays,
+    input: BandInput<'_>,
+    how: How,
+) -> (Vec<u32>, Vec<Pending>, CoverageStats) {
+    let How {
+        overlap,
+        cull_hidden,
+    } = how;
+    let BandInput {
+        band,
+        segments,
+        screen,
+        skin_t,
+        skin_far,
+    } = input;
+    let w = rays.width;
+    let y0 = band * BAND_ROWS;
+    let y1 = (y0 + BAND_ROWS).min(rays.height);
+    let pixels = ((y1 - y0) * w) as usize;
+    let mut stats = CoverageStats::default();
+
+    // Per pixel, the union of the masks taken so far and the farthest of their
+    // depths: once the union is full, a segment wholly farther than all of them is
+    // hidden there (compositing would stop before it), so it is not a candidate.
+    // Segments arrive nearest first, so most hidden ones are caught.
+    let mut taken = vec![0u64; pixels];
+    let mut farthest = vec![0.0f32; pixels];
+    // Per pixel, the depth beyond which it is hidden: its skin's, and once its
+    // mask is full the nearer of that and the fur's farthest. One load a visit.
+    let mut hide = skin_t.to_vec();
+    // Per tile of the band (`TILE` columns of its rows), the depth beyond which
+    // all of it is hidden: its farthest skin, until every pixel's mask is full,
+    // then the farthest of the skin or fur bound of each pixel. A segment beyond
+    // that over every tile its bounds reach is dropped before its points are read.
+    let mut tile_hide = skin_far.to_vec();
+    let rows = (y1 - y0) as usize;
+    let mut tile_open: Vec<usize> = (0..tile_hide.len())
+        .map(|t| rows * (TILE.min(w as usize - t * TILE)))
+        .collect();
+
+    // Candidates: every pixel a footprint covers and is not hidden in, with its
+    // depth, mask and exact area.
+    let mut cands: Vec<Candidate> = Vec::with_capacity(4 * segments.len());
+    // Whether a segment is beyond every tile its columns reach (`tile_hide` only
+    // ever comes nearer, so a segment found hidden stays hidden).
+    let tiles_hide = |tile_hide: &[f32], seg: &BandSegment| {
+        let (xa, xb) = seg.columns;
+        hidden_over_tiles(tile_hide, xa as usize, xb as usize, seg.nearest)
+    };
+    // A band meets its segments in no order of theirs, so each one's points are
+    // a cache miss: they are read for a run of segments at a time, in a loop of
+    // loads alone that keeps many misses in flight, before the run is drawn.
+    const RUN: usize = 32;
+    let mut ends = [None; RUN];
+    for (run, run_segments) in segments.chunks(RUN).enumerate() {
+        for (slot, seg) in ends.iter_mut().zip(run_segments) {
+            let i = seg.point as usize;
+            *slot = (!tiles_hide(&tile_hide, seg)).then(|| (screen[i], screen[i + 1]));
+        }
+        for (j, seg) in run_segments.iter().enumerate() {
+            let segment = run * RUN + j;
+            let Some((a, b)) = ends[j] else {
+                continue;
+            };
+            if tiles_hide(&tile_hide, seg) {
+                continue;
+            }
+            let Some(piece) = piece_from(a, b) else {
+                continue;
+            };
+            let (e0, e1) = (piece.e0, piece.e1);
+            let (lo, hi) = bounds_of(&piece.footprint, &e0, &e1);
+            let xa = lo.x.floor().max(0.0) as u32;
+            let xb = (hi.x.floor() as i64).min(w as i64 - 1);
+            let ya = (lo.y.floor().max(y0 as f32)) as u32;
+            let yb = (hi.y.floor() as i64).min(y1 as i64 - 1);
+            if xb < xa as i64 || yb < ya as i64 {
+                continue;
+            }
+            let nearest = seg.nearest;
+            let axis = e1.p - e0.p;
+            let axis_scaled = axis / axis.length_squared();
+            // Built at the first pixel that may still show the segment: half the
+            // segments a band meets are hidden at every pixel, and cost no edges.
+            let mut edges = None;
+            let sides = piece.footprint.sides();
+            let owned = piece.owned_columns();
+            for y in ya..=yb as u32 {
+                let line = ((y - y0) * w) as usize;
+                let (xa, xb) = sides.columns(y as f32, xa, xb as u32);
+                let (xa, xb) = owned.columns(y as f32, xa, xb);
+                for x in xa..=xb {
+                    let k = line + x as usize;
+                    if nearest > hide[k] {
+                        continue;
+                    }
+                    let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                    if !piece.owns(c) {
+                        continue;
+                    }
+                    let edges = edges.get_or_insert_with(|| piece.edges());
+                    let dist = edges.distances(x as i32, y as i32);
+                    let (inside, crossing) = match edges.side_at(&dist) {
+                        footprint::PixelSide::Outside => continue,
+                        footprint::PixelSide::Inside => (true, 0),
+                        footprint::PixelSide::Boundary(crossing) => (false, crossing),
+                    };
+                    // Where along the segment the pixel centre lies: on screen, then in
+                    // 3D by perspective (1/z is linear on screen).
+                    let u = (c - e0.p).dot(axis_scaled).clamp(0.0, 1.0);
+                    let depth = 1.0 / (e0.inv_z + u * (e1.inv_z - e0.inv_z));
+                    let s = (u * e1.inv_z * depth).clamp(0.0, 1.0);
+                    // The segment's nearest point may lie well in front of the pixel
+                    // it crosses here: tested again at its depth there.
+                    if depth > hide[k] {
+                        continue;
+                    }
+                    let mask = match (inside, overlap) {
+                        (true, _) => u64::MAX,
+                        (false, Overlap::Masks) => edges.mask_at(&dist, crossing),
+                        (false, Overlap::Alpha) => 0,
+                    };
+                    // Once the pixel's mask is full its depth bound stays: every
+                    // segment wholly beyond the candidates that filled it is hidden,
+                    // whatever nearer ones arrive later.
+                    if taken[k] != u64::MAX {
+                        taken[k] |= mask;
+                        farthest[k] = farthest[k].max(depth);
+                        if cull_hidden && taken[k] == u64::MAX {
+                            hide[k] = hide[k].min(farthest[k]);
+                            let t = x as usize / TILE;
+                            tile_open[t] -= 1;
+                            if tile_open[t] == 0 {
+                                tile_hide[t] = tile_hidden_beyond(&hide, w as usize, t);
+                            }
+                        }
+                    }
+                    stats.candidates += 1;
+                    let coverage = if inside {
+                        1.0
+                    } else {
+                        edges.area_at(x as i32, y as i32, &dist, crossing)
+                    };
+                    // Nothing covered, nothing to composite (its mask, if any, has
+                    // taken its positions already, as it would have done there).
+                    if coverage <= 0.0 {
+                        continue;
+                    }
+                    cands.push(Candidate {
+                        mask,
+                        pixel: k as u32,
+                        depth,
+                        segment: segment as u32,
+                        s,
+                        coverage,
+                    });
+                }
+            }
+        }
+    }
+    // By pixel (counting sort), then front to back within each pixel; ties go by
+    // segment, so the order never depends on threads.
+    let mut first = vec![0u32; pixels + 1];
+    for c in &cands {
+        first[c.pixel as usize + 1] += 1;
+    }
+    for k in 0..pixels {
+        first[k + 1] += first[k];
+    }
+    let mut sorted = vec![
+        Candidate {
+            mask: 0,
+            pixel: 0,
+            depth: 0.0,
+            segment: 0,
+            s: 0.0,
+            coverage: 0.0,
+        };
+        cands.len()
+    ];
+    let mut fill = first.clone();
+    for c in &cands {
+        let slot = &mut fill[c.pixel as usize];
+        sorted[*slot as usize] = *c;
+        *slot += 1;
+    }
+    drop(cands);
+
+    let mut counts = vec![0u32; pixels];
+    // At most one fragment per candidate, and one behind the hair per pixel.
+    let mut out = Vec::with_capacity(sorted.len() + pixels);
+    for (k, count) in counts.iter_mut().enumerate() {
+        let start = out.len();
+        let list = &mut sorted[first[k] as usize..first[k + 1] as usize];
+        list.sort_unstable_by_key(|c| (c.depth.to_bits(), c.segment));
+        let mut total = 0.0f32;
+        let mut taken = 0u64;
+        let mut kept = 0;
+        for c in list.iter() {
+            // Once the mask is full, every fragment behind sees nothing free.
+            if total >= OPAQUE || kept == MAX_FRAGMENTS || taken == u64::MAX {
+                break;
+            }
+            let (coverage, mask) = (c.coverage, c.mask);
+            let free = match overlap {
+                Overlap::Masks if mask != 0 => {
+                    let f = (mask & !taken).count_ones() as f32 / mask.count_ones() as f32;
+                    taken |= mask;
+                    f
+                }
+                // Thinner than the mask resolves: it sees what the mask leaves free.
+                Overlap::Masks => 1.0 - taken.count_ones() as f32 / 64.0,
+                Overlap::Alpha => 1.0 - total,
+            };
+            let weight = (coverage * free).min(1.0 - total);
+            if weight <= 1e-7 {
+                continue;
+            }
+            total += weight;
+            kept += 1;
+            let segment = &segments[c.segment as usize];
+            out.push(Pending {
+                weight,
+                s: c.s,
+                point: segment.point,
+                strand: segment.strand,
+            });
+        }
+        if kept == MAX_FRAGMENTS && total < OPAQUE {
+            stats.capped_pixels += 1;
+        }
+        stats.hair_fragments += kept as u64;
+        let rest = 1.0 - total;
+        if rest > 1e-6 {
+            out.push(Pending {
+                weight: rest,
+                s: 0.0,
+                point: (y0 * w) + k as u32,
+                strand: u32::MAX,
+            });
+        }
+        *count = (out.len() - start) as u32;
+    }
+    (counts, out, stats)
+}
+
+/// The depth beyond which everything in tile `t` of a band is hidden, given
+/// each of its pixels' (`hide`, rows of `w`): the farthest of those.
+fn tile_hidden_beyond(hide: &[f32], w: usize, t: usize) -> f32 {
+    let columns = t * TILE..(t * TILE + TILE).min(w);
+    let mut beyond = f32::NEG_INFINITY;
+    for row in hide.chunks(w) {
+        for &h in &row[columns.clone()] {
+            beyond = beyond.max(h);
+        }
+    }
+    beyond
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    #[test]
+    fn a_bands_segments_sort_nearest_first_with_ties_by_point() {
+        // Distances from a few values, so ties are common; negatives (the eye
+        // inside a strand's radius) all count as 0.
+        let mut rng = Rng::new(9);
+        let values = [-0.3, -0.0, 0.0, 0.5, 1.25, 1.25, 7.0];
+        let mut segments: Vec<BandSegment> = (0..5000)
+            .map(|n| BandSegment {
+                point: 3 * n + (rng.next_f32() * 3.0) as u32,
+                strand: n,
+                nearest: values[(rng.next_f32() * values.len() as f32) as usize % values.len()],
+                columns: (0, 0),
+            })
+            .collect();
+        let mut want = segments.clone();
+        let clamped = |d: f32| if d > 0.0 { d } else { 0.0 };
+        want.sort_by(|a, b| {
+            (clamped(a.nearest), a.point)
+                .partial_cmp(&(clamped(b.nearest), b.point))
+                .expect("no NaN")
+        });
+        sort_by_nearest(&mut segments);
+        let key = |s: &BandSegment| (s.nearest.to_bits(), s.point, s.strand);
+        assert!(segments.iter().map(key).eq(want.iter().map(key)));
+    }
+}

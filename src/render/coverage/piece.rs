@@ -1,0 +1,265 @@
+//! Segments on the image: every fur point projected once, the joints at which a
+//! strand's neighbouring segments are one ribbon (`joint`), and which pixels each
+//! segment owns near them (`Piece`), with the bounds that hold those pixels.
+
+use glam::Vec2;
+use rayon::prelude::*;
+
+use super::footprint::{self, Footprint};
+use crate::scene::camera::CameraRays;
+use crate::scene::Scene;
+
+/// A fur point on the image, projected once for both segments it ends: pixel
+/// position, 1/depth (which interpolates linearly on screen; 0 where the point is
+/// on or behind the camera plane), its radius in pixels, and its `joint`. Kept
+/// together since a band meets its segments in no order of theirs, and each
+/// array read there is a cache miss.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct ScreenPoint {
+    pub(super) p: Vec2,
+    pub(super) inv_z: f32,
+    pub(super) radius_px: f32,
+    pub(super) joint: Option<(Vec2, f32)>,
+}
+
+/// Every fur point on the image with its `joint`, for `piece_from`: strands in
+/// runs, each run's points projected and then joined while they are at hand.
+pub(super) fn project_points(scene: &Scene, rays: &CameraRays) -> Vec<ScreenPoint> {
+    const RUN: usize = 512;
+    let fur = &scene.fur;
+    let mut screen = vec![ScreenPoint::default(); fur.points.len()];
+    let strands = fur.strand_count();
+    let mut runs = Vec::with_capacity(strands.div_ceil(RUN));
+    let mut rest = screen.as_mut_slice();
+    for s0 in (0..strands).step_by(RUN) {
+        let s1 = (s0 + RUN).min(strands);
+        let points = (fur.first_point[s1] - fur.first_point[s0]) as usize;
+        let (run, next) = rest.split_at_mut(points);
+        runs.push((s0..s1, run));
+        rest = next;
+    }
+    runs.into_par_iter().for_each(|(run_strands, out)| {
+        let base = fur.first_point[run_strands.start] as usize;
+        for (n, slot) in out.iter_mut().enumerate() {
+            let (a, radius) = (fur.points[base + n], fur.radii[base + n]);
+            // Segments reaching behind the camera are left out rather than
+            // clipped: fur never straddles the eye in a look-development framing.
+            if let Some((x, y, z)) = rays.project_with_depth(a).filter(|q| q.2 > 1e-6) {
+                let inv_z = 1.0 / z;
+                *slot = ScreenPoint {
+                    p: Vec2::new(x, y),
+                    inv_z,
+                    radius_px: radius * rays.focal_px * inv_z,
+                    joint: None,
+                };
+            }
+        }
+        for strand in run_strands {
+            let range = fur.point_range(strand);
+            let local = range.start - base..range.end - base;
+            for j in local.clone() {
+                let joint = joint(out, &local, j);
+                out[j].joint = joint;
+            }
+        }
+    });
+    screen
+}
+
+/// The footprint of the segment between points `a` and `b`, None when an end is
+/// behind the camera or it has no area.
+#[inline]
+pub(super) fn footprint_of(a: ScreenPoint, b: ScreenPoint) -> Option<Footprint> {
+    if a.inv_z <= 0.0 || b.inv_z <= 0.0 {
+        return None;
+    }
+    Footprint::segment(a.p, a.radius_px, b.p, b.radius_px)
+}
+
+/// A strand that bends by less than this at a point (cosine of the angle on
+/// screen) is one ribbon there (`joint`).
+const JOINT_COS: f32 = 0.866_025_4;
+
+/// The most a strand's radius may change per pixel of its length on screen
+/// about a joint (`joint`).
+const MAX_TAPER: f32 = 0.25;
+
+/// The line splitting the pixels near point `j` of a strand (`range`) between
+/// the segments that meet there, as (unit normal, offset), positive on the tip's
+/// side: the bisector of their directions on screen. None where they are not one
+/// ribbon: at the strand's ends, behind the camera, at a pointed joint, or where
+/// it bends by more than `JOINT_COS` (the two quads then each keep their end).
+/// Both segments compute it from the same points in the same way, so they split
+/// the pixels between them exactly.
+fn joint(screen: &[ScreenPoint], range: &std::ops::Range<usize>, j: usize) -> Option<(Vec2, f32)> {
+    if j <= range.start || j + 1 >= range.end {
+        return None;
+    }
+    let (a, b, c) = (screen[j - 1], screen[j], screen[j + 1]);
+    let valid = |q: ScreenPoint| q.inv_z > 0.0 && q.radius_px.is_finite();
+    if !(valid(a) && valid(b) && valid(c) && b.radius_px > 0.0) {
+        return None;
+    }
+    let (l0, l1) = ((b.p - a.p).length(), (c.p - b.p).length());
+    // A strip run on past its end widens or narrows as it tapers: capped at a
+    // quarter pixel per pixel, so the bounds can allow for it (`bounds_of`).
+    let tapers = |l: f32, q: ScreenPoint| (q.radius_px - b.radius_px).abs() <= MAX_TAPER * l;
+    if !(l0 > 0.0 && l1 > 0.0 && tapers(l0, a) && tapers(l1, c)) {
+        return None;
+    }
+    let (d0, d1) = ((b.p - a.p) * (1.0 / l0), (c.p - b.p) * (1.0 / l1));
+    let cos = d0.dot(d1);
+    if cos.is_nan() || cos < JOINT_COS {
+        return None;
+    }
+    let m = (d0 + d1).try_normalize()?;
+    Some((m, -m.dot(b.p)))
+}
+
+/// A segment as the raster treats it: its footprint and end points (with the
+/// joints at which it continues into its neighbours as one ribbon, `joint`).
+pub(super) struct Piece {
+    pub(super) footprint: Footprint,
+    pub(super) e0: ScreenPoint,
+    pub(super) e1: ScreenPoint,
+}
+
+impl Piece {
+    /// Whether the pixel centred at `c` is this segment's, not a neighbour's.
+    #[inline]
+    pub(super) fn owns(&self, c: Vec2) -> bool {
+        let g = |j: Option<(Vec2, f32)>| j.map(|(m, o)| m.dot(c) + o);
+        g(self.e0.joint).is_none_or(|g| g >= 0.0) && g(self.e1.joint).is_none_or(|g| g < 0.0)
+    }
+
+    /// Where each joint's line crosses the rows, for `OwnedColumns`.
+    pub(super) fn owned_columns(&self) -> OwnedColumns {
+        let bound = |joint: Option<(Vec2, f32)>, sign: f32| {
+            let (m, o) = joint?;
+            // Owned where sign·(m·c + o) ≥ 0: c.x ≥ x(c.y) where sign·m.x > 0,
+            // else c.x ≤ x(c.y), x(c.y) = −(o + m.y·c.y)/m.x.
+            let mx = sign * m.x;
+            (mx.abs() >= 1e-6).then(|| JointBound {
+                x0: -o / m.x,
+                dxdy: -m.y / m.x,
+                lower: mx > 0.0,
+            })
+        };
+        OwnedColumns([bound(self.e0.joint, 1.0), bound(self.e1.joint, -1.0)])
+    }
+
+    /// The footprint's edges, open at the joints.
+    pub(super) fn edges(&self) -> footprint::Edges {
+        let open = [self.e0.joint.is_some(), self.e1.joint.is_some()];
+        self.footprint.edges_open(open)
+    }
+}
+
+/// A joint's line as the columns of pixel centres on one side of it:
+/// x(y) = x0 + y·dxdy, owned at and above it if `lower`, else at and below it.
+#[derive(Clone, Copy, Debug)]
+struct JointBound {
+    x0: f32,
+    dxdy: f32,
+    lower: bool,
+}
+
+/// The columns of a row whose pixel centres a segment may own (`Piece::owns`),
+/// by its joints' lines (none where a line runs too near vertical on screen to
+/// bound a row; `owns` decides those pixels alone).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct OwnedColumns([Option<JointBound>; 2]);
+
+impl OwnedColumns {
+    /// Of columns `xa..=xb` of row y, those whose centres may be owned, loosened
+    /// by a hundredth of a pixel for rounding, as `owns` decides exactly. Empty
+    /// as (1, 0).
+    #[inline]
+    pub(super) fn columns(&self, y: f32, xa: u32, xb: u32) -> (u32, u32) {
+        if xb < xa {
+            return (1, 0);
+        }
+        let (mut lo, mut hi) = (xa as f32, xb as f32);
+        let cy = y + 0.5;
+        for b in self.0.iter().flatten() {
+            // The column whose centre x + ½ is at the line.
+            let x = b.x0 + cy * b.dxdy - 0.5;
+            if b.lower {
+                lo = lo.max((x - 0.01).ceil());
+            } else {
+                hi = hi.min((x + 0.01).floor());
+            }
+        }
+        // lo and hi start as whole numbers and stay finite (`max` and `min` drop
+        // a NaN bound).
+        if lo > hi {
+            return (1, 0);
+        }
+        (lo as u32, hi as u32)
+    }
+}
+
+/// The segment between points `a` and `b` (in order along the strand), None as
+/// for `footprint_of`.
+#[inline]
+pub(super) fn piece_from(a: ScreenPoint, b: ScreenPoint) -> Option<Piece> {
+    Some(Piece {
+        footprint: footprint_of(a, b)?,
+        e0: a,
+        e1: b,
+    })
+}
+
+/// The bounds of every pixel whose centre a segment may own: its footprint's,
+/// and at a joint a box about the end holding the strip run on past it that far.
+/// Past a joint the strip reaches the squares of the pixels it owns there: those
+/// lie within 0.71/cos 15° of the bisector, whose corner on each side lies within
+/// w·tan 15° of the quad's, so within 0.3·w + 0.85 of the end along the axis,
+/// where the strip is at most w + ¼ of that wide (`MAX_TAPER`).
+#[inline]
+pub(super) fn bounds_of(footprint: &Footprint, e0: &ScreenPoint, e1: &ScreenPoint) -> (Vec2, Vec2) {
+    let (mut lo, mut hi) = footprint.bounds();
+    for end in [e0, e1] {
+        if end.joint.is_some() {
+            let half = Vec2::splat(1.4 * end.radius_px + 1.07);
+            lo = lo.min(end.p - half);
+            hi = hi.max(end.p + half);
+        }
+    }
+    (lo, hi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_gentle_bends_join_segments_into_one_ribbon() {
+        let at = |x: f32, y: f32| ScreenPoint {
+            p: Vec2::new(x, y),
+            inv_z: 0.25,
+            radius_px: 0.5,
+            joint: None,
+        };
+        let bend = |deg: f32| {
+            let t = deg.to_radians();
+            vec![
+                at(0.0, 0.0),
+                at(10.0, 0.0),
+                at(10.0 + 10.0 * t.cos(), 10.0 * t.sin()),
+            ]
+        };
+        assert!(joint(&bend(20.0), &(0..3), 1).is_some());
+        assert!(joint(&bend(40.0), &(0..3), 1).is_none());
+        // A strand's own ends are never joints.
+        assert!(joint(&bend(0.0), &(0..3), 0).is_none());
+        assert!(joint(&bend(0.0), &(0..3), 2).is_none());
+        // Nor is a point behind the camera, or one of no width.
+        let mut behind = bend(0.0);
+        behind[2].inv_z = 0.0;
+        assert!(joint(&behind, &(0..3), 1).is_none());
+        let mut pointed = bend(0.0);
+        pointed[1].radius_px = 0.0;
+        assert!(joint(&pointed, &(0..3), 1).is_none());
+    }
+}
