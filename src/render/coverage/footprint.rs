@@ -6,7 +6,7 @@
 
 use std::sync::OnceLock;
 
-use glam::{Vec2, Vec4};
+use glam::{BVec4A, Vec2, Vec4};
 
 /// A convex quad in pixel coordinates (x right, y down), vertices in the order that
 /// gives a positive shoelace area.
@@ -61,6 +61,7 @@ fn mask_table() -> &'static [u64] {
 /// reads it flipped (negated distance, complemented mask) since the table holds
 /// the half turn of normals with y > 0 (or y = 0, x > 0). Directions are binned
 /// by the pseudo-angle x/(|x| + y), which needs no trigonometry.
+#[cfg(test)]
 fn mask_direction(n: Vec2) -> (u32, bool) {
     let flip = n.y < 0.0 || (n.y == 0.0 && n.x < 0.0);
     let n = if flip { -n } else { n };
@@ -194,10 +195,115 @@ impl Footprint {
     /// meet at a gentle joint are one ribbon there, each extended past the joint,
     /// and the pixels near it are split between them by who owns their centres.
     pub fn edges_open(&self, open: [bool; 2]) -> Edges {
+        // The four edges a lane each: one square root and three divisions for
+        // all of them, where edge by edge it took four square roots and twenty
+        // divisions (~300 instructions a segment, 4% of a paper.toml frame). Each
+        // lane does the scalar arithmetic of `edges_open_scalar` in its order, so
+        // the results are the same bits (`vector_edges_are_the_scalar_ones`).
+        let v = self.v;
+        let ax = Vec4::new(v[0].x, v[1].x, v[2].x, v[3].x);
+        let ay = Vec4::new(v[0].y, v[1].y, v[2].y, v[3].y);
+        let (dx, dy) = (
+            Vec4::new(v[1].x, v[2].x, v[3].x, v[0].x) - ax,
+            Vec4::new(v[1].y, v[2].y, v[3].y, v[0].y) - ay,
+        );
+        // Inside: d.perp_dot(p − a) ≥ 0, i.e. n·p + c ≥ 0 with n = (−d.y, d.x).
+        let len = (dx * dx + dy * dy).sqrt();
+        let inv_len = Vec4::ONE / len;
+        let (nx, ny) = (-dy * inv_len, dx * inv_len);
+        let (abs_x, abs_y) = (nx.abs(), ny.abs());
+        // An open end, or a pointed one (zero width), excludes nothing.
+        let mut closed = [true; 4];
+        for end in 0..2 {
+            closed[Self::ENDS[end]] = !open[end];
+        }
+        let valid = len.cmpgt(Vec4::ZERO) & BVec4A::from_array(closed);
+        let offset = Vec4::select(valid, -(nx * ax + ny * ay), Vec4::INFINITY);
+        let reach = Vec4::select(valid, 0.5 * (abs_x + abs_y), Vec4::ZERO);
+        let (nx, ny) = (
+            Vec4::select(valid, nx, Vec4::ZERO),
+            Vec4::select(valid, ny, Vec4::ZERO),
+        );
+        // `mask_direction`, lane by lane.
+        let flip = ny.cmplt(Vec4::ZERO) | (ny.cmpeq(Vec4::ZERO) & nx.cmplt(Vec4::ZERO));
+        let (fx, fy) = (Vec4::select(flip, -nx, nx), Vec4::select(flip, -ny, ny));
+        let t = fx / (fx.abs() + fy);
+        let angle = ((Vec4::ONE - t) * 0.5 * MASK_ANGLES as f32).to_array();
+        let mask_flip = Vec4::select(
+            valid,
+            Vec4::select(flip, Vec4::NEG_ONE, Vec4::ONE),
+            Vec4::ZERO,
+        );
+        // `HalfPlane::new`, lane by lane.
+        let (a, b) = (abs_x.max(abs_y), abs_x.min(abs_y));
+        let inv_a = Vec4::ONE / a;
+        let inv_2ab = Vec4::select(b.cmplt(Vec4::splat(1e-6)), Vec4::ZERO, 0.5 * inv_a / b);
+        let h = 0.5 * (a + b);
+        let valid = valid.bitmask();
+        let (nx_a, ny_a) = (nx.to_array(), ny.to_array());
+        let (h, b, inv_a, inv_2ab) = (
+            h.to_array(),
+            b.to_array(),
+            inv_a.to_array(),
+            inv_2ab.to_array(),
+        );
+        let mut e = Edges {
+            normal: std::array::from_fn(|k| Vec2::new(nx_a[k], ny_a[k])),
+            mask_row: std::array::from_fn(|k| {
+                let a = (angle[k] as usize).min(MASK_ANGLES - 1);
+                (valid >> k & 1) * (a * MASK_DISTANCES) as u32
+            }),
+            mask_flip: mask_flip.to_array(),
+            half_plane: std::array::from_fn(|k| {
+                if valid >> k & 1 == 0 {
+                    return HalfPlane::default();
+                }
+                HalfPlane {
+                    h: h[k],
+                    b: b[k],
+                    inv_a: inv_a[k],
+                    inv_2ab: inv_2ab[k],
+                }
+            }),
+            table: mask_table(),
+            apex: None,
+            lanes: Lanes {
+                nx,
+                ny,
+                offset,
+                reach,
+            },
+        };
+        e.apex = self.apex();
+        e
+    }
+
+    /// Where the long sides meet, beyond the narrow end (the apex of the wedge
+    /// they bound), with a direction from there towards the quad, not unit:
+    /// `apex_clear` reads it in a way its length does not change. None when the
+    /// sides are parallel.
+    fn apex(&self) -> Option<(Vec2, Vec2)> {
+        let [i, j] = Self::LONG;
+        let (a, b) = (self.v[i], self.v[(i + 1) % 4]);
+        let (c, d) = (self.v[j], self.v[(j + 1) % 4]);
+        let (r, q) = (b - a, d - c);
+        let denom = r.perp_dot(q);
+        // |denom| > 1e-12·|r|·|q|, squared.
+        if denom * denom <= 1e-24 * (r.length_squared() * q.length_squared()) {
+            return None;
+        }
+        let t = (c - a).perp_dot(q) / denom;
+        let apex = a + r * t;
+        // Towards the quad from the apex: to the midpoint of the sides.
+        let towards = 0.25 * (a + b + c + d) - apex;
+        (towards.is_finite() && towards != Vec2::ZERO).then_some((apex, towards))
+    }
+
+    /// `edges_open` edge by edge: the reference the lanes are tested against.
+    #[cfg(test)]
+    fn edges_open_scalar(&self, open: [bool; 2]) -> Edges {
         let mut e = Edges {
             normal: [Vec2::ZERO; 4],
-            offset: [0.0; 4],
-            reach: [0.0; 4],
             mask_row: [0; 4],
             mask_flip: [0.0; 4],
             half_plane: [HalfPlane::default(); 4],
@@ -205,48 +311,34 @@ impl Footprint {
             apex: None,
             lanes: Lanes::default(),
         };
+        let (mut offset, mut reach) = ([0.0; 4], [0.0; 4]);
         for k in 0..4 {
             if (0..2).any(|end| open[end] && Self::ENDS[end] == k) {
-                e.offset[k] = f32::INFINITY;
+                offset[k] = f32::INFINITY;
                 continue;
             }
             let (a, b) = (self.v[k], self.v[(k + 1) % 4]);
             let d = b - a;
-            // Inside: d.perp_dot(p − a) ≥ 0, i.e. n·p + c ≥ 0 with n = (−d.y, d.x).
             let len = d.length();
             if len > 0.0 {
                 let n = Vec2::new(-d.y, d.x) * (1.0 / len);
                 e.normal[k] = n;
-                e.offset[k] = -n.dot(a);
-                e.reach[k] = 0.5 * (n.x.abs() + n.y.abs());
+                offset[k] = -n.dot(a);
+                reach[k] = 0.5 * (n.x.abs() + n.y.abs());
                 let (row, flip) = mask_direction(n);
                 e.mask_row[k] = row;
                 e.mask_flip[k] = if flip { -1.0 } else { 1.0 };
                 e.half_plane[k] = HalfPlane::new(n);
             } else {
-                // A pointed end (zero width): this edge excludes nothing.
-                e.offset[k] = f32::INFINITY;
+                offset[k] = f32::INFINITY;
             }
         }
-        // Where the long sides meet, beyond the narrow end, is the apex of the
-        // wedge they bound.
-        let [i, j] = Self::LONG;
-        let (a, b) = (self.v[i], self.v[(i + 1) % 4]);
-        let (c, d) = (self.v[j], self.v[(j + 1) % 4]);
-        let (r, q) = (b - a, d - c);
-        let denom = r.perp_dot(q);
-        if denom.abs() > 1e-12 * (r.length_squared() * q.length_squared()).sqrt() {
-            let t = (c - a).perp_dot(q) / denom;
-            let apex = a + r * t;
-            // Towards the quad from the apex: to the midpoint of the sides.
-            let towards = (0.25 * (a + b + c + d) - apex).try_normalize();
-            e.apex = towards.map(|dir| (apex, dir));
-        }
+        e.apex = self.apex();
         e.lanes = Lanes {
             nx: Vec4::from_array(e.normal.map(|n| n.x)),
             ny: Vec4::from_array(e.normal.map(|n| n.y)),
-            offset: Vec4::from_array(e.offset),
-            reach: Vec4::from_array(e.reach),
+            offset: Vec4::from_array(offset),
+            reach: Vec4::from_array(reach),
         };
         e
     }
@@ -328,21 +420,19 @@ impl Sides {
 #[derive(Clone, Copy, Debug)]
 pub struct Edges {
     normal: [Vec2; 4],
-    offset: [f32; 4],
-    /// Half the pixel's extent along each normal: an edge crosses a pixel whose
-    /// centre lies within this distance of it.
-    reach: [f32; 4],
     /// Each edge's row of the mask table, and −1 where it reads it flipped (else 1).
     mask_row: [u32; 4],
     mask_flip: [f32; 4],
     /// Each edge's `HalfPlane`, for the area it leaves of a pixel it crosses.
     half_plane: [HalfPlane; 4],
     table: &'static [u64],
-    /// Where the long sides' lines (`Footprint::LONG`) meet, with the direction
-    /// from there towards the quad (None when they are parallel).
+    /// Where the long sides' lines (`Footprint::LONG`) meet, with a direction
+    /// from there towards the quad, not unit (None when they are parallel).
     apex: Option<(Vec2, Vec2)>,
-    /// The normals, offsets and reaches again, an edge per lane, so that a
-    /// pixel's four distances and its side of each edge take one vector operation.
+    /// The normals (again), offsets (signed distance n·p + c, inside ≥ 0) and
+    /// reaches (half the pixel's extent along the normal: an edge crosses a pixel
+    /// whose centre lies within this of it), an edge per lane, so that a pixel's
+    /// four distances and its side of each edge take one vector operation.
     lanes: Lanes,
 }
 
@@ -445,6 +535,8 @@ impl Edges {
     fn apex_clear(&self, c: Vec2) -> bool {
         match self.apex {
             None => true,
+            // Half the pixel's extent along `towards`, in its units: the test
+            // reads the same for any length of it.
             Some((apex, towards)) => {
                 let reach = 0.5 * (towards.x.abs() + towards.y.abs());
                 (c - apex).dot(towards) > reach
@@ -552,6 +644,7 @@ struct HalfPlane {
 }
 
 impl HalfPlane {
+    #[cfg(test)]
     fn new(n: Vec2) -> Self {
         let (a, b) = (n.x.abs().max(n.y.abs()), n.x.abs().min(n.y.abs()));
         let inv_a = 1.0 / a;
@@ -815,11 +908,12 @@ mod tests {
             );
             let e = f.edges();
             let dist = e.distances(0, 0);
+            let (offset, reach) = (e.lanes.offset.to_array(), e.lanes.reach.to_array());
             for k in 0..4 {
-                if e.offset[k].is_infinite() || dist[k].abs() >= e.reach[k] {
+                if offset[k].is_infinite() || dist[k].abs() >= reach[k] {
                     continue;
                 }
-                let inside = |bit: u32| e.normal[k].dot(mask_position(bit)) + e.offset[k] >= 0.0;
+                let inside = |bit: u32| e.normal[k].dot(mask_position(bit)) + offset[k] >= 0.0;
                 let exact = (0..64).filter(|&bit| inside(bit)).count() as f64;
                 let table = e.mask_at(&dist, 1 << k).count_ones() as f64;
                 diffs[(e.mask_flip[k] < 0.0) as usize].push(table - exact);
@@ -834,6 +928,40 @@ mod tests {
                 mean.abs() <= 4.0 * sd / n.sqrt(),
                 "mean {mean}, sd {sd}, n {n}"
             );
+        }
+    }
+
+    #[test]
+    fn vector_edges_are_the_scalar_ones() {
+        // Same bits lane by lane: random quads of every direction and taper, each
+        // end open or not, and ends of zero width.
+        let mut rng = Rng::new(21);
+        let bits = |v: Vec4| v.to_array().map(f32::to_bits);
+        for n in 0..20_000 {
+            let p0 = Vec2::new(rng.next_f32(), rng.next_f32()) * 40.0 - 20.0;
+            let p1 = Vec2::new(rng.next_f32(), rng.next_f32()) * 40.0 - 20.0;
+            let w = |r: f32| if r < 0.1 { 0.0 } else { 3.0 * r };
+            let (w0, w1) = (w(rng.next_f32()), w(rng.next_f32()));
+            let Some(f) = Footprint::segment(p0, w0, p1, w1) else {
+                continue;
+            };
+            let open = [n % 2 == 1, n % 4 >= 2];
+            let (got, want) = (f.edges_open(open), f.edges_open_scalar(open));
+            assert_eq!(bits(got.lanes.nx), bits(want.lanes.nx), "{f:?} {open:?}");
+            assert_eq!(bits(got.lanes.ny), bits(want.lanes.ny), "{f:?} {open:?}");
+            assert_eq!(bits(got.lanes.offset), bits(want.lanes.offset), "{f:?}");
+            assert_eq!(bits(got.lanes.reach), bits(want.lanes.reach), "{f:?}");
+            assert_eq!(got.mask_row, want.mask_row, "{f:?} {open:?}");
+            assert_eq!(
+                got.mask_flip.map(f32::to_bits),
+                want.mask_flip.map(f32::to_bits)
+            );
+            for k in 0..4 {
+                let (g, h) = (got.half_plane[k], want.half_plane[k]);
+                let fields = |p: HalfPlane| [p.h, p.b, p.inv_a, p.inv_2ab].map(f32::to_bits);
+                assert_eq!(fields(g), fields(h), "{f:?} edge {k}");
+                assert_eq!(got.normal[k].to_array(), want.normal[k].to_array());
+            }
         }
     }
 
