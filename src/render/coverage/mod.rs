@@ -37,6 +37,11 @@
 //! Bands hand back compact pending fragments, and each `Fragment` is built once,
 //! in its place in the frame.
 //!
+//! The stages are modules, in the order a frame runs them: `skin` (what each
+//! pixel centre sees), `piece` (the fur projected, and its joints), the binning
+//! here, `band` (each band's raster and resolve, with `footprint`'s coverage and
+//! masks), and the fragments built here.
+//!
 //! Memory: every fur point projected, with its joint (32 bytes per point), what
 //! each pixel centre sees of the skin (~40 bytes per pixel), the segment order (20
 //! bytes per segment in front of the skin, while binning), the bins (16 bytes per

@@ -104,7 +104,8 @@ impl TriangleBins {
             }
             let outside = ScreenEdges::new(screen);
             for y in ya..=yb as u32 {
-                for x in xa..=xb as u32 {
+                let (xa, xb) = outside.columns(y as f32 + 0.5, xa, xb as u32);
+                for x in xa..=xb {
                     if outside.misses(Vec2::new(x as f32 + 0.5, y as f32 + 0.5)) {
                         continue;
                     }
@@ -159,6 +160,40 @@ impl ScreenEdges {
         Self {
             edges: Some([edge(0), edge(1), edge(2)]),
         }
+    }
+
+    /// Of columns `xa..=xb`, those whose centre on the row at height `cy` may
+    /// pass `misses`: each edge bounds the row from one side where it crosses it,
+    /// loosened by a further hundredth of a pixel for rounding, so `misses` still
+    /// decides exactly. Empty as (1, 0).
+    #[inline]
+    fn columns(&self, cy: f32, xa: u32, xb: u32) -> (u32, u32) {
+        let Some(edges) = &self.edges else {
+            return (xa, xb);
+        };
+        let (mut lo, mut hi) = (xa as f32, xb as f32);
+        for &(start, dir) in edges {
+            // dir.perp_dot(c − start) ≥ −SLACK_PX, solved for c.x on this row.
+            let reach = dir.x * (cy - start.y) + Self::SLACK_PX;
+            if dir.y.abs() < 0.05 {
+                // Within 3° of the row, where dividing by dir.y would magnify
+                // rounding past the margin: it bounds nothing here.
+                continue;
+            }
+            // The column whose centre x + ½ is at the bound.
+            let x = start.x + reach / dir.y - 0.5;
+            if dir.y > 0.0 {
+                hi = hi.min((x + Self::SLACK_PX).floor());
+            } else {
+                lo = lo.max((x - Self::SLACK_PX).ceil());
+            }
+        }
+        // lo and hi start as whole numbers and stay finite (`max` and `min` drop
+        // a NaN bound).
+        if lo > hi {
+            return (1, 0);
+        }
+        (lo as u32, hi as u32)
     }
 
     #[inline]
@@ -326,7 +361,7 @@ mod tests {
     use crate::scene::camera::Camera;
 
     #[test]
-    fn the_screen_pretest_never_skips_a_centre_the_ray_hits() {
+    fn the_screen_pretest_and_its_row_spans_never_skip_a_centre_the_ray_hits() {
         let rays = Camera {
             position: Vec3::new(0.0, 0.0, 5.0),
             target: Vec3::ZERO,
@@ -364,6 +399,11 @@ mod tests {
                     let dir = rays.direction(c.x, c.y);
                     let hit = triangle::intersect(&tri, rays.origin, dir, 0.0, f32::INFINITY);
                     hits += hit.is_some() as u32;
+                    let (xa, xb) = edges.columns(c.y, 0, rays.width - 1);
+                    assert!(
+                        edges.misses(c) || (xa..=xb).contains(&x),
+                        "{tri:?}: centre ({x}, {y}) passes but lies outside its row's columns"
+                    );
                     if edges.misses(c) {
                         skipped += 1;
                         assert!(hit.is_none(), "{tri:?}: centre ({x}, {y}) skipped but hit");
