@@ -100,8 +100,11 @@ impl Overlap {
     }
 }
 
-/// Rows per band: small enough that bands outnumber threads many times over.
-const BAND_ROWS: u32 = 8;
+/// Rows per band: few enough bands that a segment meets one or two (each band
+/// it meets builds its edges again), enough that they outnumber threads many
+/// times over. On paper.toml (callgrind, a frame): 1.479 G instructions at 8
+/// rows, 1.441 G at 16, 1.460 G at 32, for the same fragments.
+const BAND_ROWS: u32 = 16;
 /// Hair fragments kept per pixel; further ones (rare: the pixel is nearly always
 /// opaque long before) leave their share to what lies behind.
 pub const MAX_FRAGMENTS: usize = 24;
