@@ -217,6 +217,7 @@ pub(super) struct SkinPass {
     /// segment nearer nowhere than that is behind the skin wherever its bounds
     /// reach there.
     farthest: Vec<f32>,
+    /// Tiles across a band (`farthest` holds this many per band).
     tiles_x: usize,
     /// Rays traced (where the triangles could not be projected).
     pub(super) rays_traced: u64,
