@@ -228,7 +228,11 @@ impl Footprint {
         let flip = ny.cmplt(Vec4::ZERO) | (ny.cmpeq(Vec4::ZERO) & nx.cmplt(Vec4::ZERO));
         let (fx, fy) = (Vec4::select(flip, -nx, nx), Vec4::select(flip, -ny, ny));
         let t = fx / (fx.abs() + fy);
-        let angle = ((Vec4::ONE - t) * 0.5 * MASK_ANGLES as f32).to_array();
+        // Truncated as `as usize` would (the angle is ≥ 0 where valid; invalid
+        // lanes read row 0 whatever they hold).
+        let angle = ((Vec4::ONE - t) * 0.5 * MASK_ANGLES as f32)
+            .floor()
+            .to_array();
         let mask_flip = Vec4::select(
             valid,
             Vec4::select(flip, Vec4::NEG_ONE, Vec4::ONE),
@@ -250,8 +254,8 @@ impl Footprint {
         let mut e = Edges {
             normal: std::array::from_fn(|k| Vec2::new(nx_a[k], ny_a[k])),
             mask_row: std::array::from_fn(|k| {
-                let a = (angle[k] as usize).min(MASK_ANGLES - 1);
-                (valid >> k & 1) * (a * MASK_DISTANCES) as u32
+                let a = (round_small(angle[k]) as u32).min(MASK_ANGLES as u32 - 1);
+                (valid >> k & 1) * a * MASK_DISTANCES as u32
             }),
             mask_flip: mask_flip.to_array(),
             half_plane: std::array::from_fn(|k| {
@@ -406,12 +410,12 @@ impl Sides {
                 hi = hi.min(bound);
             }
         }
-        // Both within xa..=xb by now, so the conversions cannot saturate.
-        let (from, to) = (lo.floor() as i32, hi.floor() as i32);
+        // lo ≥ xa ≥ 0 and hi ≤ xb, so a span that is not empty lies in xa..=xb.
+        let (from, to) = (lo.floor(), hi.floor());
         if to < from {
             return (1, 0);
         }
-        (from as u32, to as u32)
+        (whole(from), whole(to))
     }
 }
 
@@ -586,6 +590,14 @@ impl Edges {
 #[inline]
 fn round_small(x: f32) -> usize {
     ((x + 12_582_912.0).to_bits() & 0x3F_FFFF) as usize
+}
+
+/// A whole number 0 ≤ x < 2²² (a floor or ceiling of a column) as an integer,
+/// by `round_small`: Rust's `as` checks for NaN and saturates, some eight
+/// instructions where this takes two, and the raster converts two bounds a row.
+#[inline]
+pub(super) fn whole(x: f32) -> u32 {
+    round_small(x) as u32
 }
 
 /// Area of the pixel inside the half-planes of the edges that cross it (`dist`:

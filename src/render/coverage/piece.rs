@@ -191,11 +191,11 @@ impl OwnedColumns {
             }
         }
         // lo and hi start as whole numbers and stay finite (`max` and `min` drop
-        // a NaN bound).
+        // a NaN bound), and a span that is not empty lies in xa..=xb.
         if lo > hi {
             return (1, 0);
         }
-        (lo as u32, hi as u32)
+        (footprint::whole(lo), footprint::whole(hi))
     }
 }
 
