@@ -244,15 +244,13 @@ impl Footprint {
         let inv_2ab = Vec4::select(b.cmplt(Vec4::splat(1e-6)), Vec4::ZERO, 0.5 * inv_a / b);
         let h = 0.5 * (a + b);
         let valid = valid.bitmask();
-        let (nx_a, ny_a) = (nx.to_array(), ny.to_array());
         let (h, b, inv_a, inv_2ab) = (
             h.to_array(),
             b.to_array(),
             inv_a.to_array(),
             inv_2ab.to_array(),
         );
-        let mut e = Edges {
-            normal: std::array::from_fn(|k| Vec2::new(nx_a[k], ny_a[k])),
+        Edges {
             mask_row: std::array::from_fn(|k| {
                 let a = (round_small(angle[k]) as u32).min(MASK_ANGLES as u32 - 1);
                 (valid >> k & 1) * a * MASK_DISTANCES as u32
@@ -270,16 +268,14 @@ impl Footprint {
                 }
             }),
             table: mask_table(),
-            apex: None,
+            apex: self.apex(),
             lanes: Lanes {
                 nx,
                 ny,
                 offset,
                 reach,
             },
-        };
-        e.apex = self.apex();
-        e
+        }
     }
 
     /// Where the long sides meet, beyond the narrow end (the apex of the wedge
@@ -307,7 +303,6 @@ impl Footprint {
     #[cfg(test)]
     fn edges_open_scalar(&self, open: [bool; 2]) -> Edges {
         let mut e = Edges {
-            normal: [Vec2::ZERO; 4],
             mask_row: [0; 4],
             mask_flip: [0.0; 4],
             half_plane: [HalfPlane::default(); 4],
@@ -315,7 +310,7 @@ impl Footprint {
             apex: None,
             lanes: Lanes::default(),
         };
-        let (mut offset, mut reach) = ([0.0; 4], [0.0; 4]);
+        let (mut normal, mut offset, mut reach) = ([Vec2::ZERO; 4], [0.0; 4], [0.0; 4]);
         for k in 0..4 {
             if (0..2).any(|end| open[end] && Self::ENDS[end] == k) {
                 offset[k] = f32::INFINITY;
@@ -326,7 +321,7 @@ impl Footprint {
             let len = d.length();
             if len > 0.0 {
                 let n = Vec2::new(-d.y, d.x) * (1.0 / len);
-                e.normal[k] = n;
+                normal[k] = n;
                 offset[k] = -n.dot(a);
                 reach[k] = 0.5 * (n.x.abs() + n.y.abs());
                 let (row, flip) = mask_direction(n);
@@ -339,8 +334,8 @@ impl Footprint {
         }
         e.apex = self.apex();
         e.lanes = Lanes {
-            nx: Vec4::from_array(e.normal.map(|n| n.x)),
-            ny: Vec4::from_array(e.normal.map(|n| n.y)),
+            nx: Vec4::from_array(normal.map(|n| n.x)),
+            ny: Vec4::from_array(normal.map(|n| n.y)),
             offset: Vec4::from_array(offset),
             reach: Vec4::from_array(reach),
         };
@@ -411,11 +406,7 @@ impl Sides {
             }
         }
         // lo ≥ xa ≥ 0 and hi ≤ xb, so a span that is not empty lies in xa..=xb.
-        let (from, to) = (lo.floor(), hi.floor());
-        if to < from {
-            return (1, 0);
-        }
-        (whole(from), whole(to))
+        whole_span(lo.floor(), hi.floor())
     }
 }
 
@@ -423,7 +414,6 @@ impl Sides {
 /// ≥ 0), and where each reads the mask table (`mask_at`).
 #[derive(Clone, Copy, Debug)]
 pub struct Edges {
-    normal: [Vec2; 4],
     /// Each edge's row of the mask table, and −1 where it reads it flipped (else 1).
     mask_row: [u32; 4],
     mask_flip: [f32; 4],
@@ -433,7 +423,7 @@ pub struct Edges {
     /// Where the long sides' lines (`Footprint::LONG`) meet, with a direction
     /// from there towards the quad, not unit (None when they are parallel).
     apex: Option<(Vec2, Vec2)>,
-    /// The normals (again), offsets (signed distance n·p + c, inside ≥ 0) and
+    /// The unit normals (`normal`), offsets (signed distance n·p + c, inside ≥ 0) and
     /// reaches (half the pixel's extent along the normal: an edge crosses a pixel
     /// whose centre lies within this of it), an edge per lane, so that a pixel's
     /// four distances and its side of each edge take one vector operation.
@@ -458,6 +448,12 @@ pub enum PixelSide {
 }
 
 impl Edges {
+    /// Edge k's unit normal (zero where it excludes nothing).
+    #[inline]
+    fn normal(&self, k: usize) -> Vec2 {
+        Vec2::new(self.lanes.nx[k], self.lanes.ny[k])
+    }
+
     /// Whether pixel (x, y) is wholly outside, wholly inside, or crossed by an edge
     /// (conservative: a pixel crossed only by an edge's extension counts as crossed).
     /// The raster computes `distances` once for this and the area (`side_at`); the
@@ -592,11 +588,21 @@ fn round_small(x: f32) -> usize {
     ((x + 12_582_912.0).to_bits() & 0x3F_FFFF) as usize
 }
 
+/// The columns `lo..=hi` of a row, bounds that are whole numbers (`whole`) where
+/// the span is not empty, as integers; empty as (1, 0).
+#[inline]
+pub(super) fn whole_span(lo: f32, hi: f32) -> (u32, u32) {
+    if lo > hi {
+        return (1, 0);
+    }
+    (whole(lo), whole(hi))
+}
+
 /// A whole number 0 ≤ x < 2²² (a floor or ceiling of a column) as an integer,
 /// by `round_small`: Rust's `as` checks for NaN and saturates, some eight
 /// instructions where this takes two, and the raster converts two bounds a row.
 #[inline]
-pub(super) fn whole(x: f32) -> u32 {
+fn whole(x: f32) -> u32 {
     round_small(x) as u32
 }
 
@@ -615,7 +621,7 @@ fn square_inside(edges: &Edges, crossing: &[usize], dist: &[f32; 4]) -> f32 {
     ]);
     let mut n = 4;
     for &k in crossing {
-        let (normal, d) = (edges.normal[k], dist[k]);
+        let (normal, d) = (edges.normal(k), dist[k]);
         let mut out = [Vec2::ZERO; 8];
         let mut m = 0;
         let mut da = d + normal.dot(poly[n - 1]);
@@ -925,7 +931,7 @@ mod tests {
                 if offset[k].is_infinite() || dist[k].abs() >= reach[k] {
                     continue;
                 }
-                let inside = |bit: u32| e.normal[k].dot(mask_position(bit)) + offset[k] >= 0.0;
+                let inside = |bit: u32| e.normal(k).dot(mask_position(bit)) + offset[k] >= 0.0;
                 let exact = (0..64).filter(|&bit| inside(bit)).count() as f64;
                 let table = e.mask_at(&dist, 1 << k).count_ones() as f64;
                 diffs[(e.mask_flip[k] < 0.0) as usize].push(table - exact);
@@ -972,7 +978,6 @@ mod tests {
                 let (g, h) = (got.half_plane[k], want.half_plane[k]);
                 let fields = |p: HalfPlane| [p.h, p.b, p.inv_a, p.inv_2ab].map(f32::to_bits);
                 assert_eq!(fields(g), fields(h), "{f:?} edge {k}");
-                assert_eq!(got.normal[k].to_array(), want.normal[k].to_array());
             }
         }
     }

@@ -192,10 +192,7 @@ impl OwnedColumns {
         }
         // lo and hi start as whole numbers and stay finite (`max` and `min` drop
         // a NaN bound), and a span that is not empty lies in xa..=xb.
-        if lo > hi {
-            return (1, 0);
-        }
-        (footprint::whole(lo), footprint::whole(hi))
+        footprint::whole_span(lo, hi)
     }
 }
 

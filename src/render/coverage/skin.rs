@@ -189,11 +189,8 @@ impl ScreenEdges {
             }
         }
         // lo and hi start as whole numbers and stay finite (`max` and `min` drop
-        // a NaN bound).
-        if lo > hi {
-            return (1, 0);
-        }
-        (lo as u32, hi as u32)
+        // a NaN bound), and a span that is not empty lies in xa..=xb.
+        super::footprint::whole_span(lo, hi)
     }
 
     #[inline]
