@@ -158,20 +158,37 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
             // As the viewer re-rasterises while the camera moves: each frame in the
             // last one's fragment memory.
             let mut spare = frame.fragments;
+            // The stages of the fastest frame.
+            let mut fastest: Option<crate::render::coverage::StageSecs> = None;
             let (warm_secs, _) = best_of(repeat, || {
-                let (frame, _) = crate::render::coverage::rasterise_reusing(
+                let (frame, _, stages) = crate::render::coverage::rasterise_timed(
                     &scene,
                     &skin_accel,
                     overlap,
                     std::mem::take(&mut spare),
                 );
                 spare = frame.fragments;
+                if fastest.is_none_or(|f| stages.total() < f.total()) {
+                    fastest = Some(stages);
+                }
             });
             let _ = writeln!(
                 out,
                 "  coverage, reused {:>9.3} ms   re-rasterised into the last frame's fragment memory, as the viewer does when the camera moves",
                 warm_secs * 1e3
             );
+            if let Some(s) = fastest {
+                let _ = writeln!(
+                    out,
+                    "  coverage stages  {:>9.3} ms   skin {:.1}, projection {:.1}, binning {:.1}, bands {:.1}, fragments {:.1} ms (the fastest reused frame)",
+                    s.total() * 1e3,
+                    s.skin * 1e3,
+                    s.projection * 1e3,
+                    s.binning * 1e3,
+                    s.bands * 1e3,
+                    s.fragments * 1e3
+                );
+            }
         }
         if let (Some(pool), crate::render::coverage::Overlap::Masks) = (&one_thread, overlap) {
             let (one_secs, _) = pool.install(|| {

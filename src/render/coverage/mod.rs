@@ -57,6 +57,8 @@ pub mod footprint;
 mod piece;
 pub mod skin;
 
+use std::time::Instant;
+
 use glam::Vec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -129,6 +131,27 @@ pub struct CoverageStats {
     pub capped_pixels: u64,
 }
 
+/// Wall time of each stage of one frame (`rasterise_timed`), for the benchmark.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct StageSecs {
+    /// What each pixel centre sees of the skin.
+    pub skin: f64,
+    /// Every fur point projected, with its joint.
+    pub projection: f64,
+    /// Segments in front of the skin found, sorted and binned to their bands.
+    pub binning: f64,
+    /// Every band rasterised and resolved.
+    pub bands: f64,
+    /// The frame's fragments built from the bands' pending ones.
+    pub fragments: f64,
+}
+
+impl StageSecs {
+    pub fn total(&self) -> f64 {
+        self.skin + self.projection + self.binning + self.bands + self.fragments
+    }
+}
+
 /// A segment on the image, for binning: its nearest depth (as bits), first
 /// point, strand, and the bands and columns its bounds touch.
 #[derive(Clone, Copy, Debug)]
@@ -173,6 +196,17 @@ pub fn rasterise_reusing(
     overlap: Overlap,
     spare: Vec<Fragment>,
 ) -> (PrimaryFrame, CoverageStats) {
+    let (frame, stats, _) = rasterise_all(scene, accel, overlap, true, spare);
+    (frame, stats)
+}
+
+/// As `rasterise_reusing`, with the time each stage took.
+pub fn rasterise_timed(
+    scene: &Scene,
+    accel: &SceneAccel,
+    overlap: Overlap,
+    spare: Vec<Fragment>,
+) -> (PrimaryFrame, CoverageStats, StageSecs) {
     rasterise_all(scene, accel, overlap, true, spare)
 }
 
@@ -185,7 +219,8 @@ pub fn rasterise_with(
     overlap: Overlap,
     cull_hidden: bool,
 ) -> (PrimaryFrame, CoverageStats) {
-    rasterise_all(scene, accel, overlap, cull_hidden, Vec::new())
+    let (frame, stats, _) = rasterise_all(scene, accel, overlap, cull_hidden, Vec::new());
+    (frame, stats)
 }
 
 fn rasterise_all(
@@ -194,7 +229,16 @@ fn rasterise_all(
     overlap: Overlap,
     cull_hidden: bool,
     spare: Vec<Fragment>,
-) -> (PrimaryFrame, CoverageStats) {
+) -> (PrimaryFrame, CoverageStats, StageSecs) {
+    let mut secs = StageSecs::default();
+    let mut clock = Instant::now();
+    // The time since the last call, restarting the clock.
+    let mut lap = || {
+        let now = Instant::now();
+        let elapsed = now.duration_since(clock).as_secs_f64();
+        clock = now;
+        elapsed
+    };
     let rays = scene.camera.rays();
     let (w, h) = (rays.width, rays.height);
     let bands = h.div_ceil(BAND_ROWS) as usize;
@@ -203,12 +247,14 @@ fn rasterise_all(
     // The skin first, through every pixel centre: its depth culls the hair behind
     // it, before any of that hair is sorted or binned.
     let skin = skin::skin_pass(scene, accel, &rays);
+    secs.skin = lap();
 
     // Every segment on the image in front of the skin, binned to its bands, each
     // band's nearest first: a band then meets each pixel's fur roughly front to
     // back, and stops taking candidates for a pixel once the fur in front of them
     // hides it whole (`rasterise_band`).
     let screen = project_points(scene, &rays);
+    secs.projection = lap();
     let order = segments_in_front(scene, &rays, &screen, &skin);
     let projected_segments = order.len() as u64;
     let (mut bins, starts) = bin_segments(&order, bands);
@@ -220,6 +266,7 @@ fn rasterise_all(
         band_bins.push(this);
         rest = next;
     }
+    secs.binning = lap();
 
     let outputs: Vec<BandOutput> = band_bins
         .into_par_iter()
@@ -242,6 +289,7 @@ fn rasterise_all(
         })
         .collect();
     drop(bins);
+    secs.bands = lap();
 
     let mut stats = CoverageStats {
         segments: projected_segments,
@@ -255,6 +303,7 @@ fn rasterise_all(
         stats.capped_pixels += s.capped_pixels;
     }
     let (first, fragments) = build_fragments(scene, accel, &rays, &skin, &outputs, spare);
+    secs.fragments = lap();
     (
         PrimaryFrame {
             width: w,
@@ -263,6 +312,7 @@ fn rasterise_all(
             fragments,
         },
         stats,
+        secs,
     )
 }
 
