@@ -22,8 +22,8 @@
 //!
 //! The skin is found first, so segments wholly behind it are dropped before they
 //! are sorted (on paper.toml 278 k of 424 k segments on the image remain). The
-//! image is cut into bands of rows; segments are binned to the bands their
-//! footprint touches, each band sorts its own nearest first, and each band is
+//! image is cut into bands of rows; segments are sorted nearest first and binned
+//! (in that order) to the bands their footprint touches, and each band is
 //! rasterised and resolved on its own, so the work is parallel and the result the
 //! same for any thread count.
 //! Because a band meets each pixel's fur roughly front to back, it can drop the
@@ -68,7 +68,7 @@ use crate::accel::{SceneAccel, SurfaceHit};
 use crate::scene::camera::CameraRays;
 use crate::scene::Scene;
 use band::{
-    distance_bits, hidden_over_tiles, rasterise_band, sort_by_nearest, BandInput, BandSegment, How,
+    distance_bits, hidden_over_tiles, rasterise_band, BandInput, BandSegment, How,
 };
 pub use footprint::Footprint;
 use piece::{bounds_of, footprint_of, project_points, ScreenPoint};
@@ -255,24 +255,17 @@ fn rasterise_all(
     // hides it whole (`rasterise_band`).
     let screen = project_points(scene, &rays);
     secs.projection = lap();
-    let order = segments_in_front(scene, &rays, &screen, &skin);
+    let mut order = segments_in_front(scene, &rays, &screen, &skin);
     let projected_segments = order.len() as u64;
-    let (mut bins, starts) = bin_segments(&order, bands);
+    sort_nearest_first(&mut order, |b| b.nearest_bits);
+    let (bins, starts) = bin_segments(&order, bands);
     drop(order);
-    let mut band_bins: Vec<&mut [BandSegment]> = Vec::with_capacity(bands);
-    let mut rest = bins.as_mut_slice();
-    for band in 0..bands {
-        let (this, next) = rest.split_at_mut(starts[band + 1] - starts[band]);
-        band_bins.push(this);
-        rest = next;
-    }
     secs.binning = lap();
 
-    let outputs: Vec<BandOutput> = band_bins
+    let outputs: Vec<BandOutput> = (0..bands)
         .into_par_iter()
-        .enumerate()
-        .map(|(band, segments)| {
-            sort_by_nearest(segments);
+        .map(|band| {
+            let segments = &bins[starts[band]..starts[band + 1]];
             let rows = band * band_pixels..((band + 1) * band_pixels).min(skin.depth.len());
             let input = BandInput {
                 band: band as u32,
@@ -369,11 +362,11 @@ fn segments_in_front(
         })
 }
 
-/// The segments of `order` (by point) to the bands they touch. `order` runs by
-/// point (the folds keep their strands' order and the reduce joins them in
-/// turn), and binning keeps it, so each band sorting its own segments stably by
-/// distance puts them in one total order, nearest first and ties by point: the
-/// result never depends on the threads.
+/// The segments of `order` to the bands they touch, in its order. `order` comes
+/// by point (the folds keep their strands' order and the reduce joins them in
+/// turn) and is sorted stably by distance (`sort_nearest_first`), so each band
+/// receives its segments in one total order, nearest first and ties by point:
+/// the result never depends on the threads.
 fn bin_segments(order: &[Binned], bands: usize) -> (Vec<BandSegment>, Vec<usize>) {
     bin_by_band(
         bands,
@@ -457,6 +450,47 @@ fn build_fragments(
         }
     }));
     (first, fragments)
+}
+
+/// Sorts segments (`bits`: each one's `distance_bits`) nearest first, stably:
+/// they arrive by point, so this is the total order (nearest, point). By keys of
+/// distance bits and place, a byte of the distance at a time from the lowest (a
+/// radix sort: each pass keeps the order of the last among equal bytes),
+/// skipping the bytes all keys share — the exponent's, mostly. Done once for the
+/// frame, before binning (which keeps the order), rather than by each band for
+/// its own: a segment meets 1.8 bands on paper.toml, and is sorted once.
+fn sort_nearest_first<T: Copy>(items: &mut [T], bits: impl Fn(&T) -> u32) {
+    let n = items.len();
+    let mut keys: Vec<u64> = items
+        .iter()
+        .enumerate()
+        .map(|(n, item)| (bits(item) as u64) << 32 | n as u64)
+        .collect();
+    let mut spare = vec![0u64; n];
+    for shift in [32, 40, 48, 56] {
+        let byte = |key: u64| ((key >> shift) & 0xFF) as usize;
+        let mut starts = [0usize; 256];
+        for &key in &keys {
+            starts[byte(key)] += 1;
+        }
+        if starts.contains(&n) {
+            continue;
+        }
+        let mut next = 0;
+        for slot in starts.iter_mut() {
+            (*slot, next) = (next, next + *slot);
+        }
+        for &key in &keys {
+            let slot = &mut starts[byte(key)];
+            spare[*slot] = key;
+            *slot += 1;
+        }
+        std::mem::swap(&mut keys, &mut spare);
+    }
+    let by_point = items.to_vec();
+    for (slot, key) in items.iter_mut().zip(keys) {
+        *slot = by_point[(key & u32::MAX as u64) as usize];
+    }
 }
 
 /// A stable counting sort of items into bands of rows: each `(item, first band,
@@ -580,6 +614,32 @@ mod tests {
             heading += turn_deg.to_radians();
         }
         points
+    }
+
+    #[test]
+    fn segments_sort_nearest_first_with_ties_by_point() {
+        // Distances from a few values, so ties are common; negatives (the eye
+        // inside a strand's radius) all count as 0.
+        let mut rng = crate::rng::Rng::new(9);
+        let values = [-0.3, -0.0, 0.0, 0.5, 1.25, 1.25, 7.0];
+        let mut segments: Vec<BandSegment> = (0..5000)
+            .map(|n| BandSegment {
+                point: 3 * n + (rng.next_f32() * 3.0) as u32,
+                strand: n,
+                nearest: values[(rng.next_f32() * values.len() as f32) as usize % values.len()],
+                columns: (0, 0),
+            })
+            .collect();
+        let mut want = segments.clone();
+        let clamped = |d: f32| if d > 0.0 { d } else { 0.0 };
+        want.sort_by(|a, b| {
+            (clamped(a.nearest), a.point)
+                .partial_cmp(&(clamped(b.nearest), b.point))
+                .expect("no NaN")
+        });
+        sort_nearest_first(&mut segments, |s| distance_bits(s.nearest));
+        let key = |s: &BandSegment| (s.nearest.to_bits(), s.point, s.strand);
+        assert!(segments.iter().map(key).eq(want.iter().map(key)));
     }
 
     #[test]
