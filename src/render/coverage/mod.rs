@@ -71,7 +71,7 @@ use band::{
     distance_bits, hidden_over_tiles, rasterise_band, BandInput, BandSegment, How,
 };
 pub use footprint::Footprint;
-use piece::{bounds_of, footprint_of, project_points, ScreenPoint};
+use piece::{loose_bounds_of, project_points, ScreenPoint};
 
 /// How the fragments of one pixel are composited where they overlap.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -328,10 +328,9 @@ fn segments_in_front(
             let range = fur.point_range(s);
             for i in range.start..range.end.saturating_sub(1) {
                 let (e0, e1) = (screen[i], screen[i + 1]);
-                let Some(footprint) = footprint_of(e0, e1) else {
+                let Some((lo, hi)) = loose_bounds_of(&e0, &e1) else {
                     continue;
                 };
-                let (lo, hi) = bounds_of(&footprint, &e0, &e1);
                 if hi.x < 0.0 || hi.y < 0.0 || lo.x >= w as f32 || lo.y >= h as f32 {
                     continue;
                 }

@@ -226,6 +226,26 @@ pub(super) fn bounds_of(footprint: &Footprint, e0: &ScreenPoint, e1: &ScreenPoin
     (lo, hi)
 }
 
+/// Bounds holding `bounds_of` for the segment between points `a` and `b`
+/// (None where it has no footprint for want of depth or finite ends): each end's
+/// disc of its radius holds that end's two corners, so the box of the discs
+/// holds the quad, with no square root or division to find its corners. For
+/// binning, where a segment is bounded once and most are never drawn.
+#[inline]
+pub(super) fn loose_bounds_of(a: &ScreenPoint, b: &ScreenPoint) -> Option<(Vec2, Vec2)> {
+    if a.inv_z <= 0.0 || b.inv_z <= 0.0 {
+        return None;
+    }
+    let reach = |end: &ScreenPoint| {
+        let r = end.radius_px.max(0.0);
+        Vec2::splat(if end.joint.is_some() { 1.4 * r + 1.07 } else { r })
+    };
+    let (ra, rb) = (reach(a), reach(b));
+    let lo = (a.p - ra).min(b.p - rb);
+    let hi = (a.p + ra).max(b.p + rb);
+    (lo.is_finite() && hi.is_finite()).then_some((lo, hi))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
