@@ -67,9 +67,7 @@ use super::primary::{Fragment, FragmentKind, PrimaryFrame};
 use crate::accel::{SceneAccel, SurfaceHit};
 use crate::scene::camera::CameraRays;
 use crate::scene::Scene;
-use band::{
-    distance_bits, hidden_over_tiles, rasterise_band, BandInput, BandSegment, How,
-};
+use band::{distance_bits, hidden_over_tiles, rasterise_band, BandInput, BandSegment, How};
 pub use footprint::Footprint;
 use piece::{loose_bounds_of, project_points, ScreenPoint};
 

@@ -238,7 +238,11 @@ pub(super) fn loose_bounds_of(a: &ScreenPoint, b: &ScreenPoint) -> Option<(Vec2,
     }
     let reach = |end: &ScreenPoint| {
         let r = end.radius_px.max(0.0);
-        Vec2::splat(if end.joint.is_some() { 1.4 * r + 1.07 } else { r })
+        Vec2::splat(if end.joint.is_some() {
+            1.4 * r + 1.07
+        } else {
+            r
+        })
     };
     let (ra, rb) = (reach(a), reach(b));
     let lo = (a.p - ra).min(b.p - rb);
