@@ -22,8 +22,8 @@
 //!
 //! The skin is found first, so segments wholly behind it are dropped before they
 //! are sorted (on paper.toml 278 k of 424 k segments on the image remain). The
-//! image is cut into bands of rows; segments are sorted nearest first and binned
-//! (in that order) to the bands their footprint touches, and each band is
+//! image is cut into bands of rows; segments are binned to the bands their
+//! footprint touches, each band sorts its own nearest first, and each band is
 //! rasterised and resolved on its own, so the work is parallel and the result the
 //! same for any thread count.
 //! Because a band meets each pixel's fur roughly front to back, it can drop the
@@ -253,17 +253,25 @@ fn rasterise_all(
     // hides it whole (`rasterise_band`).
     let screen = project_points(scene, &rays);
     secs.projection = lap();
-    let mut order = segments_in_front(scene, &rays, &screen, &skin);
+    let order = segments_in_front(scene, &rays, &screen, &skin);
     let projected_segments = order.len() as u64;
-    sort_nearest_first(&mut order, |b| b.nearest_bits);
-    let (bins, starts) = bin_segments(&order, bands);
+    let (mut bins, starts) = bin_segments(&order, bands);
     drop(order);
+    let mut band_bins: Vec<&mut [BandSegment]> = Vec::with_capacity(bands);
+    let mut rest = bins.as_mut_slice();
+    for band in 0..bands {
+        let (this, next) = rest.split_at_mut(starts[band + 1] - starts[band]);
+        band_bins.push(this);
+        rest = next;
+    }
     secs.binning = lap();
 
-    let outputs: Vec<BandOutput> = (0..bands)
+    let outputs: Vec<BandOutput> = band_bins
         .into_par_iter()
-        .map(|band| {
-            let segments = &bins[starts[band]..starts[band + 1]];
+        .enumerate()
+        .map(|(band, segments)| {
+            sort_nearest_first(segments, |s| distance_bits(s.nearest));
+            let segments = &*segments;
             let rows = band * band_pixels..((band + 1) * band_pixels).min(skin.depth.len());
             let input = BandInput {
                 band: band as u32,
@@ -359,11 +367,11 @@ fn segments_in_front(
         })
 }
 
-/// The segments of `order` to the bands they touch, in its order. `order` comes
-/// by point (the folds keep their strands' order and the reduce joins them in
-/// turn) and is sorted stably by distance (`sort_nearest_first`), so each band
-/// receives its segments in one total order, nearest first and ties by point:
-/// the result never depends on the threads.
+/// The segments of `order` (by point) to the bands they touch. `order` runs by
+/// point (the folds keep their strands' order and the reduce joins them in
+/// turn), and binning keeps it, so each band sorting its own segments stably by
+/// distance (`sort_nearest_first`) puts them in one total order, nearest first
+/// and ties by point: the result never depends on the threads.
 fn bin_segments(order: &[Binned], bands: usize) -> (Vec<BandSegment>, Vec<usize>) {
     bin_by_band(
         bands,
@@ -450,12 +458,13 @@ fn build_fragments(
 }
 
 /// Sorts segments (`bits`: each one's `distance_bits`) nearest first, stably:
-/// they arrive by point, so this is the total order (nearest, point). By keys of
-/// distance bits and place, a byte of the distance at a time from the lowest (a
-/// radix sort: each pass keeps the order of the last among equal bytes),
-/// skipping the bytes all keys share — the exponent's, mostly. Done once for the
-/// frame, before binning (which keeps the order), rather than by each band for
-/// its own: a segment meets 1.8 bands on paper.toml, and is sorted once.
+/// a band's arrive by point, so this is the total order (nearest, point). By
+/// keys of distance bits and place, a byte of the distance at a time from the
+/// lowest (a radix sort: each pass keeps the order of the last among equal
+/// bytes), skipping the bytes all keys share — the exponent's, mostly. Each band
+/// sorts its own: one sort of the frame's segments before binning took fewer
+/// instructions (12 M against 39 M on paper.toml) but twice the time, serial and
+/// out of cache (binning 27–32 ms against 14–16 ms a frame).
 fn sort_nearest_first<T: Copy>(items: &mut [T], bits: impl Fn(&T) -> u32) {
     let n = items.len();
     let mut keys: Vec<u64> = items
