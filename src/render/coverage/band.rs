@@ -64,6 +64,49 @@ pub(super) fn distance_bits(d: f32) -> u32 {
     }
 }
 
+/// Sorts a band's segments by distance, stably: they arrive by point, so this is
+/// the total order (nearest, point). By keys of distance bits (`distance_bits`)
+/// and place, a byte of the distance at a time from the lowest (a radix sort:
+/// each pass keeps the order of the last among equal bytes), skipping the bytes
+/// all keys share — the exponent's, mostly. On paper.toml 49 M instructions a
+/// frame where the comparison sort of the keys took 79 M, and no mispredicted
+/// branches. One sort of the frame's segments before binning took fewer
+/// instructions still (12 M), but twice the time: serial, and out of cache
+/// (binning 27–32 ms against 14–16 ms a frame).
+pub(super) fn sort_by_nearest(segments: &mut [BandSegment]) {
+    let n = segments.len();
+    let mut keys: Vec<u64> = segments
+        .iter()
+        .enumerate()
+        .map(|(n, s)| (distance_bits(s.nearest) as u64) << 32 | n as u64)
+        .collect();
+    let mut spare = vec![0u64; n];
+    for shift in [32, 40, 48, 56] {
+        let byte = |key: u64| ((key >> shift) & 0xFF) as usize;
+        let mut starts = [0usize; 256];
+        for &key in &keys {
+            starts[byte(key)] += 1;
+        }
+        if starts.contains(&n) {
+            continue;
+        }
+        let mut next = 0;
+        for slot in starts.iter_mut() {
+            (*slot, next) = (next, next + *slot);
+        }
+        for &key in &keys {
+            let slot = &mut starts[byte(key)];
+            spare[*slot] = key;
+            *slot += 1;
+        }
+        std::mem::swap(&mut keys, &mut spare);
+    }
+    let by_point = segments.to_vec();
+    for (slot, key) in segments.iter_mut().zip(keys) {
+        *slot = by_point[(key & u32::MAX as u64) as usize];
+    }
+}
+
 /// How a band composites: the overlap rule, and whether hidden segments are culled.
 #[derive(Clone, Copy)]
 pub(super) struct How {
@@ -339,4 +382,36 @@ fn tile_hidden_beyond(hide: &[f32], w: usize, t: usize) -> f32 {
         }
     }
     beyond
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    #[test]
+    fn a_bands_segments_sort_nearest_first_with_ties_by_point() {
+        // Distances from a few values, so ties are common; negatives (the eye
+        // inside a strand's radius) all count as 0.
+        let mut rng = Rng::new(9);
+        let values = [-0.3, -0.0, 0.0, 0.5, 1.25, 1.25, 7.0];
+        let mut segments: Vec<BandSegment> = (0..5000)
+            .map(|n| BandSegment {
+                point: 3 * n + (rng.next_f32() * 3.0) as u32,
+                strand: n,
+                nearest: values[(rng.next_f32() * values.len() as f32) as usize % values.len()],
+                columns: (0, 0),
+            })
+            .collect();
+        let mut want = segments.clone();
+        let clamped = |d: f32| if d > 0.0 { d } else { 0.0 };
+        want.sort_by(|a, b| {
+            (clamped(a.nearest), a.point)
+                .partial_cmp(&(clamped(b.nearest), b.point))
+                .expect("no NaN")
+        });
+        sort_by_nearest(&mut segments);
+        let key = |s: &BandSegment| (s.nearest.to_bits(), s.point, s.strand);
+        assert!(segments.iter().map(key).eq(want.iter().map(key)));
+    }
 }

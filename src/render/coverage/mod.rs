@@ -67,7 +67,9 @@ use super::primary::{Fragment, FragmentKind, PrimaryFrame};
 use crate::accel::{SceneAccel, SurfaceHit};
 use crate::scene::camera::CameraRays;
 use crate::scene::Scene;
-use band::{distance_bits, hidden_over_tiles, rasterise_band, BandInput, BandSegment, How};
+use band::{
+    distance_bits, hidden_over_tiles, rasterise_band, sort_by_nearest, BandInput, BandSegment, How,
+};
 pub use footprint::Footprint;
 use piece::{loose_bounds_of, project_points, ScreenPoint};
 
@@ -136,7 +138,7 @@ pub struct StageSecs {
     pub skin: f64,
     /// Every fur point projected, with its joint.
     pub projection: f64,
-    /// Segments in front of the skin found, sorted and binned to their bands.
+    /// Segments in front of the skin found and binned to their bands.
     pub binning: f64,
     /// Every band rasterised and resolved.
     pub bands: f64,
@@ -270,8 +272,7 @@ fn rasterise_all(
         .into_par_iter()
         .enumerate()
         .map(|(band, segments)| {
-            sort_nearest_first(segments, |s| distance_bits(s.nearest));
-            let segments = &*segments;
+            sort_by_nearest(segments);
             let rows = band * band_pixels..((band + 1) * band_pixels).min(skin.depth.len());
             let input = BandInput {
                 band: band as u32,
@@ -370,8 +371,8 @@ fn segments_in_front(
 /// The segments of `order` (by point) to the bands they touch. `order` runs by
 /// point (the folds keep their strands' order and the reduce joins them in
 /// turn), and binning keeps it, so each band sorting its own segments stably by
-/// distance (`sort_nearest_first`) puts them in one total order, nearest first
-/// and ties by point: the result never depends on the threads.
+/// distance (`sort_by_nearest`) puts them in one total order, nearest first and
+/// ties by point: the result never depends on the threads.
 fn bin_segments(order: &[Binned], bands: usize) -> (Vec<BandSegment>, Vec<usize>) {
     bin_by_band(
         bands,
@@ -455,48 +456,6 @@ fn build_fragments(
         }
     }));
     (first, fragments)
-}
-
-/// Sorts segments (`bits`: each one's `distance_bits`) nearest first, stably:
-/// a band's arrive by point, so this is the total order (nearest, point). By
-/// keys of distance bits and place, a byte of the distance at a time from the
-/// lowest (a radix sort: each pass keeps the order of the last among equal
-/// bytes), skipping the bytes all keys share — the exponent's, mostly. Each band
-/// sorts its own: one sort of the frame's segments before binning took fewer
-/// instructions (12 M against 39 M on paper.toml) but twice the time, serial and
-/// out of cache (binning 27–32 ms against 14–16 ms a frame).
-fn sort_nearest_first<T: Copy>(items: &mut [T], bits: impl Fn(&T) -> u32) {
-    let n = items.len();
-    let mut keys: Vec<u64> = items
-        .iter()
-        .enumerate()
-        .map(|(n, item)| (bits(item) as u64) << 32 | n as u64)
-        .collect();
-    let mut spare = vec![0u64; n];
-    for shift in [32, 40, 48, 56] {
-        let byte = |key: u64| ((key >> shift) & 0xFF) as usize;
-        let mut starts = [0usize; 256];
-        for &key in &keys {
-            starts[byte(key)] += 1;
-        }
-        if starts.contains(&n) {
-            continue;
-        }
-        let mut next = 0;
-        for slot in starts.iter_mut() {
-            (*slot, next) = (next, next + *slot);
-        }
-        for &key in &keys {
-            let slot = &mut starts[byte(key)];
-            spare[*slot] = key;
-            *slot += 1;
-        }
-        std::mem::swap(&mut keys, &mut spare);
-    }
-    let by_point = items.to_vec();
-    for (slot, key) in items.iter_mut().zip(keys) {
-        *slot = by_point[(key & u32::MAX as u64) as usize];
-    }
 }
 
 /// A stable counting sort of items into bands of rows: each `(item, first band,
@@ -620,32 +579,6 @@ mod tests {
             heading += turn_deg.to_radians();
         }
         points
-    }
-
-    #[test]
-    fn segments_sort_nearest_first_with_ties_by_point() {
-        // Distances from a few values, so ties are common; negatives (the eye
-        // inside a strand's radius) all count as 0.
-        let mut rng = crate::rng::Rng::new(9);
-        let values = [-0.3, -0.0, 0.0, 0.5, 1.25, 1.25, 7.0];
-        let mut segments: Vec<BandSegment> = (0..5000)
-            .map(|n| BandSegment {
-                point: 3 * n + (rng.next_f32() * 3.0) as u32,
-                strand: n,
-                nearest: values[(rng.next_f32() * values.len() as f32) as usize % values.len()],
-                columns: (0, 0),
-            })
-            .collect();
-        let mut want = segments.clone();
-        let clamped = |d: f32| if d > 0.0 { d } else { 0.0 };
-        want.sort_by(|a, b| {
-            (clamped(a.nearest), a.point)
-                .partial_cmp(&(clamped(b.nearest), b.point))
-                .expect("no NaN")
-        });
-        sort_nearest_first(&mut segments, |s| distance_bits(s.nearest));
-        let key = |s: &BandSegment| (s.nearest.to_bits(), s.point, s.strand);
-        assert!(segments.iter().map(key).eq(want.iter().map(key)));
     }
 
     #[test]
