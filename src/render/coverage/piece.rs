@@ -255,6 +255,47 @@ mod tests {
     use super::*;
 
     #[test]
+    fn loose_bounds_hold_the_bounds_the_raster_uses() {
+        // Binning by the loose bounds must reach every band and column the raster
+        // would draw in: random ends, radii from none to wide, with and without
+        // joints, ends near and far apart.
+        let mut rng = crate::rng::Rng::new(21);
+        let mut end = |rng: &mut crate::rng::Rng| ScreenPoint {
+            p: Vec2::new(rng.next_f32(), rng.next_f32()) * 40.0 - Vec2::splat(20.0),
+            inv_z: 0.1 + rng.next_f32(),
+            radius_px: if rng.next_f32() < 0.1 {
+                0.0
+            } else {
+                3.0 * rng.next_f32() * rng.next_f32()
+            },
+            joint: (rng.next_f32() < 0.5).then(|| (Vec2::X, 0.0)),
+        };
+        let mut tested = 0;
+        for _ in 0..20_000 {
+            let (a, mut b) = (end(&mut rng), end(&mut rng));
+            if rng.next_f32() < 0.3 {
+                // Short segments, whose discs and quad differ the least.
+                b.p = a.p + (b.p - a.p) * 0.02;
+            }
+            let (lo, hi) = loose_bounds_of(&a, &b).expect("finite ends in front");
+            let Some(footprint) = footprint_of(a, b) else {
+                continue;
+            };
+            let (want_lo, want_hi) = bounds_of(&footprint, &a, &b);
+            assert!(
+                lo.cmple(want_lo).all() && hi.cmpge(want_hi).all(),
+                "{lo} {hi} do not hold {want_lo} {want_hi}"
+            );
+            tested += 1;
+        }
+        assert!(tested > 15_000);
+        // An end on or behind the camera plane has no footprint, and no bounds.
+        let (mut a, b) = (end(&mut rng), end(&mut rng));
+        a.inv_z = 0.0;
+        assert!(loose_bounds_of(&a, &b).is_none());
+    }
+
+    #[test]
     fn only_gentle_bends_join_segments_into_one_ribbon() {
         let at = |x: f32, y: f32| ScreenPoint {
             p: Vec2::new(x, y),
