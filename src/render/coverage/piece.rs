@@ -260,7 +260,7 @@ mod tests {
         // would draw in: random ends, radii from none to wide, with and without
         // joints, ends near and far apart.
         let mut rng = crate::rng::Rng::new(21);
-        let mut end = |rng: &mut crate::rng::Rng| ScreenPoint {
+        let end = |rng: &mut crate::rng::Rng| ScreenPoint {
             p: Vec2::new(rng.next_f32(), rng.next_f32()) * 40.0 - Vec2::splat(20.0),
             inv_z: 0.1 + rng.next_f32(),
             radius_px: if rng.next_f32() < 0.1 {
@@ -268,7 +268,7 @@ mod tests {
             } else {
                 3.0 * rng.next_f32() * rng.next_f32()
             },
-            joint: (rng.next_f32() < 0.5).then(|| (Vec2::X, 0.0)),
+            joint: (rng.next_f32() < 0.5).then_some((Vec2::X, 0.0)),
         };
         let mut tested = 0;
         for _ in 0..20_000 {
