@@ -415,46 +415,41 @@ fn build_fragments(
     // ~90 MB on paper.toml, which a serial pass (with the page faults of the
     // fresh list) kept one core busy for 60 ms.
     let total = band_start[outputs.len()];
-    // The band of fragment j, found from the band of its block of `BLOCK`
-    // (`block_band`) by stepping over the few bands that end within the block.
-    const BLOCK: usize = 1024;
-    let mut block_band = Vec::with_capacity(total / BLOCK + 1);
-    let mut band = 0;
-    for block in 0..total.div_ceil(BLOCK) {
-        while band_start[band + 1] <= block * BLOCK {
-            band += 1;
-        }
-        block_band.push(band);
-    }
     let mut fragments = spare;
     fragments.clear();
-    fragments.par_extend((0..total).into_par_iter().with_min_len(4096).map(|j| {
-        let mut band = block_band[j / BLOCK];
-        while band_start[band + 1] <= j {
-            band += 1;
-        }
-        let p = outputs[band].1[j - band_start[band]];
-        if p.strand != u32::MAX {
-            return hair_fragment(scene, rays, p);
-        }
-        let (dir, hit) = &skin.centre[p.point as usize];
-        match hit {
-            Some(hit) => Fragment {
-                kind: FragmentKind::Skin,
-                weight: p.weight,
-                distance: hit.t(),
-                view_dir: *dir,
-                surface: accel.surface(hit, rays.origin, *dir, fur, scene.skin.as_ref()),
-            },
-            None => Fragment {
-                kind: FragmentKind::Background,
-                weight: p.weight,
-                distance: f32::INFINITY,
-                view_dir: *dir,
-                surface: SurfaceHit::NONE,
-            },
-        }
-    }));
+    // Each run of fragments a thread takes is consecutive, so it keeps the band
+    // of its last fragment (`map_init`) and looks a band up only on leaving it.
+    let band_of = |j: usize| band_start.partition_point(|&start| start <= j) - 1;
+    fragments.par_extend((0..total).into_par_iter().with_min_len(4096).map_init(
+        || (0, 0..0),
+        |(band, held), j| {
+            if !held.contains(&j) {
+                *band = band_of(j);
+                *held = band_start[*band]..band_start[*band + 1];
+            }
+            let p = outputs[*band].1[j - held.start];
+            if p.strand != u32::MAX {
+                return hair_fragment(scene, rays, p);
+            }
+            let (dir, hit) = &skin.centre[p.point as usize];
+            match hit {
+                Some(hit) => Fragment {
+                    kind: FragmentKind::Skin,
+                    weight: p.weight,
+                    distance: hit.t(),
+                    view_dir: *dir,
+                    surface: accel.surface(hit, rays.origin, *dir, fur, scene.skin.as_ref()),
+                },
+                None => Fragment {
+                    kind: FragmentKind::Background,
+                    weight: p.weight,
+                    distance: f32::INFINITY,
+                    view_dir: *dir,
+                    surface: SurfaceHit::NONE,
+                },
+            }
+        },
+    ));
     (first, fragments)
 }
 
