@@ -207,18 +207,26 @@ pub(super) fn piece_from(a: ScreenPoint, b: ScreenPoint) -> Option<Piece> {
     })
 }
 
+/// How far about a joint end of radius `radius_px` (half the side of a box
+/// centred on it) the pixels a segment owns past the joint reach. Past a joint
+/// the strip reaches the squares of the pixels it owns there: those lie within
+/// 0.71/cos 15° of the bisector, whose corner on each side lies within w·tan 15°
+/// of the quad's, so within 0.3·w + 0.85 of the end along the axis, where the
+/// strip is at most w + ¼ of that wide (`MAX_TAPER`).
+#[inline]
+fn joint_reach(radius_px: f32) -> f32 {
+    1.4 * radius_px + 1.07
+}
+
 /// The bounds of every pixel whose centre a segment may own: its footprint's,
-/// and at a joint a box about the end holding the strip run on past it that far.
-/// Past a joint the strip reaches the squares of the pixels it owns there: those
-/// lie within 0.71/cos 15° of the bisector, whose corner on each side lies within
-/// w·tan 15° of the quad's, so within 0.3·w + 0.85 of the end along the axis,
-/// where the strip is at most w + ¼ of that wide (`MAX_TAPER`).
+/// and at a joint a box about the end holding the strip run on past it that far
+/// (`joint_reach`).
 #[inline]
 pub(super) fn bounds_of(footprint: &Footprint, e0: &ScreenPoint, e1: &ScreenPoint) -> (Vec2, Vec2) {
     let (mut lo, mut hi) = footprint.bounds();
     for end in [e0, e1] {
         if end.joint.is_some() {
-            let half = Vec2::splat(1.4 * end.radius_px + 1.07);
+            let half = Vec2::splat(joint_reach(end.radius_px));
             lo = lo.min(end.p - half);
             hi = hi.max(end.p + half);
         }
@@ -239,7 +247,7 @@ pub(super) fn loose_bounds_of(a: &ScreenPoint, b: &ScreenPoint) -> Option<(Vec2,
     let reach = |end: &ScreenPoint| {
         let r = end.radius_px.max(0.0);
         Vec2::splat(if end.joint.is_some() {
-            1.4 * r + 1.07
+            joint_reach(r)
         } else {
             r
         })
