@@ -210,12 +210,10 @@ pub(super) fn rasterise_band(
             // Built at the first pixel that may still show the segment: half the
             // segments a band meets are hidden at every pixel, and cost no edges.
             let mut edges = None;
-            let sides = piece.footprint.sides();
-            let owned = piece.owned_columns();
+            let spans = piece.row_spans();
             for y in ya..=yb as u32 {
                 let line = ((y - y0) * w) as usize;
-                let (xa, xb) = sides.columns(y as f32, xa, xb as u32);
-                let (xa, xb) = owned.columns(y as f32, xa, xb);
+                let (xa, xb) = spans.columns(y as f32, xa, xb as u32);
                 for x in xa..=xb {
                     let k = line + x as usize;
                     if nearest > hide[k] {

@@ -2,7 +2,7 @@
 //! strand's neighbouring segments are one ribbon (`joint`), and which pixels each
 //! segment owns near them (`Piece`), with the bounds that hold those pixels.
 
-use glam::Vec2;
+use glam::{BVec4A, Vec2, Vec4};
 use rayon::prelude::*;
 
 use super::footprint::{self, Footprint};
@@ -132,20 +132,40 @@ impl Piece {
         g(self.e0.joint).is_none_or(|g| g >= 0.0) && g(self.e1.joint).is_none_or(|g| g < 0.0)
     }
 
-    /// Where each joint's line crosses the rows, for `OwnedColumns`.
-    pub(super) fn owned_columns(&self) -> OwnedColumns {
-        let bound = |joint: Option<(Vec2, f32)>, sign: f32| {
+    /// Per row, the columns this segment may cover and own (`RowSpans`).
+    pub(super) fn row_spans(&self) -> RowSpans {
+        let sides = self.footprint.sides().map(|side| {
+            // The side's bound over the row, rounded down (`Side`).
+            side.map(|side| SpanLine {
+                at: side.a.x,
+                from: side.a.y,
+                dxdy: side.dxdy,
+                shift: side.widen,
+                margin: 0.0,
+                lower: side.lower,
+            })
+        });
+        let joints = [(self.e0.joint, 1.0), (self.e1.joint, -1.0)].map(|(joint, sign)| {
             let (m, o) = joint?;
             // Owned where sign·(m·c + o) ≥ 0: c.x ≥ x(c.y) where sign·m.x > 0,
-            // else c.x ≤ x(c.y), x(c.y) = −(o + m.y·c.y)/m.x.
+            // else c.x ≤ x(c.y), x(c.y) = −(o + m.y·c.y)/m.x. A line too near
+            // vertical on screen to bound a row is left to `owns` alone. The
+            // bound is the column whose centre x + ½ is at the line at c.y = y + ½,
+            // loosened by a hundredth of a pixel for rounding, as `owns` decides
+            // exactly.
             let mx = sign * m.x;
-            (mx.abs() >= 1e-6).then(|| JointBound {
-                x0: -o / m.x,
+            let lower = mx > 0.0;
+            (mx.abs() >= 1e-6).then(|| SpanLine {
+                at: -o / m.x,
+                from: -0.5,
                 dxdy: -m.y / m.x,
-                lower: mx > 0.0,
+                shift: -0.5,
+                margin: if lower { -0.01 } else { 0.01 },
+                lower,
             })
-        };
-        OwnedColumns([bound(self.e0.joint, 1.0), bound(self.e1.joint, -1.0)])
+        });
+        let lines = [sides[0], sides[1], joints[0], joints[1]];
+        RowSpans::from_lines(lines, [false, false, true, true])
     }
 
     /// The footprint's edges, open at the joints.
@@ -155,44 +175,73 @@ impl Piece {
     }
 }
 
-/// A joint's line as the columns of pixel centres on one side of it:
-/// x(y) = x0 + y·dxdy, owned at and above it if `lower`, else at and below it.
+/// The lines bounding the columns of a row a segment may cover and own, a lane
+/// each: its footprint's long sides (`Footprint::sides`) and its joints' lines
+/// (`Piece::owns`), each x(y) = at + (y − from)·dxdy + shift + margin, rounded
+/// up or down. A row's span is then a few vector operations, where side by side
+/// it took ~80 instructions, over 1.4 M rows a paper.toml frame.
 #[derive(Clone, Copy, Debug)]
-struct JointBound {
-    x0: f32,
+pub(super) struct RowSpans {
+    at: Vec4,
+    from: Vec4,
+    dxdy: Vec4,
+    shift: Vec4,
+    margin: Vec4,
+    round_up: BVec4A,
+    /// Lanes bounding the columns from below, and from above (neither: unused).
+    lower: BVec4A,
+    upper: BVec4A,
+}
+
+/// One of the lines of `RowSpans`: a long side's (rounded down) or a joint's
+/// (rounded towards the inside).
+#[derive(Clone, Copy, Debug)]
+struct SpanLine {
+    at: f32,
+    from: f32,
     dxdy: f32,
+    shift: f32,
+    margin: f32,
     lower: bool,
 }
 
-/// The columns of a row whose pixel centres a segment may own (`Piece::owns`),
-/// by its joints' lines (none where a line runs too near vertical on screen to
-/// bound a row; `owns` decides those pixels alone).
-#[derive(Clone, Copy, Debug)]
-pub(super) struct OwnedColumns([Option<JointBound>; 2]);
+impl RowSpans {
+    /// The lanes of `lines` (None: unused), where the joints' (`joint`) round
+    /// a lower bound up.
+    fn from_lines(lines: [Option<SpanLine>; 4], joint: [bool; 4]) -> Self {
+        let lane = |f: fn(&SpanLine) -> f32| {
+            Vec4::from_array(lines.map(|line| line.as_ref().map_or(0.0, f)))
+        };
+        let flag = |f: fn(&SpanLine) -> bool| {
+            BVec4A::from_array(lines.map(|line| line.as_ref().is_some_and(f)))
+        };
+        let lower = flag(|line| line.lower);
+        let used = flag(|_| true);
+        Self {
+            at: lane(|line| line.at),
+            from: lane(|line| line.from),
+            dxdy: lane(|line| line.dxdy),
+            shift: lane(|line| line.shift),
+            margin: lane(|line| line.margin),
+            round_up: lower & BVec4A::from_array(joint),
+            lower,
+            upper: used & !lower,
+        }
+    }
 
-impl OwnedColumns {
-    /// Of columns `xa..=xb` of row y, those whose centres may be owned, loosened
-    /// by a hundredth of a pixel for rounding, as `owns` decides exactly. Empty
-    /// as (1, 0).
+    /// Of columns `xa..=xb` of row y (its top), those whose pixels may meet the
+    /// strip between the long sides and whose centres the segment may own.
+    /// Empty as (1, 0).
     #[inline]
     pub(super) fn columns(&self, y: f32, xa: u32, xb: u32) -> (u32, u32) {
-        if xb < xa {
-            return (1, 0);
-        }
-        let (mut lo, mut hi) = (xa as f32, xb as f32);
-        let cy = y + 0.5;
-        for b in self.0.iter().flatten() {
-            // The column whose centre x + ½ is at the line.
-            let x = b.x0 + cy * b.dxdy - 0.5;
-            if b.lower {
-                lo = lo.max((x - 0.01).ceil());
-            } else {
-                hi = hi.min((x + 0.01).floor());
-            }
-        }
-        // lo and hi start as whole numbers and stay finite (`max` and `min` drop
-        // a NaN bound), and a span that is not empty lies in xa..=xb.
-        footprint::whole_span(lo, hi)
+        let x = self.at + (Vec4::splat(y) - self.from) * self.dxdy + self.shift + self.margin;
+        let x = Vec4::select(self.round_up, x.ceil(), x.floor());
+        // A NaN lane (there is none for finite ends) could only lose a bound,
+        // which lets more columns in; `max` and `min` then drop a NaN.
+        let lo = Vec4::select(self.lower, x, Vec4::NEG_INFINITY).max_element();
+        let hi = Vec4::select(self.upper, x, Vec4::INFINITY).min_element();
+        // lo ≥ xa ≥ 0 and hi ≤ xb, so a span that is not empty lies in xa..=xb.
+        footprint::whole_span(lo.max(xa as f32), hi.min(xb as f32))
     }
 }
 
@@ -301,6 +350,61 @@ mod tests {
         let (mut a, b) = (end(&mut rng), end(&mut rng));
         a.inv_z = 0.0;
         assert!(loose_bounds_of(&a, &b).is_none());
+    }
+
+    #[test]
+    fn row_spans_hold_every_pixel_a_segment_covers_and_owns() {
+        // The spans only skip pixels for the exact tests (`owns`, `side`): a
+        // pixel either of them keeps must lie in its row's span. Random segments
+        // at every angle, short to long, thin to wide, pointed, with and without
+        // joints whose lines lean up to 30° off the segment's normal.
+        let mut rng = crate::rng::Rng::new(33);
+        let mut kept = 0;
+        for _ in 0..4000 {
+            let turn = |v: Vec2, deg: f32| Vec2::from_angle(deg.to_radians()).rotate(v);
+            let dir = turn(Vec2::X, 360.0 * rng.next_f32());
+            let p0 = Vec2::new(20.0, 20.0) + 20.0 * Vec2::new(rng.next_f32(), rng.next_f32());
+            let p1 = p0 + dir * (0.2 + 15.0 * rng.next_f32() * rng.next_f32());
+            let end = |p: Vec2, rng: &mut crate::rng::Rng| {
+                let radius_px = if rng.next_f32() < 0.1 {
+                    0.0
+                } else {
+                    2.0 * rng.next_f32() * rng.next_f32()
+                };
+                let joint = (rng.next_f32() < 0.6).then(|| {
+                    let m = turn(dir, 60.0 * rng.next_f32() - 30.0);
+                    (m, -m.dot(p))
+                });
+                ScreenPoint {
+                    p,
+                    inv_z: 0.5,
+                    radius_px,
+                    joint,
+                }
+            };
+            let (a, b) = (end(p0, &mut rng), end(p1, &mut rng));
+            let Some(piece) = piece_from(a, b) else {
+                continue;
+            };
+            let (edges, spans) = (piece.edges(), piece.row_spans());
+            let (lo, hi) = bounds_of(&piece.footprint, &a, &b);
+            let (xa, xb) = (lo.x.floor() as u32, hi.x.floor() as u32);
+            for y in lo.y.floor() as u32..=hi.y.floor() as u32 {
+                let (sa, sb) = spans.columns(y as f32, xa, xb);
+                for x in xa..=xb {
+                    let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                    let covered = edges.side(x as i32, y as i32) != footprint::PixelSide::Outside;
+                    if piece.owns(c) && covered {
+                        assert!(
+                            (sa..=sb).contains(&x),
+                            "pixel ({x}, {y}) is kept but its row's span is {sa}..={sb}"
+                        );
+                        kept += 1;
+                    }
+                }
+            }
+        }
+        assert!(kept > 20_000, "{kept}");
     }
 
     #[test]

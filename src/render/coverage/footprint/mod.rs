@@ -290,21 +290,17 @@ impl Footprint {
     }
 }
 
-/// A footprint's two long sides as lines x(y) through a point with slope dx/dy,
-/// each bounding a row's columns from below or above (None for a side too near
-/// horizontal to bound them usefully), for the columns a row may touch.
+/// One of a footprint's two long sides as a line x(y) = a.x + (y − a.y)·dxdy,
+/// bounding the columns a row may touch from below (`lower`: inside is x ≥ x(y))
+/// or above (`Piece::row_spans` reads them).
 #[derive(Clone, Copy, Debug)]
-pub struct Sides([Option<Side>; 2]);
-
-#[derive(Clone, Copy, Debug)]
-struct Side {
-    a: Vec2,
-    dxdy: f32,
-    /// Inside is x ≥ x(y) (else x ≤ x(y)).
-    lower: bool,
+pub struct Side {
+    pub a: Vec2,
+    pub dxdy: f32,
+    pub lower: bool,
     /// From x at a row's top to the bound it sets over the row: x at the top or
     /// at the bottom, whichever lets more in, with a margin for rounding.
-    widen: f32,
+    pub widen: f32,
 }
 
 impl Footprint {
@@ -314,8 +310,10 @@ impl Footprint {
     /// The two long sides: the edges joining the ends.
     const LONG: [usize; 2] = [0, 2];
 
-    pub fn sides(&self) -> Sides {
-        Sides(Self::LONG.map(|k| {
+    /// The long sides as row bounds, None for a side too near horizontal to
+    /// bound a row's columns usefully.
+    pub fn sides(&self) -> [Option<Side>; 2] {
+        Self::LONG.map(|k| {
             let (a, b) = (self.v[k], self.v[(k + 1) % 4]);
             let dxdy = (b.x - a.x) / (b.y - a.y);
             // Inside is d.perp_dot(p − a) ≥ 0 for d = b − a: x ≥ x(y) when d.y < 0.
@@ -331,29 +329,7 @@ impl Footprint {
                 lower,
                 widen,
             })
-        }))
-    }
-}
-
-impl Sides {
-    /// Of columns `xa..=xb`, those whose pixel in row y may meet the strip
-    /// between the sides (their half-planes alone, both ends open): each side
-    /// bounds the columns on its inside by where it crosses the row's top or
-    /// bottom, whichever lets more in, with a margin for rounding. Empty as
-    /// (1, 0).
-    #[inline]
-    pub fn columns(&self, y: f32, xa: u32, xb: u32) -> (u32, u32) {
-        let (mut lo, mut hi) = (xa as f32, xb as f32);
-        for side in self.0.iter().flatten() {
-            let bound = side.a.x + (y - side.a.y) * side.dxdy + side.widen;
-            if side.lower {
-                lo = lo.max(bound);
-            } else {
-                hi = hi.min(bound);
-            }
-        }
-        // lo ≥ xa ≥ 0 and hi ≤ xb, so a span that is not empty lies in xa..=xb.
-        whole_span(lo.floor(), hi.floor())
+        })
     }
 }
 
