@@ -152,15 +152,16 @@ impl StageSecs {
     }
 }
 
-/// A segment on the image, for binning: its nearest depth (as bits), first
-/// point, strand, and the bands and columns its bounds touch.
-#[derive(Clone, Copy, Debug)]
-struct Binned {
-    nearest_bits: u32,
-    point: u32,
-    strand: u32,
-    bands: (u16, u16),
-    columns: (u16, u16),
+/// Strands per chunk of the binning (`segments_in_front`): few enough chunks
+/// that their per-band counts are small, enough that both cores share them.
+const BIN_STRANDS: usize = 512;
+
+/// A run of strands' segments on the image in front of the skin, by point, each
+/// with the first and last bands its bounds touch, and how many go to each band:
+/// the chunks are binned in parallel, each into its own places in every band.
+struct BinChunk {
+    segments: Vec<(BandSegment, (u16, u16))>,
+    per_band: Vec<u32>,
 }
 
 /// A fragment a band has decided, built into a `Fragment` only once it is in its
@@ -255,10 +256,10 @@ fn rasterise_all(
     // hides it whole (`rasterise_band`).
     let screen = project_points(scene, &rays);
     secs.projection = lap();
-    let order = segments_in_front(scene, &rays, &screen, &skin);
-    let projected_segments = order.len() as u64;
-    let (mut bins, starts) = bin_segments(&order, bands);
-    drop(order);
+    let chunks = segments_in_front(scene, &rays, &screen, &skin, bands);
+    let projected_segments = chunks.iter().map(|c| c.segments.len() as u64).sum();
+    let (mut bins, starts) = bin_segments(&chunks, bands);
+    drop(chunks);
     let mut band_bins: Vec<&mut [BandSegment]> = Vec::with_capacity(bands);
     let mut rest = bins.as_mut_slice();
     for band in 0..bands {
@@ -320,72 +321,105 @@ fn rasterise_all(
 /// in pixel order, and what it did.
 type BandOutput = (Vec<u32>, Vec<Pending>, CoverageStats);
 
-/// Every segment on the image not wholly behind the skin (`skin`), by point.
+/// Every segment on the image not wholly behind the skin (`skin`), by point, in
+/// chunks of `BIN_STRANDS` strands.
 fn segments_in_front(
     scene: &Scene,
     rays: &CameraRays,
     screen: &[ScreenPoint],
     skin: &skin::SkinPass,
-) -> Vec<Binned> {
+    bands: usize,
+) -> Vec<BinChunk> {
     let (w, h) = (rays.width, rays.height);
     let fur = &scene.fur;
-    (0..fur.strand_count())
+    let strands = fur.strand_count();
+    (0..strands.div_ceil(BIN_STRANDS))
         .into_par_iter()
-        .fold(Vec::new, |mut order: Vec<Binned>, s| {
-            let range = fur.point_range(s);
-            for i in range.start..range.end.saturating_sub(1) {
-                let (e0, e1) = (screen[i], screen[i + 1]);
-                let Some((lo, hi)) = loose_bounds_of(&e0, &e1) else {
-                    continue;
-                };
-                if hi.x < 0.0 || hi.y < 0.0 || lo.x >= w as f32 || lo.y >= h as f32 {
-                    continue;
+        .map(|chunk| {
+            let mut segments = Vec::new();
+            let mut per_band = vec![0u32; bands];
+            let run = chunk * BIN_STRANDS..((chunk + 1) * BIN_STRANDS).min(strands);
+            for s in run {
+                let range = fur.point_range(s);
+                for i in range.start..range.end.saturating_sub(1) {
+                    let (e0, e1) = (screen[i], screen[i + 1]);
+                    let Some((lo, hi)) = loose_bounds_of(&e0, &e1) else {
+                        continue;
+                    };
+                    if hi.x < 0.0 || hi.y < 0.0 || lo.x >= w as f32 || lo.y >= h as f32 {
+                        continue;
+                    }
+                    let (xa, xb) = (lo.x.max(0.0) as usize, hi.x.min(w as f32 - 1.0) as usize);
+                    let first = (lo.y.max(0.0) as u32) / BAND_ROWS;
+                    let last = (hi.y.min(h as f32 - 1.0) as u32) / BAND_ROWS;
+                    // The nearest depth of its axis, which every candidate's is at least.
+                    let nearest = 1.0 / e0.inv_z.max(e1.inv_z);
+                    let hidden = (first..=last).all(|band| {
+                        hidden_over_tiles(skin.band_farthest(band as usize), xa, xb, nearest)
+                    });
+                    if hidden {
+                        continue;
+                    }
+                    for count in &mut per_band[first as usize..=last as usize] {
+                        *count += 1;
+                    }
+                    let segment = BandSegment {
+                        point: i as u32,
+                        strand: s as u32,
+                        nearest: f32::from_bits(distance_bits(nearest)),
+                        columns: (xa as u16, xb as u16),
+                    };
+                    segments.push((segment, (first as u16, last as u16)));
                 }
-                let (xa, xb) = (lo.x.max(0.0) as usize, hi.x.min(w as f32 - 1.0) as usize);
-                let first = (lo.y.max(0.0) as u32) / BAND_ROWS;
-                let last = (hi.y.min(h as f32 - 1.0) as u32) / BAND_ROWS;
-                // The nearest depth of its axis, which every candidate's is at least.
-                let nearest = 1.0 / e0.inv_z.max(e1.inv_z);
-                let hidden = (first..=last).all(|band| {
-                    hidden_over_tiles(skin.band_farthest(band as usize), xa, xb, nearest)
-                });
-                if hidden {
-                    continue;
-                }
-                order.push(Binned {
-                    nearest_bits: distance_bits(nearest),
-                    point: i as u32,
-                    strand: s as u32,
-                    bands: (first as u16, last as u16),
-                    columns: (xa as u16, xb as u16),
-                });
             }
-            order
+            BinChunk { segments, per_band }
         })
-        .reduce(Vec::new, |mut a, b| {
-            a.extend(b);
-            a
-        })
+        .collect()
 }
 
-/// The segments of `order` (by point) to the bands they touch. `order` runs by
-/// point (the folds keep their strands' order and the reduce joins them in
-/// turn), and binning keeps it, so each band sorting its own segments stably by
-/// distance (`sort_by_nearest`) puts them in one total order, nearest first and
-/// ties by point: the result never depends on the threads.
-fn bin_segments(order: &[Binned], bands: usize) -> (Vec<BandSegment>, Vec<usize>) {
-    bin_by_band(
-        bands,
-        order.iter().map(|b| {
-            let seg = BandSegment {
-                point: b.point,
-                strand: b.strand,
-                nearest: f32::from_bits(b.nearest_bits),
-                columns: b.columns,
-            };
-            (seg, b.bands.0 as usize, b.bands.1 as usize)
-        }),
-    )
+/// The segments of `chunks` to the bands they touch, and where each band starts
+/// (bands + 1 entries). Each band takes the chunks' segments in chunk order and
+/// each chunk's by point, so in the order of their points, and each band sorting
+/// its own segments stably by distance (`sort_by_nearest`) puts them in one total
+/// order, nearest first and ties by point: the result never depends on the
+/// threads. The chunks write in parallel, each into places of its own in every
+/// band, where one pass over a frame-wide list, after joining the folds' lists,
+/// kept one core busy for ~6 ms a paper.toml frame.
+fn bin_segments(chunks: &[BinChunk], bands: usize) -> (Vec<BandSegment>, Vec<usize>) {
+    let mut starts = vec![0usize; bands + 1];
+    for chunk in chunks {
+        for (band, &count) in chunk.per_band.iter().enumerate() {
+            starts[band + 1] += count as usize;
+        }
+    }
+    for b in 0..bands {
+        starts[b + 1] += starts[b];
+    }
+    let mut bins = vec![BandSegment::default(); starts[bands]];
+    // Each chunk's places in each band, band by band and chunk by chunk within.
+    let mut places: Vec<Vec<&mut [BandSegment]>> =
+        chunks.iter().map(|_| Vec::with_capacity(bands)).collect();
+    let mut rest = bins.as_mut_slice();
+    for band in 0..bands {
+        for (chunk, slices) in chunks.iter().zip(&mut places) {
+            let (this, next) = rest.split_at_mut(chunk.per_band[band] as usize);
+            slices.push(this);
+            rest = next;
+        }
+    }
+    places
+        .into_par_iter()
+        .zip(chunks)
+        .for_each(|(mut slices, chunk)| {
+            let mut filled = vec![0usize; bands];
+            for &(segment, (first, last)) in &chunk.segments {
+                for band in first as usize..=last as usize {
+                    slices[band][filled[band]] = segment;
+                    filled[band] += 1;
+                }
+            }
+        });
+    (bins, starts)
 }
 
 /// The frame's fragment list from the bands' pending fragments, in `spare`'s
