@@ -132,21 +132,28 @@ impl Piece {
         g(self.e0.joint).is_none_or(|g| g >= 0.0) && g(self.e1.joint).is_none_or(|g| g < 0.0)
     }
 
-    /// Per row, the columns this segment may cover and own (`RowSpans`).
+    /// Per row, the columns this segment may cover and own (`RowSpans`): lanes
+    /// 0 and 1 for the long sides (rounded down, `Side`), 2 and 3 for the joints.
     pub(super) fn row_spans(&self) -> RowSpans {
-        let sides = self.footprint.sides().map(|side| {
-            // The side's bound over the row, rounded down (`Side`).
-            side.map(|side| SpanLine {
-                at: side.a.x,
-                from: side.a.y,
-                dxdy: side.dxdy,
-                shift: side.widen,
-                margin: 0.0,
-                lower: side.lower,
-            })
-        });
-        let joints = [(self.e0.joint, 1.0), (self.e1.joint, -1.0)].map(|(joint, sign)| {
-            let (m, o) = joint?;
+        let mut lanes = [[0.0f32; 4]; 5];
+        // Per lane −1 for a lower bound, 1 for an upper one, 0 unused.
+        let mut bound = [0.0f32; 4];
+        for (k, side) in self.footprint.sides().into_iter().enumerate() {
+            if let Some(side) = side {
+                let line = [side.a.x, side.a.y, side.dxdy, side.widen, 0.0];
+                for (lane, value) in lanes.iter_mut().zip(line) {
+                    lane[k] = value;
+                }
+                bound[k] = if side.lower { -1.0 } else { 1.0 };
+            }
+        }
+        for (k, (joint, sign)) in [(self.e0.joint, 1.0f32), (self.e1.joint, -1.0)]
+            .into_iter()
+            .enumerate()
+        {
+            let Some((m, o)) = joint else {
+                continue;
+            };
             // Owned where sign·(m·c + o) ≥ 0: c.x ≥ x(c.y) where sign·m.x > 0,
             // else c.x ≤ x(c.y), x(c.y) = −(o + m.y·c.y)/m.x. A line too near
             // vertical on screen to bound a row is left to `owns` alone. The
@@ -154,18 +161,30 @@ impl Piece {
             // loosened by a hundredth of a pixel for rounding, as `owns` decides
             // exactly.
             let mx = sign * m.x;
+            if mx.abs() < 1e-6 {
+                continue;
+            }
             let lower = mx > 0.0;
-            (mx.abs() >= 1e-6).then(|| SpanLine {
-                at: -o / m.x,
-                from: -0.5,
-                dxdy: -m.y / m.x,
-                shift: -0.5,
-                margin: if lower { -0.01 } else { 0.01 },
-                lower,
-            })
-        });
-        let lines = [sides[0], sides[1], joints[0], joints[1]];
-        RowSpans::from_lines(lines, [false, false, true, true])
+            let margin = if lower { -0.01 } else { 0.01 };
+            let line = [-o / m.x, -0.5, -m.y / m.x, -0.5, margin];
+            for (lane, value) in lanes.iter_mut().zip(line) {
+                lane[2 + k] = value;
+            }
+            bound[2 + k] = if lower { -1.0 } else { 1.0 };
+        }
+        let [at, from, dxdy, shift, margin] = lanes.map(Vec4::from_array);
+        let bound = Vec4::from_array(bound);
+        let lower = bound.cmplt(Vec4::ZERO);
+        RowSpans {
+            at,
+            from,
+            dxdy,
+            shift,
+            margin,
+            round_up: lower & BVec4A::new(false, false, true, true),
+            lower,
+            upper: bound.cmpgt(Vec4::ZERO),
+        }
     }
 
     /// The footprint's edges, open at the joints.
@@ -193,42 +212,7 @@ pub(super) struct RowSpans {
     upper: BVec4A,
 }
 
-/// One of the lines of `RowSpans`: a long side's (rounded down) or a joint's
-/// (rounded towards the inside).
-#[derive(Clone, Copy, Debug)]
-struct SpanLine {
-    at: f32,
-    from: f32,
-    dxdy: f32,
-    shift: f32,
-    margin: f32,
-    lower: bool,
-}
-
 impl RowSpans {
-    /// The lanes of `lines` (None: unused), where the joints' (`joint`) round
-    /// a lower bound up.
-    fn from_lines(lines: [Option<SpanLine>; 4], joint: [bool; 4]) -> Self {
-        let lane = |f: fn(&SpanLine) -> f32| {
-            Vec4::from_array(lines.map(|line| line.as_ref().map_or(0.0, f)))
-        };
-        let flag = |f: fn(&SpanLine) -> bool| {
-            BVec4A::from_array(lines.map(|line| line.as_ref().is_some_and(f)))
-        };
-        let lower = flag(|line| line.lower);
-        let used = flag(|_| true);
-        Self {
-            at: lane(|line| line.at),
-            from: lane(|line| line.from),
-            dxdy: lane(|line| line.dxdy),
-            shift: lane(|line| line.shift),
-            margin: lane(|line| line.margin),
-            round_up: lower & BVec4A::from_array(joint),
-            lower,
-            upper: used & !lower,
-        }
-    }
-
     /// Of columns `xa..=xb` of row y (its top), those whose pixels may meet the
     /// strip between the long sides and whose centres the segment may own.
     /// Empty as (1, 0).
