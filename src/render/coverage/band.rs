@@ -175,23 +175,25 @@ pub(super) fn rasterise_band(
         hidden_over_tiles(tile_hide, xa as usize, xb as usize, seg.nearest)
     };
     // A band meets its segments in no order of theirs, so each one's points are
-    // a cache miss: they are read for a run of segments at a time, in a loop of
-    // loads alone that keeps many misses in flight, before the run is drawn.
+    // a cache miss: they are touched for a run of segments at a time, in a loop
+    // of loads alone that keeps many misses in flight, before the run is drawn
+    // and reads them again from cache. Copying the points out there instead
+    // cost 10 M instructions a paper.toml frame more, and ~1.5 ms.
     const RUN: usize = 32;
-    let mut ends = [None; RUN];
     for (run, run_segments) in segments.chunks(RUN).enumerate() {
-        for (slot, seg) in ends.iter_mut().zip(run_segments) {
-            let i = seg.point as usize;
-            *slot = (!tiles_hide(&tile_hide, seg)).then(|| (screen[i], screen[i + 1]));
+        for seg in run_segments {
+            if !tiles_hide(&tile_hide, seg) {
+                let i = seg.point as usize;
+                std::hint::black_box(screen[i].inv_z + screen[i + 1].inv_z);
+            }
         }
         for (j, seg) in run_segments.iter().enumerate() {
             let segment = run * RUN + j;
-            let Some((a, b)) = ends[j] else {
-                continue;
-            };
             if tiles_hide(&tile_hide, seg) {
                 continue;
             }
+            let i = seg.point as usize;
+            let (a, b) = (screen[i], screen[i + 1]);
             let Some(piece) = piece_from(a, b) else {
                 continue;
             };
