@@ -54,6 +54,7 @@
 
 mod band;
 pub mod footprint;
+mod fragment;
 mod piece;
 pub mod skin;
 
@@ -63,8 +64,8 @@ use glam::Vec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::primary::{Fragment, FragmentKind, PrimaryFrame};
-use crate::accel::{SceneAccel, SurfaceHit};
+use super::primary::{Fragment, PrimaryFrame};
+use crate::accel::SceneAccel;
 use crate::scene::camera::CameraRays;
 use crate::scene::Scene;
 use band::{
@@ -303,7 +304,7 @@ fn rasterise_all(
         stats.hair_fragments += s.hair_fragments;
         stats.capped_pixels += s.capped_pixels;
     }
-    let (first, fragments) = build_fragments(scene, accel, &rays, &skin, &outputs, spare);
+    let (first, fragments) = fragment::build_fragments(scene, accel, &rays, &skin, &outputs, spare);
     secs.fragments = lap();
     (
         PrimaryFrame {
@@ -422,71 +423,6 @@ fn bin_segments(chunks: &[BinChunk], bands: usize) -> (Vec<BandSegment>, Vec<usi
     (bins, starts)
 }
 
-/// The frame's fragment list from the bands' pending fragments, in `spare`'s
-/// memory, with where each pixel's fragments start (pixels + 1 entries).
-fn build_fragments(
-    scene: &Scene,
-    accel: &SceneAccel,
-    rays: &CameraRays,
-    skin: &skin::SkinPass,
-    outputs: &[BandOutput],
-    spare: Vec<Fragment>,
-) -> (Vec<u32>, Vec<Fragment>) {
-    let fur = &scene.fur;
-    let mut first = Vec::with_capacity((rays.width * rays.height) as usize + 1);
-    first.push(0u32);
-    // Where each band's fragments start in the frame's list.
-    let mut band_start = Vec::with_capacity(outputs.len() + 1);
-    band_start.push(0usize);
-    for (counts, pending, _) in outputs {
-        for c in counts {
-            let next = first[first.len() - 1] + c;
-            first.push(next);
-        }
-        band_start.push(band_start[band_start.len() - 1] + pending.len());
-    }
-    // Each fragment is built in its place in the frame, in parallel: the list is
-    // ~90 MB on paper.toml, which a serial pass (with the page faults of the
-    // fresh list) kept one core busy for 60 ms.
-    let total = band_start[outputs.len()];
-    let mut fragments = spare;
-    fragments.clear();
-    // Each run of fragments a thread takes is consecutive, so it keeps the band
-    // of its last fragment (`map_init`) and looks a band up only on leaving it.
-    let band_of = |j: usize| band_start.partition_point(|&start| start <= j) - 1;
-    fragments.par_extend((0..total).into_par_iter().with_min_len(4096).map_init(
-        || (0, 0..0),
-        |(band, held), j| {
-            if !held.contains(&j) {
-                *band = band_of(j);
-                *held = band_start[*band]..band_start[*band + 1];
-            }
-            let p = outputs[*band].1[j - held.start];
-            if p.strand != u32::MAX {
-                return hair_fragment(scene, rays, p);
-            }
-            let (dir, hit) = &skin.centre[p.point as usize];
-            match hit {
-                Some(hit) => Fragment {
-                    kind: FragmentKind::Skin,
-                    weight: p.weight,
-                    distance: hit.t(),
-                    view_dir: *dir,
-                    surface: accel.surface(hit, rays.origin, *dir, fur, scene.skin.as_ref()),
-                },
-                None => Fragment {
-                    kind: FragmentKind::Background,
-                    weight: p.weight,
-                    distance: f32::INFINITY,
-                    view_dir: *dir,
-                    surface: SurfaceHit::NONE,
-                },
-            }
-        },
-    ));
-    (first, fragments)
-}
-
 /// A stable counting sort of items into bands of rows: each `(item, first band,
 /// last band)` goes to every band of its span, in the order given. Returns the
 /// items band by band and where each band starts (bands + 1 entries).
@@ -514,47 +450,10 @@ fn bin_by_band<T: Copy + Default>(
     (binned, starts)
 }
 
-/// The fragment a candidate becomes: the point on the strand's camera-facing side
-/// nearest the pixel centre, facing the camera (as cache nodes are gathered).
-fn hair_fragment(scene: &Scene, rays: &CameraRays, p: Pending) -> Fragment {
-    let Pending {
-        weight,
-        s,
-        point,
-        strand,
-    } = p;
-    let fur = &scene.fur;
-    let i = point as usize;
-    let (a, b) = (fur.points[i], fur.points[i + 1]);
-    let tangent = (b - a).try_normalize().unwrap_or(Vec3::Y);
-    let axis_point = a.lerp(b, s);
-    let radius = fur.radii[i] + s * (fur.radii[i + 1] - fur.radii[i]);
-    let to_eye = rays.origin - axis_point;
-    let normal = (to_eye - tangent * to_eye.dot(tangent))
-        .try_normalize()
-        .unwrap_or_else(|| tangent.any_orthonormal_vector());
-    let position = axis_point + normal * radius;
-    let view = position - rays.origin;
-    let distance = view.length();
-    Fragment {
-        kind: FragmentKind::Strand,
-        weight,
-        distance,
-        view_dir: view / distance,
-        surface: SurfaceHit {
-            position,
-            normal,
-            tangent,
-            strand,
-            strand_t: fur.arc_t[i] + s * (fur.arc_t[i + 1] - fur.arc_t[i]),
-            radius,
-        },
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::render::primary::FragmentKind;
     use crate::scene::fur::Fur;
     use crate::scene::Camera;
     use glam::Vec2;
