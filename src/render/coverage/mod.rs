@@ -157,12 +157,28 @@ impl StageSecs {
 /// that their per-band counts are small, enough that both cores share them.
 const BIN_STRANDS: usize = 512;
 
-/// A run of strands' segments on the image in front of the skin, by point, each
-/// with the first and last bands its bounds touch, and how many go to each band:
-/// the chunks are binned in parallel, each into its own places in every band.
-struct BinChunk {
-    segments: Vec<(BandSegment, (u16, u16))>,
+/// Items to bin (`bin_by_band`), in the order binning keeps, each with the first
+/// and last bands it touches, and how many go to each band. Sides are at most
+/// 16,384 px (the preset's bound), so bands and columns fit in u16.
+struct BinChunk<T> {
+    items: Vec<(T, (u16, u16))>,
     per_band: Vec<u32>,
+}
+
+impl<T> BinChunk<T> {
+    fn new(bands: usize) -> Self {
+        Self {
+            items: Vec::new(),
+            per_band: vec![0; bands],
+        }
+    }
+
+    fn push(&mut self, item: T, first: usize, last: usize) {
+        for count in &mut self.per_band[first..=last] {
+            *count += 1;
+        }
+        self.items.push((item, (first as u16, last as u16)));
+    }
 }
 
 /// A fragment a band has decided, built into a `Fragment` only once it is in its
@@ -258,8 +274,8 @@ fn rasterise_all(
     let screen = project_points(scene, &rays);
     secs.projection = lap();
     let chunks = segments_in_front(scene, &rays, &screen, &skin, bands);
-    let projected_segments = chunks.iter().map(|c| c.segments.len() as u64).sum();
-    let (mut bins, starts) = bin_segments(&chunks, bands);
+    let projected_segments = chunks.iter().map(|c| c.items.len() as u64).sum();
+    let (mut bins, starts) = bin_by_band(&chunks, bands);
     drop(chunks);
     let mut band_bins: Vec<&mut [BandSegment]> = Vec::with_capacity(bands);
     let mut rest = bins.as_mut_slice();
@@ -323,22 +339,22 @@ fn rasterise_all(
 type BandOutput = (Vec<u32>, Vec<Pending>, CoverageStats);
 
 /// Every segment on the image not wholly behind the skin (`skin`), by point, in
-/// chunks of `BIN_STRANDS` strands.
+/// chunks of `BIN_STRANDS` strands: the chunks are binned in parallel, each into
+/// its own places in every band.
 fn segments_in_front(
     scene: &Scene,
     rays: &CameraRays,
     screen: &[ScreenPoint],
     skin: &skin::SkinPass,
     bands: usize,
-) -> Vec<BinChunk> {
+) -> Vec<BinChunk<BandSegment>> {
     let (w, h) = (rays.width, rays.height);
     let fur = &scene.fur;
     let strands = fur.strand_count();
     (0..strands.div_ceil(BIN_STRANDS))
         .into_par_iter()
         .map(|chunk| {
-            let mut segments = Vec::new();
-            let mut per_band = vec![0u32; bands];
+            let mut chunk_segments = BinChunk::new(bands);
             let run = chunk * BIN_STRANDS..((chunk + 1) * BIN_STRANDS).min(strands);
             for s in run {
                 let range = fur.point_range(s);
@@ -361,32 +377,33 @@ fn segments_in_front(
                     if hidden {
                         continue;
                     }
-                    for count in &mut per_band[first as usize..=last as usize] {
-                        *count += 1;
-                    }
                     let segment = BandSegment {
                         point: i as u32,
                         strand: s as u32,
                         nearest: f32::from_bits(distance_bits(nearest)),
                         columns: (xa as u16, xb as u16),
                     };
-                    segments.push((segment, (first as u16, last as u16)));
+                    chunk_segments.push(segment, first as usize, last as usize);
                 }
             }
-            BinChunk { segments, per_band }
+            chunk_segments
         })
         .collect()
 }
 
-/// The segments of `chunks` to the bands they touch, and where each band starts
-/// (bands + 1 entries). Each band takes the chunks' segments in chunk order and
-/// each chunk's by point, so in the order of their points, and each band sorting
-/// its own segments stably by distance (`sort_by_nearest`) puts them in one total
-/// order, nearest first and ties by point: the result never depends on the
+/// A stable counting sort of items into bands of rows: each item goes to every
+/// band of its span, chunk after chunk and in each chunk's order. Returns the
+/// items band by band and where each band starts (bands + 1 entries). The
+/// segments come in chunks by point, so each band takes them by point, and each
+/// band sorting its own stably by distance (`sort_by_nearest`) puts them in one
+/// total order, nearest first and ties by point: the result never depends on the
 /// threads. The chunks write in parallel, each into places of its own in every
 /// band, where one pass over a frame-wide list, after joining the folds' lists,
 /// kept one core busy for ~6 ms a paper.toml frame.
-fn bin_segments(chunks: &[BinChunk], bands: usize) -> (Vec<BandSegment>, Vec<usize>) {
+fn bin_by_band<T: Copy + Default + Send + Sync>(
+    chunks: &[BinChunk<T>],
+    bands: usize,
+) -> (Vec<T>, Vec<usize>) {
     let mut starts = vec![0usize; bands + 1];
     for chunk in chunks {
         for (band, &count) in chunk.per_band.iter().enumerate() {
@@ -396,11 +413,10 @@ fn bin_segments(chunks: &[BinChunk], bands: usize) -> (Vec<BandSegment>, Vec<usi
     for b in 0..bands {
         starts[b + 1] += starts[b];
     }
-    let mut bins = vec![BandSegment::default(); starts[bands]];
+    let mut binned = vec![T::default(); starts[bands]];
     // Each chunk's places in each band, band by band and chunk by chunk within.
-    let mut places: Vec<Vec<&mut [BandSegment]>> =
-        chunks.iter().map(|_| Vec::with_capacity(bands)).collect();
-    let mut rest = bins.as_mut_slice();
+    let mut places: Vec<Vec<&mut [T]>> = chunks.iter().map(|_| Vec::with_capacity(bands)).collect();
+    let mut rest = binned.as_mut_slice();
     for band in 0..bands {
         for (chunk, slices) in chunks.iter().zip(&mut places) {
             let (this, next) = rest.split_at_mut(chunk.per_band[band] as usize);
@@ -413,40 +429,13 @@ fn bin_segments(chunks: &[BinChunk], bands: usize) -> (Vec<BandSegment>, Vec<usi
         .zip(chunks)
         .for_each(|(mut slices, chunk)| {
             let mut filled = vec![0usize; bands];
-            for &(segment, (first, last)) in &chunk.segments {
+            for &(item, (first, last)) in &chunk.items {
                 for band in first as usize..=last as usize {
-                    slices[band][filled[band]] = segment;
+                    slices[band][filled[band]] = item;
                     filled[band] += 1;
                 }
             }
         });
-    (bins, starts)
-}
-
-/// A stable counting sort of items into bands of rows: each `(item, first band,
-/// last band)` goes to every band of its span, in the order given. Returns the
-/// items band by band and where each band starts (bands + 1 entries).
-fn bin_by_band<T: Copy + Default>(
-    bands: usize,
-    items: impl Iterator<Item = (T, usize, usize)> + Clone,
-) -> (Vec<T>, Vec<usize>) {
-    let mut starts = vec![0usize; bands + 1];
-    for (_, first, last) in items.clone() {
-        for band in first..=last {
-            starts[band + 1] += 1;
-        }
-    }
-    for b in 0..bands {
-        starts[b + 1] += starts[b];
-    }
-    let mut fill = starts.clone();
-    let mut binned = vec![T::default(); starts[bands]];
-    for (item, first, last) in items {
-        for band in first..=last {
-            binned[fill[band]] = item;
-            fill[band] += 1;
-        }
-    }
     (binned, starts)
 }
 

@@ -50,21 +50,22 @@ impl TriangleBins {
         }
         // Each triangle on the image goes to the bands of its rows. A pixel's
         // centre is at +½; a pixel of margin keeps rounding on the safe side.
-        let spans = mesh.indices.iter().enumerate().filter_map(|(t, tri)| {
+        let mut spans = super::BinChunk::new(bands);
+        for (t, tri) in mesh.indices.iter().enumerate() {
             let (lo, hi) = bounds(tri.map(|v| projected[v as usize]));
             let (left, right, lo, hi) = (lo.x, hi.x, lo.y, hi.y);
             if hi < -1.0 || lo > rays.height as f32 + 1.0 {
-                return None;
+                continue;
             }
             if right < -1.0 || left > rays.width as f32 + 1.0 {
-                return None;
+                continue;
             }
             let first = ((lo - 1.0).max(0.0) as u32 / band_rows) as usize;
             let last =
                 (((hi + 1.0).min(rays.height as f32 - 1.0)).max(0.0) as u32 / band_rows) as usize;
-            Some((t as u32, first, last.min(bands - 1)))
-        });
-        let (triangles, starts) = super::bin_by_band(bands, spans);
+            spans.push(t as u32, first, last.min(bands - 1));
+        }
+        let (triangles, starts) = super::bin_by_band(&[spans], bands);
         Some(Self {
             band_rows,
             triangles,
