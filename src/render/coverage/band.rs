@@ -30,12 +30,13 @@ struct Candidate {
     /// none under alpha compositing).
     mask: u64,
     pixel: u32,
-    /// View depth (along the camera's axis) of the segment's axis where it is
-    /// nearest the pixel centre: along one pixel's ray it orders as distance
-    /// does, and it needs no square root.
-    depth: f32,
-    /// Index into the band's segments (`BandInput::segments`).
-    segment: u32,
+    /// The order in which a pixel composites its candidates: the bits of the
+    /// view depth (along the camera's axis) of the segment's axis where it is
+    /// nearest the pixel centre, which along one pixel's ray orders as distance
+    /// does and needs no square root, then the index into the band's segments
+    /// (`BandInput::segments`) for ties. One key, so a pixel's sort compares
+    /// one word.
+    order: u64,
     /// Fraction along the segment (in 3D) nearest the pixel centre.
     s: f32,
     /// Area of the pixel the footprint covers.
@@ -276,8 +277,7 @@ pub(super) fn rasterise_band(
                     cands.push(Candidate {
                         mask,
                         pixel: k as u32,
-                        depth,
-                        segment: segment as u32,
+                        order: (depth.to_bits() as u64) << 32 | segment as u64,
                         s,
                         coverage,
                     });
@@ -298,8 +298,7 @@ pub(super) fn rasterise_band(
         Candidate {
             mask: 0,
             pixel: 0,
-            depth: 0.0,
-            segment: 0,
+            order: 0,
             s: 0.0,
             coverage: 0.0,
         };
@@ -319,7 +318,7 @@ pub(super) fn rasterise_band(
     for (k, count) in counts.iter_mut().enumerate() {
         let start = out.len();
         let list = &mut sorted[first[k] as usize..first[k + 1] as usize];
-        list.sort_unstable_by_key(|c| (c.depth.to_bits(), c.segment));
+        list.sort_unstable_by_key(|c| c.order);
         let mut total = 0.0f32;
         let mut taken = 0u64;
         let mut kept = 0;
@@ -345,7 +344,7 @@ pub(super) fn rasterise_band(
             }
             total += weight;
             kept += 1;
-            let segment = &segments[c.segment as usize];
+            let segment = &segments[(c.order & u32::MAX as u64) as usize];
             out.push(Pending {
                 weight,
                 s: c.s,
