@@ -133,8 +133,67 @@ impl Piece {
     }
 
     /// Per row, the columns this segment may cover and own (`RowSpans`): lanes
-    /// 0 and 1 for the long sides (rounded down, `Side`), 2 and 3 for the joints.
+    /// 0 and 1 for the long sides (rounded down, `footprint::Side`), 2 and 3 for
+    /// the joints. All four lanes at once, with two divisions: lane by lane
+    /// (`row_spans_scalar`, which each lane follows operation for operation, so
+    /// the spans are the same) it took ~200 instructions a segment, over 270 k
+    /// segments a paper.toml frame.
     pub(super) fn row_spans(&self) -> RowSpans {
+        let v = self.footprint.v;
+        let (m0, o0) = self.e0.joint.unwrap_or((Vec2::ZERO, 0.0));
+        let (m1, o1) = self.e1.joint.unwrap_or((Vec2::ZERO, 0.0));
+        // The long sides run v0 → v1 and v2 → v3 (`Footprint::LONG`): x(y) =
+        // a.x + (y − a.y)·dxdy. A joint's line m·c + o = 0 is x(y) = −o/m.x +
+        // (y + ½ − ½)·(−m.y/m.x), at the column centre (the −½ shift).
+        let run = Vec4::new(v[1].x - v[0].x, v[3].x - v[2].x, -m0.y, -m1.y);
+        let rise = Vec4::new(v[1].y - v[0].y, v[3].y - v[2].y, m0.x, m1.x);
+        let dxdy = run / rise;
+        let at = Vec4::new(v[0].x, v[2].x, -o0, -o1) / Vec4::new(1.0, 1.0, m0.x, m1.x);
+        let from = Vec4::new(v[0].y, v[2].y, -0.5, -0.5);
+        let joints = BVec4A::new(false, false, true, true);
+        // A side bounds from below where it runs up the image (inside is x ≥ x(y)),
+        // a joint where sign·m.x > 0 (owned on its tip side at the first end).
+        let sign = Vec4::new(1.0, 1.0, 1.0, -1.0);
+        let lower = (joints & (sign * rise).cmpgt(Vec4::ZERO)) | (!joints & rise.cmplt(Vec4::ZERO));
+        // From x at a row's top to the bound it sets over the row (`Side::widen`).
+        let widen = Vec4::select(
+            lower,
+            dxdy.min(Vec4::ZERO) - Vec4::splat(1e-3),
+            dxdy.max(Vec4::ZERO) + Vec4::splat(1e-3),
+        );
+        let shift = Vec4::select(joints, Vec4::splat(-0.5), widen);
+        let margin = Vec4::select(
+            joints,
+            Vec4::select(lower, Vec4::splat(-0.01), Vec4::splat(0.01)),
+            Vec4::ZERO,
+        );
+        // A side too near horizontal, or a joint's line too near vertical, to
+        // bound a row is left to the exact tests.
+        let joint_used = !Vec4::new(0.0, 0.0, m0.x, m1.x)
+            .abs()
+            .cmplt(Vec4::splat(1e-6))
+            & BVec4A::new(
+                false,
+                false,
+                self.e0.joint.is_some(),
+                self.e1.joint.is_some(),
+            );
+        let used = (!joints & dxdy.abs().cmplt(Vec4::splat(1e3))) | joint_used;
+        RowSpans {
+            at,
+            from,
+            dxdy,
+            shift,
+            margin,
+            round_up: lower & joints,
+            lower: lower & used,
+            upper: !lower & used,
+        }
+    }
+
+    /// `row_spans` lane by lane: the reference it is tested against.
+    #[cfg(test)]
+    pub(super) fn row_spans_scalar(&self) -> RowSpans {
         let mut lanes = [[0.0f32; 4]; 5];
         // Per lane −1 for a lower bound, 1 for an upper one, 0 unused.
         let mut bound = [0.0f32; 4];
@@ -389,6 +448,52 @@ mod tests {
             }
         }
         assert!(kept > 20_000, "{kept}");
+    }
+
+    #[test]
+    fn vector_row_spans_are_the_scalar_ones() {
+        // Same spans on every row, bit for bit in their bounds: random segments
+        // at every angle (axis-aligned ones too, where sides run horizontal and
+        // joints' lines vertical), with and without joints.
+        let mut rng = crate::rng::Rng::new(45);
+        let mut rows = 0;
+        for n in 0..20_000 {
+            let deg = if n % 4 == 0 {
+                90.0 * (rng.next_f32() * 4.0).floor()
+            } else {
+                360.0 * rng.next_f32()
+            };
+            let dir = Vec2::from_angle(deg.to_radians());
+            let p0 = Vec2::new(20.0, 20.0) + 20.0 * Vec2::new(rng.next_f32(), rng.next_f32());
+            let p1 = p0 + dir * (0.2 + 15.0 * rng.next_f32());
+            let end = |p: Vec2, rng: &mut crate::rng::Rng| {
+                let lean = if rng.next_f32() < 0.2 {
+                    0.0
+                } else {
+                    60.0 * rng.next_f32() - 30.0
+                };
+                let m = Vec2::from_angle(lean.to_radians()).rotate(dir);
+                ScreenPoint {
+                    p,
+                    inv_z: 0.5,
+                    radius_px: 2.0 * rng.next_f32(),
+                    joint: (rng.next_f32() < 0.6).then_some((m, -m.dot(p))),
+                }
+            };
+            let (a, b) = (end(p0, &mut rng), end(p1, &mut rng));
+            let Some(piece) = piece_from(a, b) else {
+                continue;
+            };
+            let (fast, slow) = (piece.row_spans(), piece.row_spans_scalar());
+            let (lo, hi) = bounds_of(&piece.footprint, &a, &b);
+            let (xa, xb) = (lo.x.floor() as u32, hi.x.floor() as u32);
+            for y in lo.y.floor() as u32..=hi.y.floor() as u32 {
+                let (y, want) = (y as f32, slow.columns(y as f32, xa, xb));
+                assert_eq!(fast.columns(y, xa, xb), want, "row {y} of {a:?} {b:?}");
+                rows += 1;
+            }
+        }
+        assert!(rows > 100_000, "{rows}");
     }
 
     #[test]

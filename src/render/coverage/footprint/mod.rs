@@ -290,6 +290,7 @@ impl Footprint {
     }
 }
 
+#[cfg(test)]
 /// One of a footprint's two long sides as a line x(y) = a.x + (y − a.y)·dxdy,
 /// bounding the columns a row may touch from below (`lower`: inside is x ≥ x(y))
 /// or above (`Piece::row_spans` reads them).
@@ -311,7 +312,8 @@ impl Footprint {
     const LONG: [usize; 2] = [0, 2];
 
     /// The long sides as row bounds, None for a side too near horizontal to
-    /// bound a row's columns usefully.
+    /// bound a row's columns usefully (`Piece::row_spans_scalar` reads them).
+    #[cfg(test)]
     pub fn sides(&self) -> [Option<Side>; 2] {
         Self::LONG.map(|k| {
             let (a, b) = (self.v[k], self.v[(k + 1) % 4]);
