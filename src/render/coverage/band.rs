@@ -43,6 +43,22 @@ struct Candidate {
     coverage: f32,
 }
 
+/// What a pixel's candidates so far hide. Once the union of their masks is
+/// full, a segment wholly farther than all of them is hidden there (compositing
+/// would stop before it), so it is not a candidate; segments arrive nearest
+/// first, so most hidden ones are caught. Together, since a visit reads them
+/// together.
+#[derive(Clone, Copy)]
+struct Taken {
+    /// The union of their masks.
+    mask: u64,
+    /// The farthest of their depths.
+    farthest: f32,
+    /// The depth beyond which the pixel is hidden: its skin's, and once the
+    /// mask is full the nearer of that and `farthest`.
+    hide: f32,
+}
+
 /// Columns per tile of the farthest-skin grid (a tile is a band's rows high).
 pub(super) const TILE: usize = 8;
 
@@ -147,15 +163,15 @@ pub(super) fn rasterise_band(
     let pixels = ((y1 - y0) * w) as usize;
     let mut stats = CoverageStats::default();
 
-    // Per pixel, the union of the masks taken so far and the farthest of their
-    // depths: once the union is full, a segment wholly farther than all of them is
-    // hidden there (compositing would stop before it), so it is not a candidate.
-    // Segments arrive nearest first, so most hidden ones are caught.
-    let mut taken = vec![0u64; pixels];
-    let mut farthest = vec![0.0f32; pixels];
-    // Per pixel, the depth beyond which it is hidden: its skin's, and once its
-    // mask is full the nearer of that and the fur's farthest. One load a visit.
-    let mut hide = skin_t.to_vec();
+    // Per pixel, what its candidates so far hide (`Taken`), one load a visit.
+    let mut state: Vec<Taken> = skin_t
+        .iter()
+        .map(|&hide| Taken {
+            mask: 0,
+            farthest: 0.0,
+            hide,
+        })
+        .collect();
     // Per tile of the band (`TILE` columns of its rows), the depth beyond which
     // all of it is hidden: its farthest skin, until every pixel's mask is full,
     // then the farthest of the skin or fur bound of each pixel. A segment beyond
@@ -219,7 +235,8 @@ pub(super) fn rasterise_band(
                 let (xa, xb) = spans.columns(y as f32, xa, xb as u32);
                 for x in xa..=xb {
                     let k = line + x as usize;
-                    if nearest > hide[k] {
+                    let pixel = state[k];
+                    if nearest > pixel.hide {
                         continue;
                     }
                     let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
@@ -240,7 +257,7 @@ pub(super) fn rasterise_band(
                     let s = (u * e1.inv_z * depth).clamp(0.0, 1.0);
                     // The segment's nearest point may lie well in front of the pixel
                     // it crosses here: tested again at its depth there.
-                    if depth > hide[k] {
+                    if depth > pixel.hide {
                         continue;
                     }
                     let mask = match (inside, overlap) {
@@ -251,15 +268,16 @@ pub(super) fn rasterise_band(
                     // Once the pixel's mask is full its depth bound stays: every
                     // segment wholly beyond the candidates that filled it is hidden,
                     // whatever nearer ones arrive later.
-                    if taken[k] != u64::MAX {
-                        taken[k] |= mask;
-                        farthest[k] = farthest[k].max(depth);
-                        if cull_hidden && taken[k] == u64::MAX {
-                            hide[k] = hide[k].min(farthest[k]);
+                    if pixel.mask != u64::MAX {
+                        let pixel = &mut state[k];
+                        pixel.mask |= mask;
+                        pixel.farthest = pixel.farthest.max(depth);
+                        if cull_hidden && pixel.mask == u64::MAX {
+                            pixel.hide = pixel.hide.min(pixel.farthest);
                             let t = x as usize / TILE;
                             tile_open[t] -= 1;
                             if tile_open[t] == 0 {
-                                tile_hide[t] = tile_hidden_beyond(&hide, w as usize, t);
+                                tile_hide[t] = tile_hidden_beyond(&state, w as usize, t);
                             }
                         }
                     }
@@ -371,13 +389,13 @@ pub(super) fn rasterise_band(
 }
 
 /// The depth beyond which everything in tile `t` of a band is hidden, given
-/// each of its pixels' (`hide`, rows of `w`): the farthest of those.
-fn tile_hidden_beyond(hide: &[f32], w: usize, t: usize) -> f32 {
+/// each of its pixels' (`Taken::hide`, rows of `w`): the farthest of those.
+fn tile_hidden_beyond(state: &[Taken], w: usize, t: usize) -> f32 {
     let columns = t * TILE..(t * TILE + TILE).min(w);
     let mut beyond = f32::NEG_INFINITY;
-    for row in hide.chunks(w) {
-        for &h in &row[columns.clone()] {
-            beyond = beyond.max(h);
+    for row in state.chunks(w) {
+        for pixel in &row[columns.clone()] {
+            beyond = beyond.max(pixel.hide);
         }
     }
     beyond

@@ -203,6 +203,10 @@ impl Footprint {
                 (valid >> k & 1) * a * MASK_DISTANCES as u32
             }),
             mask_flip: mask_flip.to_array(),
+            mask_invert: {
+                let flipped = mask_flip.cmplt(Vec4::ZERO).bitmask();
+                std::array::from_fn(|k| 0u64.wrapping_sub((flipped >> k & 1) as u64))
+            },
             half_plane: std::array::from_fn(|k| {
                 if valid >> k & 1 == 0 {
                     return HalfPlane::default();
@@ -252,6 +256,7 @@ impl Footprint {
         let mut e = Edges {
             mask_row: [0; 4],
             mask_flip: [0.0; 4],
+            mask_invert: [0; 4],
             half_plane: [HalfPlane::default(); 4],
             table: mask_table(),
             apex: None,
@@ -274,6 +279,7 @@ impl Footprint {
                 let (row, flip) = mask_direction(n);
                 e.mask_row[k] = row;
                 e.mask_flip[k] = if flip { -1.0 } else { 1.0 };
+                e.mask_invert[k] = if flip { u64::MAX } else { 0 };
                 e.half_plane[k] = HalfPlane::new(n);
             } else {
                 offset[k] = f32::INFINITY;
@@ -342,6 +348,10 @@ pub struct Edges {
     /// Each edge's row of the mask table, and −1 where it reads it flipped (else 1).
     mask_row: [u32; 4],
     mask_flip: [f32; 4],
+    /// All set where `mask_flip` is −1: what a flipped edge's table mask is
+    /// XORed with, where a choice between it and its complement cost a branch
+    /// or a select on every edge crossing every candidate pixel.
+    mask_invert: [u64; 4],
     /// Each edge's `HalfPlane`, for the area it leaves of a pixel it crosses.
     half_plane: [HalfPlane; 4],
     table: &'static [u64],
@@ -498,7 +508,7 @@ impl Edges {
             let i = ((flip * d + MASK_REACH) * SCALE).clamp(0.0, (MASK_DISTANCES - 1) as f32);
             let i = round_small(i).min(MASK_DISTANCES - 1);
             let m = self.table[self.mask_row[k] as usize + i];
-            mask &= if flip < 0.0 { !m } else { m };
+            mask &= m ^ self.mask_invert[k];
         }
         mask
     }

@@ -263,6 +263,7 @@ fn vector_edges_are_the_scalar_ones() {
             got.mask_flip.map(f32::to_bits),
             want.mask_flip.map(f32::to_bits)
         );
+        assert_eq!(got.mask_invert, want.mask_invert, "{f:?} {open:?}");
         for k in 0..4 {
             let (g, h) = (got.half_plane[k], want.half_plane[k]);
             let fields = |p: HalfPlane| [p.h, p.b, p.inv_a, p.inv_2ab].map(f32::to_bits);
