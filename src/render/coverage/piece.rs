@@ -395,17 +395,23 @@ mod tests {
         assert!(loose_bounds_of(&a, &b).is_none());
     }
 
-    #[test]
-    fn row_spans_hold_every_pixel_a_segment_covers_and_owns() {
-        // The spans only skip pixels for the exact tests (`owns`, `side`): a
-        // pixel either of them keeps must lie in its row's span. Random segments
-        // at every angle, short to long, thin to wide, pointed, with and without
-        // joints whose lines lean up to 30° off the segment's normal.
-        let mut rng = crate::rng::Rng::new(33);
-        let mut kept = 0;
-        for _ in 0..4000 {
+    /// Every row of `segments` random segments' bounds (`bounds_of`), with the
+    /// segment's piece and the columns its bounds reach, for the span tests:
+    /// every angle, a quarter of them along an axis (where sides run horizontal
+    /// or vertical), short to long, thin to wide, pointed, with and without
+    /// joints whose lines lean up to 30° off the segment's normal (a fifth of
+    /// them not at all, so a vertical segment's joint is horizontal).
+    fn for_random_rows(seed: u64, segments: usize, mut visit: impl FnMut(&Piece, (u32, u32), u32)) {
+        let mut rng = crate::rng::Rng::new(seed);
+        let rng = &mut rng;
+        for _ in 0..segments {
+            let deg = if rng.next_f32() < 0.25 {
+                90.0 * (rng.next_f32() * 4.0).floor()
+            } else {
+                360.0 * rng.next_f32()
+            };
             let turn = |v: Vec2, deg: f32| Vec2::from_angle(deg.to_radians()).rotate(v);
-            let dir = turn(Vec2::X, 360.0 * rng.next_f32());
+            let dir = turn(Vec2::X, deg);
             let p0 = Vec2::new(20.0, 20.0) + 20.0 * Vec2::new(rng.next_f32(), rng.next_f32());
             let p1 = p0 + dir * (0.2 + 15.0 * rng.next_f32() * rng.next_f32());
             let end = |p: Vec2, rng: &mut crate::rng::Rng| {
@@ -415,7 +421,12 @@ mod tests {
                     2.0 * rng.next_f32() * rng.next_f32()
                 };
                 let joint = (rng.next_f32() < 0.6).then(|| {
-                    let m = turn(dir, 60.0 * rng.next_f32() - 30.0);
+                    let lean = if rng.next_f32() < 0.2 {
+                        0.0
+                    } else {
+                        60.0 * rng.next_f32() - 30.0
+                    };
+                    let m = turn(dir, lean);
                     (m, -m.dot(p))
                 });
                 ScreenPoint {
@@ -425,74 +436,52 @@ mod tests {
                     joint,
                 }
             };
-            let (a, b) = (end(p0, &mut rng), end(p1, &mut rng));
+            let (a, b) = (end(p0, rng), end(p1, rng));
             let Some(piece) = piece_from(a, b) else {
                 continue;
             };
-            let (edges, spans) = (piece.edges(), piece.row_spans());
             let (lo, hi) = bounds_of(&piece.footprint, &a, &b);
-            let (xa, xb) = (lo.x.floor() as u32, hi.x.floor() as u32);
+            let columns = (lo.x.floor() as u32, hi.x.floor() as u32);
             for y in lo.y.floor() as u32..=hi.y.floor() as u32 {
-                let (sa, sb) = spans.columns(y as f32, xa, xb);
-                for x in xa..=xb {
-                    let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-                    let covered = edges.side(x as i32, y as i32) != footprint::PixelSide::Outside;
-                    if piece.owns(c) && covered {
-                        assert!(
-                            (sa..=sb).contains(&x),
-                            "pixel ({x}, {y}) is kept but its row's span is {sa}..={sb}"
-                        );
-                        kept += 1;
-                    }
-                }
+                visit(&piece, columns, y);
             }
         }
+    }
+
+    #[test]
+    fn row_spans_hold_every_pixel_a_segment_covers_and_owns() {
+        // The spans only skip pixels for the exact tests (`owns`, `side`): a
+        // pixel either of them keeps must lie in its row's span.
+        let mut kept = 0;
+        for_random_rows(33, 4000, |piece, (xa, xb), y| {
+            let (edges, spans) = (piece.edges(), piece.row_spans());
+            let (sa, sb) = spans.columns(y as f32, xa, xb);
+            for x in xa..=xb {
+                let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                let covered = edges.side(x as i32, y as i32) != footprint::PixelSide::Outside;
+                if piece.owns(c) && covered {
+                    assert!(
+                        (sa..=sb).contains(&x),
+                        "pixel ({x}, {y}) is kept but its row's span is {sa}..={sb}"
+                    );
+                    kept += 1;
+                }
+            }
+        });
         assert!(kept > 20_000, "{kept}");
     }
 
     #[test]
     fn vector_row_spans_are_the_scalar_ones() {
-        // Same spans on every row, bit for bit in their bounds: random segments
-        // at every angle (axis-aligned ones too, where sides run horizontal and
-        // joints' lines vertical), with and without joints.
-        let mut rng = crate::rng::Rng::new(45);
+        // The same span on every row a segment's bounds reach.
         let mut rows = 0;
-        for n in 0..20_000 {
-            let deg = if n % 4 == 0 {
-                90.0 * (rng.next_f32() * 4.0).floor()
-            } else {
-                360.0 * rng.next_f32()
-            };
-            let dir = Vec2::from_angle(deg.to_radians());
-            let p0 = Vec2::new(20.0, 20.0) + 20.0 * Vec2::new(rng.next_f32(), rng.next_f32());
-            let p1 = p0 + dir * (0.2 + 15.0 * rng.next_f32());
-            let end = |p: Vec2, rng: &mut crate::rng::Rng| {
-                let lean = if rng.next_f32() < 0.2 {
-                    0.0
-                } else {
-                    60.0 * rng.next_f32() - 30.0
-                };
-                let m = Vec2::from_angle(lean.to_radians()).rotate(dir);
-                ScreenPoint {
-                    p,
-                    inv_z: 0.5,
-                    radius_px: 2.0 * rng.next_f32(),
-                    joint: (rng.next_f32() < 0.6).then_some((m, -m.dot(p))),
-                }
-            };
-            let (a, b) = (end(p0, &mut rng), end(p1, &mut rng));
-            let Some(piece) = piece_from(a, b) else {
-                continue;
-            };
+        for_random_rows(45, 20_000, |piece, (xa, xb), y| {
             let (fast, slow) = (piece.row_spans(), piece.row_spans_scalar());
-            let (lo, hi) = bounds_of(&piece.footprint, &a, &b);
-            let (xa, xb) = (lo.x.floor() as u32, hi.x.floor() as u32);
-            for y in lo.y.floor() as u32..=hi.y.floor() as u32 {
-                let (y, want) = (y as f32, slow.columns(y as f32, xa, xb));
-                assert_eq!(fast.columns(y, xa, xb), want, "row {y} of {a:?} {b:?}");
-                rows += 1;
-            }
-        }
+            let (y, want) = (y as f32, slow.columns(y as f32, xa, xb));
+            let ends = (piece.e0, piece.e1);
+            assert_eq!(fast.columns(y, xa, xb), want, "row {y} of {ends:?}");
+            rows += 1;
+        });
         assert!(rows > 100_000, "{rows}");
     }
 
