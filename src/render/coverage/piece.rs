@@ -148,9 +148,10 @@ impl Piece {
         let run = Vec4::new(v[1].x - v[0].x, v[3].x - v[2].x, -m0.y, -m1.y);
         let rise = Vec4::new(v[1].y - v[0].y, v[3].y - v[2].y, m0.x, m1.x);
         let dxdy = run / rise;
+        // (The sides' lanes are divided by 1, which leaves them exactly as they are.)
         let at = Vec4::new(v[0].x, v[2].x, -o0, -o1) / Vec4::new(1.0, 1.0, m0.x, m1.x);
         let from = Vec4::new(v[0].y, v[2].y, -0.5, -0.5);
-        let joints = BVec4A::new(false, false, true, true);
+        let joints = RowSpans::JOINTS;
         // A side bounds from below where it runs up the image (inside is x ≥ x(y)),
         // a joint where sign·m.x > 0 (owned on its tip side at the first end).
         let sign = Vec4::new(1.0, 1.0, 1.0, -1.0);
@@ -168,27 +169,13 @@ impl Piece {
             Vec4::ZERO,
         );
         // A side too near horizontal, or a joint's line too near vertical, to
-        // bound a row is left to the exact tests.
+        // bound a row is left to the exact tests; so is an end with no joint,
+        // whose lane reads m = 0.
         let joint_used = !Vec4::new(0.0, 0.0, m0.x, m1.x)
             .abs()
-            .cmplt(Vec4::splat(1e-6))
-            & BVec4A::new(
-                false,
-                false,
-                self.e0.joint.is_some(),
-                self.e1.joint.is_some(),
-            );
+            .cmplt(Vec4::splat(1e-6));
         let used = (!joints & dxdy.abs().cmplt(Vec4::splat(1e3))) | joint_used;
-        RowSpans {
-            at,
-            from,
-            dxdy,
-            shift,
-            margin,
-            round_up: lower & joints,
-            lower: lower & used,
-            upper: !lower & used,
-        }
+        RowSpans::from_lanes([at, from, dxdy, shift, margin], lower, used)
     }
 
     /// `row_spans` lane by lane: the reference it is tested against.
@@ -231,19 +218,12 @@ impl Piece {
             }
             bound[2 + k] = if lower { -1.0 } else { 1.0 };
         }
-        let [at, from, dxdy, shift, margin] = lanes.map(Vec4::from_array);
         let bound = Vec4::from_array(bound);
-        let lower = bound.cmplt(Vec4::ZERO);
-        RowSpans {
-            at,
-            from,
-            dxdy,
-            shift,
-            margin,
-            round_up: lower & BVec4A::new(false, false, true, true),
-            lower,
-            upper: bound.cmpgt(Vec4::ZERO),
-        }
+        RowSpans::from_lanes(
+            lanes.map(Vec4::from_array),
+            bound.cmplt(Vec4::ZERO),
+            bound.cmpne(Vec4::ZERO),
+        )
     }
 
     /// The footprint's edges, open at the joints.
@@ -254,7 +234,7 @@ impl Piece {
 }
 
 /// The lines bounding the columns of a row a segment may cover and own, a lane
-/// each: its footprint's long sides (`Footprint::sides`) and its joints' lines
+/// each: its footprint's long sides (`Footprint::LONG`) and its joints' lines
 /// (`Piece::owns`), each x(y) = at + (y − from)·dxdy + shift + margin, rounded
 /// up or down. A row's span is then a few vector operations, where side by side
 /// it took ~80 instructions, over 1.4 M rows a paper.toml frame.
@@ -272,6 +252,25 @@ pub(super) struct RowSpans {
 }
 
 impl RowSpans {
+    /// The lanes of the joints' lines (the others hold the long sides).
+    const JOINTS: BVec4A = BVec4A::new(false, false, true, true);
+
+    /// The spans of lanes `[at, from, dxdy, shift, margin]`, of which `used`
+    /// bound a row, from below where `lower` and else from above; a joint's
+    /// lower bound rounds up, every other bound down.
+    fn from_lanes([at, from, dxdy, shift, margin]: [Vec4; 5], lower: BVec4A, used: BVec4A) -> Self {
+        Self {
+            at,
+            from,
+            dxdy,
+            shift,
+            margin,
+            round_up: lower & Self::JOINTS,
+            lower: lower & used,
+            upper: !lower & used,
+        }
+    }
+
     /// Of columns `xa..=xb` of row y (its top), those whose pixels may meet the
     /// strip between the long sides and whose centres the segment may own.
     /// Empty as (1, 0).

@@ -296,10 +296,10 @@ impl Footprint {
     }
 }
 
-#[cfg(test)]
 /// One of a footprint's two long sides as a line x(y) = a.x + (y − a.y)·dxdy,
 /// bounding the columns a row may touch from below (`lower`: inside is x ≥ x(y))
-/// or above (`Piece::row_spans` reads them).
+/// or above (`Piece::row_spans_scalar` reads them).
+#[cfg(test)]
 #[derive(Clone, Copy, Debug)]
 pub struct Side {
     pub a: Vec2,
