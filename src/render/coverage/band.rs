@@ -81,28 +81,35 @@ pub(super) fn distance_bits(d: f32) -> u32 {
     }
 }
 
-/// Sorts a band's segments by distance, stably: they arrive by point, so this is
-/// the total order (nearest, point). By keys of distance bits (`distance_bits`)
-/// and place, a byte of the distance at a time from the lowest (a radix sort:
-/// each pass keeps the order of the last among equal bytes), skipping the bytes
-/// all keys share — the exponent's, mostly. On paper.toml 49 M instructions a
-/// frame where the comparison sort of the keys took 79 M, and no mispredicted
-/// branches. One sort of the frame's segments before binning took fewer
-/// instructions still (12 M), but twice the time: serial, and out of cache
-/// (binning 27–32 ms against 14–16 ms a frame).
+/// Sorts a band's segments nearest first, stably: they arrive by point, so this
+/// is the total order (nearest to 1/4096 of itself, point). The order only
+/// decides how soon the fur in front hides a pixel (culling is exact in any
+/// order) and which of two candidates at one depth composites first, so the
+/// nearest depth's last 12 bits are not worth a pass. By keys of distance bits
+/// (`distance_bits`) and place, a digit at a time from the lowest (a radix
+/// sort: each pass keeps the order of the last among equal digits), skipping
+/// the digits all keys share — the exponent's, mostly. On paper.toml one pass
+/// of 12 bits a band, where a byte at a time over all 32 took three passes
+/// (49 M instructions a frame; the comparison sort of the keys 79 M). One sort
+/// of the frame's segments before binning took fewer instructions still, but
+/// twice the time: serial, and out of cache (binning 27–32 ms against 14–16 ms
+/// a frame).
 pub(super) fn sort_by_nearest(segments: &mut [BandSegment]) {
+    const DROPPED_BITS: u32 = 12;
     let n = segments.len();
     let mut keys: Vec<u64> = segments
         .iter()
         .enumerate()
-        .map(|(n, s)| (distance_bits(s.nearest) as u64) << 32 | n as u64)
+        .map(|(n, s)| ((distance_bits(s.nearest) >> DROPPED_BITS) as u64) << 32 | n as u64)
         .collect();
     let mut spare = vec![0u64; n];
-    for shift in [32, 40, 48, 56] {
-        let byte = |key: u64| ((key >> shift) & 0xFF) as usize;
-        let mut starts = [0usize; 256];
+    let mut starts = vec![0usize; 1 << 12];
+    for (shift, bits) in [(32, 12), (44, 8)] {
+        let digit = |key: u64| ((key >> shift) & ((1 << bits) - 1)) as usize;
+        let starts = &mut starts[..1 << bits];
+        starts.fill(0);
         for &key in &keys {
-            starts[byte(key)] += 1;
+            starts[digit(key)] += 1;
         }
         if starts.contains(&n) {
             continue;
@@ -112,7 +119,7 @@ pub(super) fn sort_by_nearest(segments: &mut [BandSegment]) {
             (*slot, next) = (next, next + *slot);
         }
         for &key in &keys {
-            let slot = &mut starts[byte(key)];
+            let slot = &mut starts[digit(key)];
             spare[*slot] = key;
             *slot += 1;
         }
@@ -409,9 +416,11 @@ mod tests {
     #[test]
     fn a_bands_segments_sort_nearest_first_with_ties_by_point() {
         // Distances from a few values, so ties are common; negatives (the eye
-        // inside a strand's radius) all count as 0.
+        // inside a strand's radius) all count as 0; 1.25 and the floats a few
+        // and a few thousand steps above it tie or not to 1/4096.
         let mut rng = Rng::new(9);
-        let values = [-0.3, -0.0, 0.0, 0.5, 1.25, 1.25, 7.0];
+        let above = |steps: u32| f32::from_bits(1.25f32.to_bits() + steps);
+        let values = [-0.3, -0.0, 0.0, 0.5, 1.25, above(3), above(5000), 7.0];
         let mut segments: Vec<BandSegment> = (0..5000)
             .map(|n| BandSegment {
                 point: 3 * n + (rng.next_f32() * 3.0) as u32,
@@ -422,11 +431,8 @@ mod tests {
             .collect();
         let mut want = segments.clone();
         let clamped = |d: f32| if d > 0.0 { d } else { 0.0 };
-        want.sort_by(|a, b| {
-            (clamped(a.nearest), a.point)
-                .partial_cmp(&(clamped(b.nearest), b.point))
-                .expect("no NaN")
-        });
+        // To 1/4096 of the distance: its last 12 bits dropped.
+        want.sort_by_key(|s| (clamped(s.nearest).to_bits() >> 12, s.point));
         sort_by_nearest(&mut segments);
         let key = |s: &BandSegment| (s.nearest.to_bits(), s.point, s.strand);
         assert!(segments.iter().map(key).eq(want.iter().map(key)));

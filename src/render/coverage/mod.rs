@@ -166,9 +166,11 @@ struct BinChunk<T> {
 }
 
 impl<T> BinChunk<T> {
-    fn new(bands: usize) -> Self {
+    /// With room for `items` items: a chunk grown by doubling re-copied its
+    /// items ~12 times a paper.toml frame (~1,100 reallocations a frame).
+    fn with_capacity(bands: usize, items: usize) -> Self {
         Self {
-            items: Vec::new(),
+            items: Vec::with_capacity(items),
             per_band: vec![0; bands],
         }
     }
@@ -354,8 +356,10 @@ fn segments_in_front(
     (0..strands.div_ceil(BIN_STRANDS))
         .into_par_iter()
         .map(|chunk| {
-            let mut chunk_segments = BinChunk::new(bands);
             let run = chunk * BIN_STRANDS..((chunk + 1) * BIN_STRANDS).min(strands);
+            // At most a segment per pair of neighbouring points.
+            let most = fur.first_point[run.end] as usize - fur.first_point[run.start] as usize;
+            let mut chunk_segments = BinChunk::with_capacity(bands, most);
             for s in run {
                 let range = fur.point_range(s);
                 for i in range.start..range.end.saturating_sub(1) {

@@ -50,7 +50,7 @@ impl TriangleBins {
         }
         // Each triangle on the image goes to the bands of its rows. A pixel's
         // centre is at +½; a pixel of margin keeps rounding on the safe side.
-        let mut spans = super::BinChunk::new(bands);
+        let mut spans = super::BinChunk::with_capacity(bands, mesh.indices.len());
         for (t, tri) in mesh.indices.iter().enumerate() {
             let (lo, hi) = bounds(tri.map(|v| projected[v as usize]));
             let (left, right, lo, hi) = (lo.x, hi.x, lo.y, hi.y);
