@@ -112,8 +112,9 @@ fn culling_hidden_segments_changes_no_fragment() {
         }
         assert_eq!(sc.hair_fragments, sa.hair_fragments, "{}", overlap.name());
         assert_eq!(culled.first, all.first, "{}", overlap.name());
+        let eye = scene.camera.position;
         let key = |f: &furgather::render::primary::Fragment| {
-            (f.kind as u8, f.surface.strand, f.distance.to_bits())
+            (f.kind as u8, f.surface.strand, f.distance(eye).to_bits())
         };
         for i in 0..culled.pixel_count() {
             let (mut a, mut b) = (culled.pixel(i).to_vec(), all.pixel(i).to_vec());
@@ -225,7 +226,7 @@ fn every_pixels_weights_are_positive_and_sum_to_one() {
             let hair: Vec<f32> = px
                 .iter()
                 .filter(|f| f.kind == furgather::render::primary::FragmentKind::Strand)
-                .map(|f| f.distance)
+                .map(|f| f.distance(scene.camera.position))
                 .collect();
             assert!(hair.len() + 1 >= px.len());
         }

@@ -42,6 +42,51 @@ fn coverage_of_a_furless_sphere_matches_the_analytic_disc() {
 }
 
 #[test]
+fn traced_fragments_see_along_their_pixels_rays() {
+    // A fragment keeps its position only; its view direction and distance follow
+    // from the eye. Traced with jittered samples, each must look through its own
+    // pixel: within half its diagonal (in angle) of the pixel centre's ray, hits
+    // and background alike, and a hit lies on the sphere (|p| = 1) at the distance
+    // its position gives.
+    use furgather::render::primary::{trace, FragmentKind};
+    let p = furless_sphere(64, 4);
+    let scene = p.scene().unwrap();
+    let accel = furgather::accel::SceneAccel::build(&scene.fur, scene.skin.as_ref(), false, true);
+    let frame = trace(&scene, &accel, 4, 1);
+    let rays = scene.camera.rays();
+    let eye = rays.origin;
+    let half_diagonal = std::f32::consts::FRAC_1_SQRT_2 / rays.focal_px;
+    let (mut hits, mut misses) = (0, 0);
+    for y in 0..frame.height {
+        for x in 0..frame.width {
+            let centre = rays.direction(x as f32 + 0.5, y as f32 + 0.5);
+            for f in frame.pixel((y * frame.width + x) as usize) {
+                let d = f.view_dir(eye);
+                assert!((d.length() - 1.0).abs() < 1e-5, "pixel ({x}, {y}): {d}");
+                let angle = d.dot(centre).clamp(-1.0, 1.0).acos();
+                assert!(
+                    angle < 1.01 * half_diagonal + 1e-4,
+                    "pixel ({x}, {y}): {angle} rad off"
+                );
+                match f.kind {
+                    FragmentKind::Background => {
+                        misses += 1;
+                        assert_eq!(f.distance(eye), f32::INFINITY);
+                    }
+                    _ => {
+                        hits += 1;
+                        assert!((f.surface.position.length() - 1.0).abs() < 1e-4);
+                        let t = f.distance(eye);
+                        assert!((eye + d * t - f.surface.position).length() < 1e-4);
+                    }
+                }
+            }
+        }
+    }
+    assert!(hits > 1000 && misses > 1000, "{hits} hits, {misses} misses");
+}
+
+#[test]
 fn render_is_bit_identical_for_any_thread_count() {
     let mut p = common::preset("default.toml");
     common::shrink(&mut p, 64, 4);

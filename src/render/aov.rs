@@ -23,13 +23,14 @@ pub fn coverage(frame: &PrimaryFrame) -> Image {
     })
 }
 
-/// Nearest hit distance in the pixel (0 where nothing was hit).
-pub fn depth(frame: &PrimaryFrame) -> Image {
+/// Nearest hit distance from `eye` (the camera's position) in the pixel (0
+/// where nothing was hit).
+pub fn depth(frame: &PrimaryFrame, eye: Vec3) -> Image {
     per_pixel(frame, |frags| {
         let d = frags
             .iter()
             .filter(|f| f.kind != FragmentKind::Background)
-            .map(|f| f.distance)
+            .map(|f| f.distance(eye))
             .fold(f32::INFINITY, f32::min);
         Vec3::splat(if d.is_finite() { d } else { 0.0 })
     })
@@ -149,16 +150,24 @@ pub fn cosine_hemisphere(n: Vec3, u1: f32, u2: f32) -> Vec3 {
 /// lights, plus `ambient`): each fragment shaded and weighted.
 pub fn point_lit_beauty(scene: &Scene, look: &Look, frame: &PrimaryFrame, ambient: Vec3) -> Image {
     let lights = &scene.lights;
+    let eye = scene.camera.position;
     per_pixel(frame, |frags| {
         frags
             .iter()
             .map(|f| {
                 let c = match f.kind {
-                    FragmentKind::Background => scene.environment.radiance(f.view_dir),
+                    FragmentKind::Background => scene.environment.radiance(f.view_dir(eye)),
                     FragmentKind::Skin => point_lit::skin(look, f.surface.normal, lights, ambient),
                     FragmentKind::Strand => {
                         let tint = scene.fur.colors[f.surface.strand as usize];
-                        point_lit::hair(look, tint, f.surface.tangent, -f.view_dir, lights, ambient)
+                        point_lit::hair(
+                            look,
+                            tint,
+                            f.surface.tangent,
+                            -f.view_dir(eye),
+                            lights,
+                            ambient,
+                        )
                     }
                 };
                 c * f.weight

@@ -532,7 +532,8 @@ impl HitPoint<'_> {
             Lobe::Diffuse => ctx.look.blur_diffuse_rad,
             Lobe::Specular => ctx.look.blur_specular_rad,
         };
-        let shell = ConeShell::new(lobe, f.surface.tangent, -f.view_dir, blur);
+        let eye = self.lighting.scene.camera.position;
+        let shell = ConeShell::new(lobe, f.surface.tangent, -f.view_dir(eye), blur);
         let lighting = self.lighting;
         gather_lobe_mis(
             &shell,
@@ -634,7 +635,12 @@ pub fn background(scene: &Scene, frame: &PrimaryFrame) -> Vec<Vec3> {
                 .pixel(i)
                 .iter()
                 .filter(|f| f.kind == FragmentKind::Background)
-                .map(|f| scene.environment.radiance(f.view_dir) * f.weight)
+                .map(|f| {
+                    scene
+                        .environment
+                        .radiance(f.view_dir(scene.camera.position))
+                        * f.weight
+                })
                 .sum()
         })
         .collect()
@@ -661,7 +667,9 @@ fn radiance(
     read: impl Fn(CacheLobe) -> Option<Vec3>,
 ) -> Vec3 {
     match f.kind {
-        FragmentKind::Background => scene.environment.radiance(f.view_dir),
+        FragmentKind::Background => scene
+            .environment
+            .radiance(f.view_dir(scene.camera.position)),
         FragmentKind::Skin => look.skin_color * s.diffuse.mean(),
         FragmentKind::Strand => {
             let tint = scene.fur.colors[f.surface.strand as usize];
@@ -685,8 +693,6 @@ mod tests {
         let fragment = |kind| Fragment {
             kind,
             weight: 0.25,
-            distance: 1.0,
-            view_dir: Vec3::Z,
             surface: crate::accel::SurfaceHit::NONE,
         };
         use FragmentKind::{Background, Skin, Strand};

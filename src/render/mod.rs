@@ -760,7 +760,7 @@ impl Renderer {
                     ),
                 },
                 Aov::Coverage => (aov::coverage(frame), "coverage"),
-                Aov::Depth => (aov::depth(frame), "depth"),
+                Aov::Depth => (aov::depth(frame, scene.camera.position), "depth"),
                 Aov::Tangent => (aov::tangent(frame), "tangent"),
                 Aov::Ao => {
                     let (img, rays) = aov::ambient_occlusion(

@@ -19,15 +19,57 @@ pub enum FragmentKind {
     Strand,
 }
 
+/// What a pixel sees in one of its parts. Its view direction and distance are
+/// not kept but follow from its position and the eye (`view_dir`, `distance`):
+/// a paper.toml frame holds a million fragments, written once and read by every
+/// pass, and the two took 16 of their 72 bytes.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Fragment {
     pub kind: FragmentKind,
     pub weight: f32,
-    /// Distance from the camera along the ray (infinite for background).
-    pub distance: f32,
-    /// Unit direction of the camera ray (camera → point).
-    pub view_dir: Vec3,
+    /// The hair or skin point seen. For background, `surface.position` is the
+    /// unit direction of the camera ray (a point at infinity) and the rest
+    /// `SurfaceHit::NONE`.
     pub surface: SurfaceHit,
+}
+
+impl Fragment {
+    /// A background fragment, seen along the unit direction `dir`.
+    pub fn background(weight: f32, dir: Vec3) -> Self {
+        Self {
+            kind: FragmentKind::Background,
+            weight,
+            surface: SurfaceHit {
+                position: dir,
+                ..SurfaceHit::NONE
+            },
+        }
+    }
+
+    /// Unit direction of the camera ray from `eye` (the camera's position)
+    /// towards what it sees (any unit vector if that is the eye itself).
+    #[inline]
+    pub fn view_dir(&self, eye: Vec3) -> Vec3 {
+        if self.kind == FragmentKind::Background {
+            return self.surface.position;
+        }
+        let view = self.surface.position - eye;
+        let distance = view.length();
+        if distance > 0.0 {
+            view / distance
+        } else {
+            Vec3::NEG_Z
+        }
+    }
+
+    /// Distance from `eye` to what it sees (infinite for background).
+    #[inline]
+    pub fn distance(&self, eye: Vec3) -> f32 {
+        match self.kind {
+            FragmentKind::Background => f32::INFINITY,
+            _ => self.surface.position.distance(eye),
+        }
+    }
 }
 
 /// Fragments of every pixel: pixel i owns `fragments[first[i] .. first[i + 1]]`.
@@ -76,18 +118,10 @@ pub fn trace(scene: &Scene, accel: &SceneAccel, spp: u32, seed: u64) -> PrimaryF
                                     crate::accel::Hit::Skin { .. } => FragmentKind::Skin,
                                 },
                                 weight,
-                                distance: hit.t(),
-                                view_dir: dir,
                                 surface,
                             }
                         }
-                        None => Fragment {
-                            kind: FragmentKind::Background,
-                            weight,
-                            distance: f32::INFINITY,
-                            view_dir: dir,
-                            surface: SurfaceHit::NONE,
-                        },
+                        None => Fragment::background(weight, dir),
                     };
                     row.push(frag);
                 }
@@ -115,4 +149,46 @@ pub fn visible_strands(frame: &PrimaryFrame) -> Visible {
             .map(|f| (f.surface.strand, f.surface.strand_t))
             .collect(),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn strand_at(position: Vec3) -> Fragment {
+        Fragment {
+            kind: FragmentKind::Strand,
+            weight: 1.0,
+            surface: SurfaceHit {
+                position,
+                ..SurfaceHit::NONE
+            },
+        }
+    }
+
+    #[test]
+    fn a_hits_view_direction_and_distance_follow_from_the_eye() {
+        let eye = Vec3::new(1.0, 2.0, 3.0);
+        let f = strand_at(eye + Vec3::new(3.0, 0.0, -4.0));
+        assert!((f.distance(eye) - 5.0).abs() < 1e-6);
+        let d = f.view_dir(eye);
+        assert!((d - Vec3::new(0.6, 0.0, -0.8)).length() < 1e-6, "{d}");
+    }
+
+    #[test]
+    fn a_background_fragment_keeps_its_direction_at_infinite_distance() {
+        let dir = Vec3::new(0.0, 0.6, 0.8);
+        let f = Fragment::background(0.5, dir);
+        assert_eq!(f.view_dir(Vec3::splat(7.0)), dir);
+        assert_eq!(f.distance(Vec3::splat(7.0)), f32::INFINITY);
+        assert_eq!(f.surface.strand, u32::MAX);
+    }
+
+    #[test]
+    fn a_hit_at_the_eye_reads_a_unit_direction_not_nan() {
+        let eye = Vec3::new(0.5, -1.0, 2.0);
+        let f = strand_at(eye);
+        assert_eq!(f.distance(eye), 0.0);
+        assert!((f.view_dir(eye).length() - 1.0).abs() < 1e-6);
+    }
 }

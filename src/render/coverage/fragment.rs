@@ -59,17 +59,9 @@ pub(super) fn build_fragments(
                 Some(hit) => Fragment {
                     kind: FragmentKind::Skin,
                     weight: p.weight,
-                    distance: hit.t(),
-                    view_dir: *dir,
                     surface: accel.surface(hit, rays.origin, *dir, fur, scene.skin.as_ref()),
                 },
-                None => Fragment {
-                    kind: FragmentKind::Background,
-                    weight: p.weight,
-                    distance: f32::INFINITY,
-                    view_dir: *dir,
-                    surface: SurfaceHit::NONE,
-                },
+                None => Fragment::background(p.weight, *dir),
             }
         },
     ));
@@ -95,16 +87,11 @@ fn hair_fragment(scene: &Scene, rays: &CameraRays, p: Pending) -> Fragment {
     let normal = (to_eye - tangent * to_eye.dot(tangent))
         .try_normalize()
         .unwrap_or_else(|| tangent.any_orthonormal_vector());
-    let position = axis_point + normal * radius;
-    let view = position - rays.origin;
-    let distance = view.length();
     Fragment {
         kind: FragmentKind::Strand,
         weight,
-        distance,
-        view_dir: view / distance,
         surface: SurfaceHit {
-            position,
+            position: axis_point + normal * radius,
             normal,
             tangent,
             strand,
