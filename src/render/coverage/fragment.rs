@@ -35,8 +35,8 @@ pub(super) fn build_fragments(
         band_start.push(band_start[band_start.len() - 1] + pending.len());
     }
     // Each fragment is built in its place in the frame, in parallel: the list is
-    // ~80 MB on paper.toml, which a serial pass (with the page faults of the
-    // fresh list) kept one core busy for 60 ms.
+    // ~61 MB on paper.toml, and at 78 MB a serial pass (with the page faults of
+    // the fresh list) kept one core busy for 60 ms.
     let total = band_start[outputs.len()];
     let mut fragments = spare;
     fragments.clear();

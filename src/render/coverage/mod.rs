@@ -167,7 +167,7 @@ struct BinChunk<T> {
 
 impl<T> BinChunk<T> {
     /// With room for `items` items: a chunk grown by doubling re-copied its
-    /// items ~12 times a paper.toml frame (~1,100 reallocations a frame).
+    /// items ~12 times (~1,000 reallocations a paper.toml frame).
     fn with_capacity(bands: usize, items: usize) -> Self {
         Self {
             items: Vec::with_capacity(items),
@@ -209,7 +209,7 @@ pub fn rasterise(
 
 /// As `rasterise`, building the frame's fragments in `spare`'s memory (its
 /// contents are dropped): a renderer that re-rasterises as the camera moves hands
-/// back its last frame's list, so the new ~90 MB one costs no fresh pages.
+/// back its last frame's list, so the new ~61 MB one costs no fresh pages.
 pub fn rasterise_reusing(
     scene: &Scene,
     accel: &SceneAccel,
