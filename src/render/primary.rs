@@ -53,10 +53,9 @@ impl Fragment {
         if self.kind == FragmentKind::Background {
             return self.surface.position;
         }
-        let view = self.surface.position - eye;
-        let distance = view.length();
+        let distance = self.distance(eye);
         if distance > 0.0 {
-            view / distance
+            (self.surface.position - eye) / distance
         } else {
             Vec3::NEG_Z
         }
