@@ -180,7 +180,7 @@ pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
             if let Some(s) = fastest {
                 let _ = writeln!(
                     out,
-                    "  coverage stages  {:>9.3} ms   skin {:.1}, projection {:.1}, binning {:.1}, bands {:.1}, fragments {:.1} ms (the fastest reused frame)",
+                    "  coverage stages  {:>9.3} ms   skin {:.1}, projection and segments {:.1}, binning {:.1}, bands {:.1}, fragments {:.1} ms (the fastest reused frame)",
                     s.total() * 1e3,
                     s.skin * 1e3,
                     s.projection * 1e3,

@@ -38,7 +38,8 @@
 //! in its place in the frame.
 //!
 //! The stages are modules, in the order a frame runs them: `skin` (what each
-//! pixel centre sees), `piece` (the fur projected, and its joints), the binning
+//! pixel centre sees), `piece` (the fur projected, and its joints), with the
+//! segments in front of the skin found chunk by chunk as it goes, the binning
 //! here, `band` (each band's raster and resolve, with `footprint`'s coverage and
 //! masks), and the fragments built here.
 //!
@@ -72,7 +73,7 @@ use band::{
     distance_bits, hidden_over_tiles, rasterise_band, sort_by_nearest, BandInput, BandSegment, How,
 };
 pub use footprint::Footprint;
-use piece::{loose_bounds_of, project_points, ScreenPoint};
+use piece::{loose_bounds_of, project_run, ScreenPoint};
 
 /// How the fragments of one pixel are composited where they overlap.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -137,9 +138,10 @@ pub struct CoverageStats {
 pub struct StageSecs {
     /// What each pixel centre sees of the skin.
     pub skin: f64,
-    /// Every fur point projected, with its joint.
+    /// Every fur point projected, with its joint, and the segments in front of
+    /// the skin found, a chunk of strands at a time.
     pub projection: f64,
-    /// Segments in front of the skin found and binned to their bands.
+    /// Those segments binned to their bands.
     pub binning: f64,
     /// Every band rasterised and resolved.
     pub bands: f64,
@@ -153,8 +155,19 @@ impl StageSecs {
     }
 }
 
-/// Strands per chunk of the binning (`segments_in_front`): few enough chunks
-/// that their per-band counts are small, enough that both cores share them.
+/// `n` copies of `value`, written by every thread: `vec![value; n]` writes them
+/// on one, and a frame's ~35 MB of such lists (points, pixel centres, bins) kept
+/// the other core idle for a few milliseconds.
+fn par_filled<T: Clone + Send + Sync>(value: T, n: usize) -> Vec<T> {
+    let mut filled = Vec::with_capacity(n);
+    filled.par_extend(rayon::iter::repeat_n(value, n).with_min_len(1 << 14));
+    filled
+}
+
+/// Strands per chunk of the projection and binning (`project_and_find`): few
+/// enough chunks that their per-band counts are small, enough that both cores
+/// share them, and a chunk's points (~150 KB on paper.toml) stay in cache
+/// between its projection and its segments.
 const BIN_STRANDS: usize = 512;
 
 /// Items to bin (`bin_by_band`), in the order binning keeps, each with the first
@@ -273,9 +286,8 @@ fn rasterise_all(
     // band's nearest first: a band then meets each pixel's fur roughly front to
     // back, and stops taking candidates for a pixel once the fur in front of them
     // hides it whole (`rasterise_band`).
-    let screen = project_points(scene, &rays);
+    let (screen, chunks) = project_and_find(scene, &rays, &skin, bands);
     secs.projection = lap();
-    let chunks = segments_in_front(scene, &rays, &screen, &skin, bands);
     let projected_segments = chunks.iter().map(|c| c.items.len() as u64).sum();
     let (mut bins, starts) = bin_by_band(&chunks, bands);
     drop(chunks);
@@ -340,59 +352,86 @@ fn rasterise_all(
 /// in pixel order, and what it did.
 type BandOutput = (Vec<u32>, Vec<Pending>, CoverageStats);
 
-/// Every segment on the image not wholly behind the skin (`skin`), by point, in
-/// chunks of `BIN_STRANDS` strands: the chunks are binned in parallel, each into
-/// its own places in every band.
+/// Every fur point projected (`project_run`), and every segment on the image not
+/// wholly behind the skin (`skin`), by point, in chunks of `BIN_STRANDS` strands.
+/// A chunk's segments are found right after its points are projected, while
+/// they are in cache, where a pass of its own read the frame's ~15 MB of points
+/// again; the chunks are then binned in parallel, each into its own places in
+/// every band.
+fn project_and_find(
+    scene: &Scene,
+    rays: &CameraRays,
+    skin: &skin::SkinPass,
+    bands: usize,
+) -> (Vec<ScreenPoint>, Vec<BinChunk<BandSegment>>) {
+    let fur = &scene.fur;
+    let strands = fur.strand_count();
+    let mut screen = par_filled(ScreenPoint::default(), fur.points.len());
+    let mut runs = Vec::with_capacity(strands.div_ceil(BIN_STRANDS));
+    let mut rest = screen.as_mut_slice();
+    for s0 in (0..strands).step_by(BIN_STRANDS) {
+        let s1 = (s0 + BIN_STRANDS).min(strands);
+        let points = (fur.first_point[s1] - fur.first_point[s0]) as usize;
+        let (run, next) = rest.split_at_mut(points);
+        runs.push((s0..s1, run));
+        rest = next;
+    }
+    let chunks = runs
+        .into_par_iter()
+        .map(|(run, points)| {
+            project_run(fur, rays, run.clone(), points);
+            segments_in_front(scene, rays, run, points, skin, bands)
+        })
+        .collect();
+    (screen, chunks)
+}
+
+/// The segments of strands `run` (their points `points`, projected) on the image
+/// and not wholly behind the skin, by point, each with the bands it touches.
 fn segments_in_front(
     scene: &Scene,
     rays: &CameraRays,
-    screen: &[ScreenPoint],
+    run: std::ops::Range<usize>,
+    points: &[ScreenPoint],
     skin: &skin::SkinPass,
     bands: usize,
-) -> Vec<BinChunk<BandSegment>> {
+) -> BinChunk<BandSegment> {
     let (w, h) = (rays.width, rays.height);
     let fur = &scene.fur;
-    let strands = fur.strand_count();
-    (0..strands.div_ceil(BIN_STRANDS))
-        .into_par_iter()
-        .map(|chunk| {
-            let run = chunk * BIN_STRANDS..((chunk + 1) * BIN_STRANDS).min(strands);
-            // At most a segment per pair of neighbouring points.
-            let most = fur.first_point[run.end] as usize - fur.first_point[run.start] as usize;
-            let mut chunk_segments = BinChunk::with_capacity(bands, most);
-            for s in run {
-                let range = fur.point_range(s);
-                for i in range.start..range.end.saturating_sub(1) {
-                    let (e0, e1) = (screen[i], screen[i + 1]);
-                    let Some((lo, hi)) = loose_bounds_of(&e0, &e1) else {
-                        continue;
-                    };
-                    if hi.x < 0.0 || hi.y < 0.0 || lo.x >= w as f32 || lo.y >= h as f32 {
-                        continue;
-                    }
-                    let (xa, xb) = (lo.x.max(0.0) as usize, hi.x.min(w as f32 - 1.0) as usize);
-                    let first = (lo.y.max(0.0) as u32) / BAND_ROWS;
-                    let last = (hi.y.min(h as f32 - 1.0) as u32) / BAND_ROWS;
-                    // The nearest depth of its axis, which every candidate's is at least.
-                    let nearest = 1.0 / e0.inv_z.max(e1.inv_z);
-                    let hidden = (first..=last).all(|band| {
-                        hidden_over_tiles(skin.band_farthest(band as usize), xa, xb, nearest)
-                    });
-                    if hidden {
-                        continue;
-                    }
-                    let segment = BandSegment {
-                        point: i as u32,
-                        strand: s as u32,
-                        nearest: f32::from_bits(distance_bits(nearest)),
-                        columns: (xa as u16, xb as u16),
-                    };
-                    chunk_segments.push(segment, first as usize, last as usize);
-                }
+    let base = fur.first_point[run.start] as usize;
+    // At most a segment per pair of neighbouring points.
+    let mut chunk_segments = BinChunk::with_capacity(bands, points.len());
+    for s in run {
+        let range = fur.point_range(s);
+        for i in range.start..range.end.saturating_sub(1) {
+            let (e0, e1) = (points[i - base], points[i - base + 1]);
+            let Some((lo, hi)) = loose_bounds_of(&e0, &e1) else {
+                continue;
+            };
+            if hi.x < 0.0 || hi.y < 0.0 || lo.x >= w as f32 || lo.y >= h as f32 {
+                continue;
             }
-            chunk_segments
-        })
-        .collect()
+            let (xa, xb) = (lo.x.max(0.0) as usize, hi.x.min(w as f32 - 1.0) as usize);
+            let first = (lo.y.max(0.0) as u32) / BAND_ROWS;
+            let last = (hi.y.min(h as f32 - 1.0) as u32) / BAND_ROWS;
+            // The nearest depth of its axis, which every candidate's is at least.
+            let nearest = 1.0 / e0.inv_z.max(e1.inv_z);
+            let hidden = (first..=last).all(|band| {
+                hidden_over_tiles(skin.band_farthest(band as usize), xa, xb, nearest)
+            });
+            if hidden {
+                continue;
+            }
+            let segment = BandSegment {
+                point: i as u32,
+                strand: s as u32,
+                nearest: f32::from_bits(distance_bits(nearest)),
+                columns: (xa as u16, xb as u16),
+            };
+            chunk_segments.push(segment, first as usize, last as usize);
+        }
+    }
+    chunk_segments
 }
 
 /// A stable counting sort of items into bands of rows: each item goes to every
@@ -417,7 +456,7 @@ fn bin_by_band<T: Copy + Default + Send + Sync>(
     for b in 0..bands {
         starts[b + 1] += starts[b];
     }
-    let mut binned = vec![T::default(); starts[bands]];
+    let mut binned = par_filled(T::default(), starts[bands]);
     // Each chunk's places in each band, band by band and chunk by chunk within.
     let mut places: Vec<Vec<&mut [T]>> = chunks.iter().map(|_| Vec::with_capacity(bands)).collect();
     let mut rest = binned.as_mut_slice();

@@ -3,11 +3,10 @@
 //! segment owns near them (`Piece`), with the bounds that hold those pixels.
 
 use glam::{BVec4A, Vec2, Vec4};
-use rayon::prelude::*;
 
 use super::footprint::{self, Footprint};
 use crate::scene::camera::CameraRays;
-use crate::scene::Scene;
+use crate::scene::fur::Fur;
 
 /// A fur point on the image, projected once for both segments it ends: pixel
 /// position, 1/depth (which interpolates linearly on screen; 0 where the point is
@@ -22,48 +21,39 @@ pub(super) struct ScreenPoint {
     pub(super) joint: Option<(Vec2, f32)>,
 }
 
-/// Every fur point on the image with its `joint`, for `piece_from`: strands in
-/// runs, each run's points projected and then joined while they are at hand.
-pub(super) fn project_points(scene: &Scene, rays: &CameraRays) -> Vec<ScreenPoint> {
-    const RUN: usize = 512;
-    let fur = &scene.fur;
-    let mut screen = vec![ScreenPoint::default(); fur.points.len()];
-    let strands = fur.strand_count();
-    let mut runs = Vec::with_capacity(strands.div_ceil(RUN));
-    let mut rest = screen.as_mut_slice();
-    for s0 in (0..strands).step_by(RUN) {
-        let s1 = (s0 + RUN).min(strands);
-        let points = (fur.first_point[s1] - fur.first_point[s0]) as usize;
-        let (run, next) = rest.split_at_mut(points);
-        runs.push((s0..s1, run));
-        rest = next;
+/// The points of the consecutive strands `strands` on the image with their
+/// `joint`s, for `piece_from`, into `out` (their places in the frame's points,
+/// from the first point of `strands.start`): projected, and then joined while
+/// they are at hand. Points on or behind the camera plane keep `out`'s default.
+pub(super) fn project_run(
+    fur: &Fur,
+    rays: &CameraRays,
+    strands: std::ops::Range<usize>,
+    out: &mut [ScreenPoint],
+) {
+    let base = fur.first_point[strands.start] as usize;
+    for (n, slot) in out.iter_mut().enumerate() {
+        let (a, radius) = (fur.points[base + n], fur.radii[base + n]);
+        // Segments reaching behind the camera are left out rather than
+        // clipped: fur never straddles the eye in a look-development framing.
+        if let Some((x, y, z)) = rays.project_with_depth(a).filter(|q| q.2 > 1e-6) {
+            let inv_z = 1.0 / z;
+            *slot = ScreenPoint {
+                p: Vec2::new(x, y),
+                inv_z,
+                radius_px: radius * rays.focal_px * inv_z,
+                joint: None,
+            };
+        }
     }
-    runs.into_par_iter().for_each(|(run_strands, out)| {
-        let base = fur.first_point[run_strands.start] as usize;
-        for (n, slot) in out.iter_mut().enumerate() {
-            let (a, radius) = (fur.points[base + n], fur.radii[base + n]);
-            // Segments reaching behind the camera are left out rather than
-            // clipped: fur never straddles the eye in a look-development framing.
-            if let Some((x, y, z)) = rays.project_with_depth(a).filter(|q| q.2 > 1e-6) {
-                let inv_z = 1.0 / z;
-                *slot = ScreenPoint {
-                    p: Vec2::new(x, y),
-                    inv_z,
-                    radius_px: radius * rays.focal_px * inv_z,
-                    joint: None,
-                };
-            }
+    for strand in strands {
+        let range = fur.point_range(strand);
+        let local = range.start - base..range.end - base;
+        for j in local.clone() {
+            let joint = joint(out, &local, j);
+            out[j].joint = joint;
         }
-        for strand in run_strands {
-            let range = fur.point_range(strand);
-            let local = range.start - base..range.end - base;
-            for j in local.clone() {
-                let joint = joint(out, &local, j);
-                out[j].joint = joint;
-            }
-        }
-    });
-    screen
+    }
 }
 
 /// The footprint of the segment between points `a` and `b`, None when an end is

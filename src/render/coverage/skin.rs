@@ -245,8 +245,8 @@ pub(super) fn skin_pass(scene: &Scene, accel: &SceneAccel, rays: &CameraRays) ->
     };
     let tiles_x = (w as usize).div_ceil(TILE);
     let view_axis = -rays.world_from_camera.z_axis;
-    let mut centre: Vec<Centre> = vec![(Vec3::ZERO, None); (w * h) as usize];
-    let mut depth = vec![f32::INFINITY; (w * h) as usize];
+    let mut centre: Vec<Centre> = super::par_filled((Vec3::ZERO, None), (w * h) as usize);
+    let mut depth = super::par_filled(f32::INFINITY, (w * h) as usize);
     let mut farthest = vec![f32::NEG_INFINITY; tiles_x * bands];
     let (rays_traced, triangle_tests) = centre
         .par_chunks_mut(band_pixels)
