@@ -29,7 +29,8 @@ struct Candidate {
     /// The footprint's mask in the pixel (all set where it covers the pixel whole;
     /// none under alpha compositing).
     mask: u64,
-    pixel: u32,
+    /// The pixel's column.
+    x: u32,
     /// The order in which a pixel composites its candidates: the bits of the
     /// view depth (along the camera's axis) of the segment's axis where it is
     /// nearest the pixel centre, which along one pixel's ray orders as distance
@@ -96,6 +97,16 @@ pub(super) fn distance_bits(d: f32) -> u32 {
 /// a frame).
 pub(super) fn sort_by_nearest(segments: &mut [BandSegment]) {
     const DROPPED_BITS: u32 = 12;
+    // Digits (shift, bits) from the lowest, above the segment's place (the low
+    // 32 bits): together they must cover every distance bit kept, in order.
+    const PASSES: [(u32, u32); 2] = [(32, 12), (44, 8)];
+    const _: () = assert!(
+        PASSES[0].0 == 32
+            && PASSES[1].0 == PASSES[0].0 + PASSES[0].1
+            && PASSES[0].1 + PASSES[1].1 == 32 - DROPPED_BITS
+            && PASSES[0].1 <= 12
+            && PASSES[1].1 <= 12
+    );
     let n = segments.len();
     let mut keys: Vec<u64> = segments
         .iter()
@@ -103,8 +114,9 @@ pub(super) fn sort_by_nearest(segments: &mut [BandSegment]) {
         .map(|(n, s)| ((distance_bits(s.nearest) >> DROPPED_BITS) as u64) << 32 | n as u64)
         .collect();
     let mut spare = vec![0u64; n];
+    // Room for the widest digit's counts (12 bits, asserted above).
     let mut starts = vec![0usize; 1 << 12];
-    for (shift, bits) in [(32, 12), (44, 8)] {
+    for (shift, bits) in PASSES {
         let digit = |key: u64| ((key >> shift) & ((1 << bits) - 1)) as usize;
         let starts = &mut starts[..1 << bits];
         starts.fill(0);
@@ -190,8 +202,13 @@ pub(super) fn rasterise_band(
         .collect();
 
     // Candidates: every pixel a footprint covers and is not hidden in, with its
-    // depth, mask and exact area.
-    let mut cands: Vec<Candidate> = Vec::with_capacity(4 * segments.len());
+    // depth, mask and exact area, kept by row: a row's (~80 KB on paper.toml)
+    // are then sorted and resolved in cache, where the band's together (~1.2
+    // MB, and as much again sorted) overflowed a core's 1 MB L2 (callgrind's
+    // cache model: 8.4 M → 6.2 M L2 misses a frame).
+    let mut by_row: Vec<Vec<Candidate>> = (0..rows)
+        .map(|_| Vec::with_capacity(4 * segments.len() / rows))
+        .collect();
     // Whether a segment is beyond every tile its columns reach (`tile_hide` only
     // ever comes nearer, so a segment found hidden stays hidden).
     let tiles_hide = |tile_hide: &[f32], seg: &BandSegment| {
@@ -239,6 +256,7 @@ pub(super) fn rasterise_band(
             let spans = piece.row_spans();
             for y in ya..=yb as u32 {
                 let line = ((y - y0) * w) as usize;
+                let row = &mut by_row[(y - y0) as usize];
                 let (xa, xb) = spans.columns(y as f32, xa, xb as u32);
                 for x in xa..=xb {
                     let k = line + x as usize;
@@ -299,9 +317,9 @@ pub(super) fn rasterise_band(
                     if coverage <= 0.0 {
                         continue;
                     }
-                    cands.push(Candidate {
+                    row.push(Candidate {
                         mask,
-                        pixel: k as u32,
+                        x,
                         order: (depth.to_bits() as u64) << 32 | segment as u64,
                         s,
                         coverage,
@@ -310,89 +328,108 @@ pub(super) fn rasterise_band(
             }
         }
     }
-    // By pixel (counting sort), then front to back within each pixel; ties go by
-    // segment, so the order never depends on threads.
-    let mut first = vec![0u32; pixels + 1];
-    for c in &cands {
-        first[c.pixel as usize + 1] += 1;
-    }
-    for k in 0..pixels {
-        first[k + 1] += first[k];
-    }
-    let mut sorted = vec![
-        Candidate {
-            mask: 0,
-            pixel: 0,
-            order: 0,
-            s: 0.0,
-            coverage: 0.0,
-        };
-        cands.len()
-    ];
-    let mut fill = first.clone();
-    for c in &cands {
-        let slot = &mut fill[c.pixel as usize];
-        sorted[*slot as usize] = *c;
-        *slot += 1;
-    }
-    drop(cands);
-
     let mut counts = vec![0u32; pixels];
     // At most one fragment per candidate, and one behind the hair per pixel.
-    let mut out = Vec::with_capacity(sorted.len() + pixels);
-    for (k, count) in counts.iter_mut().enumerate() {
-        let start = out.len();
-        let list = &mut sorted[first[k] as usize..first[k + 1] as usize];
-        list.sort_unstable_by_key(|c| c.order);
-        let mut total = 0.0f32;
-        let mut taken = 0u64;
-        let mut kept = 0;
-        for c in list.iter() {
-            // Once the mask is full, every fragment behind sees nothing free.
-            if total >= OPAQUE || kept == MAX_FRAGMENTS || taken == u64::MAX {
-                break;
+    let taken_all: usize = by_row.iter().map(Vec::len).sum();
+    let mut out = Vec::with_capacity(taken_all + pixels);
+    let w = w as usize;
+    let mut first = vec![0u32; w + 1];
+    let mut fill = vec![0u32; w];
+    let mut sorted: Vec<Candidate> = Vec::new();
+    for (r, row) in by_row.iter().enumerate() {
+        // By pixel (counting sort), then front to back within each pixel; ties go
+        // by segment, so the order never depends on threads.
+        first.fill(0);
+        for c in row {
+            first[c.x as usize + 1] += 1;
+        }
+        for x in 0..w {
+            first[x + 1] += first[x];
+        }
+        sorted.clear();
+        sorted.resize(row.len(), EMPTY);
+        fill.copy_from_slice(&first[..w]);
+        for c in row {
+            let slot = &mut fill[c.x as usize];
+            sorted[*slot as usize] = *c;
+            *slot += 1;
+        }
+        for (x, count) in counts[r * w..(r + 1) * w].iter_mut().enumerate() {
+            let start = out.len();
+            let list = &mut sorted[first[x] as usize..first[x + 1] as usize];
+            list.sort_unstable_by_key(|c| c.order);
+            let (kept, total) = resolve(list, overlap, segments, &mut out);
+            if kept == MAX_FRAGMENTS && total < OPAQUE {
+                stats.capped_pixels += 1;
             }
-            let (coverage, mask) = (c.coverage, c.mask);
-            let free = match overlap {
-                Overlap::Masks if mask != 0 => {
-                    let f = (mask & !taken).count_ones() as f32 / mask.count_ones() as f32;
-                    taken |= mask;
-                    f
-                }
-                // Thinner than the mask resolves: it sees what the mask leaves free.
-                Overlap::Masks => 1.0 - taken.count_ones() as f32 / 64.0,
-                Overlap::Alpha => 1.0 - total,
-            };
-            let weight = (coverage * free).min(1.0 - total);
-            if weight <= 1e-7 {
-                continue;
+            stats.hair_fragments += kept as u64;
+            let rest = 1.0 - total;
+            if rest > 1e-6 {
+                out.push(Pending {
+                    weight: rest,
+                    s: 0.0,
+                    point: (y0 as usize * w + r * w + x) as u32,
+                    strand: u32::MAX,
+                });
             }
-            total += weight;
-            kept += 1;
-            let segment = &segments[(c.order & u32::MAX as u64) as usize];
-            out.push(Pending {
-                weight,
-                s: c.s,
-                point: segment.point,
-                strand: segment.strand,
-            });
+            *count = (out.len() - start) as u32;
         }
-        if kept == MAX_FRAGMENTS && total < OPAQUE {
-            stats.capped_pixels += 1;
-        }
-        stats.hair_fragments += kept as u64;
-        let rest = 1.0 - total;
-        if rest > 1e-6 {
-            out.push(Pending {
-                weight: rest,
-                s: 0.0,
-                point: (y0 * w) + k as u32,
-                strand: u32::MAX,
-            });
-        }
-        *count = (out.len() - start) as u32;
     }
     (counts, out, stats)
+}
+
+/// No candidate: what a row's sorted list is filled with before its candidates
+/// take their places.
+const EMPTY: Candidate = Candidate {
+    mask: 0,
+    x: 0,
+    order: 0,
+    s: 0.0,
+    coverage: 0.0,
+};
+
+/// One pixel's candidates (front to back) composited into `out`'s hair
+/// fragments: returns how many it kept and the coverage they took.
+fn resolve(
+    list: &[Candidate],
+    overlap: Overlap,
+    segments: &[BandSegment],
+    out: &mut Vec<Pending>,
+) -> (usize, f32) {
+    let mut total = 0.0f32;
+    let mut taken = 0u64;
+    let mut kept = 0;
+    for c in list {
+        // Once the mask is full, every fragment behind sees nothing free.
+        if total >= OPAQUE || kept == MAX_FRAGMENTS || taken == u64::MAX {
+            break;
+        }
+        let (coverage, mask) = (c.coverage, c.mask);
+        let free = match overlap {
+            Overlap::Masks if mask != 0 => {
+                let f = (mask & !taken).count_ones() as f32 / mask.count_ones() as f32;
+                taken |= mask;
+                f
+            }
+            // Thinner than the mask resolves: it sees what the mask leaves free.
+            Overlap::Masks => 1.0 - taken.count_ones() as f32 / 64.0,
+            Overlap::Alpha => 1.0 - total,
+        };
+        let weight = (coverage * free).min(1.0 - total);
+        if weight <= 1e-7 {
+            continue;
+        }
+        total += weight;
+        kept += 1;
+        let segment = &segments[(c.order & u32::MAX as u64) as usize];
+        out.push(Pending {
+            weight,
+            s: c.s,
+            point: segment.point,
+            strand: segment.strand,
+        });
+    }
+    (kept, total)
 }
 
 /// The depth beyond which everything in tile `t` of a band is hidden, given

@@ -22,18 +22,28 @@ pub(super) fn build_fragments(
     spare: Vec<Fragment>,
 ) -> (Vec<u32>, Vec<Fragment>) {
     let fur = &scene.fur;
-    let mut first = Vec::with_capacity((rays.width * rays.height) as usize + 1);
-    first.push(0u32);
     // Where each band's fragments start in the frame's list.
     let mut band_start = Vec::with_capacity(outputs.len() + 1);
     band_start.push(0usize);
-    for (counts, pending, _) in outputs {
-        for c in counts {
-            let next = first[first.len() - 1] + c;
-            first.push(next);
-        }
+    for (_, pending, _) in outputs {
         band_start.push(band_start[band_start.len() - 1] + pending.len());
     }
+    // Where each pixel's start: each band's running sum from where the band
+    // starts, all bands at once. Pushed one at a time on one thread, with an
+    // index of the last each time, this took ~10 M instructions a paper.toml
+    // frame while the other core waited.
+    let mut first = super::par_filled(0u32, (rays.width * rays.height) as usize + 1);
+    first[1..]
+        .par_chunks_mut((super::BAND_ROWS * rays.width) as usize)
+        .zip(outputs)
+        .zip(&band_start)
+        .for_each(|((starts, (counts, _, _)), &band_start)| {
+            let mut next = band_start as u32;
+            for (start, count) in starts.iter_mut().zip(counts) {
+                next += count;
+                *start = next;
+            }
+        });
     // Each fragment is built in its place in the frame, in parallel: the list is
     // ~61 MB on paper.toml, and at 78 MB a serial pass (with the page faults of
     // the fresh list) kept one core busy for 60 ms.

@@ -416,9 +416,8 @@ fn segments_in_front(
             let last = (hi.y.min(h as f32 - 1.0) as u32) / BAND_ROWS;
             // The nearest depth of its axis, which every candidate's is at least.
             let nearest = 1.0 / e0.inv_z.max(e1.inv_z);
-            let hidden = (first..=last).all(|band| {
-                hidden_over_tiles(skin.band_farthest(band as usize), xa, xb, nearest)
-            });
+            let hidden = (first..=last)
+                .all(|band| hidden_over_tiles(skin.band_farthest(band as usize), xa, xb, nearest));
             if hidden {
                 continue;
             }

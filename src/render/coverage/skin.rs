@@ -36,36 +36,49 @@ impl TriangleBins {
     /// meaningless there, and the caller traces rays instead.
     pub fn new(mesh: &TriMesh, rays: &CameraRays, band_rows: u32) -> Option<Self> {
         let bands = rays.height.div_ceil(band_rows) as usize;
-        let mut projected = Vec::with_capacity(mesh.positions.len());
-        for &p in &mesh.positions {
-            let depth = rays.view_depth(p);
-            if depth.is_nan() || depth <= 1e-6 {
-                return None;
-            }
-            let (x, y) = rays.project(p)?;
-            if !(x.is_finite() && y.is_finite()) {
-                return None;
-            }
-            projected.push(Vec2::new(x, y));
-        }
+        // In parallel, as the fur is: on one thread the skin's vertices and
+        // triangles took ~6 M instructions a paper.toml frame while the other
+        // core waited.
+        let projected: Vec<Vec2> = mesh
+            .positions
+            .par_iter()
+            .with_min_len(1 << 12)
+            .map(|&p| {
+                let depth = rays.view_depth(p);
+                if depth.is_nan() || depth <= 1e-6 {
+                    return None;
+                }
+                let (x, y) = rays.project(p)?;
+                (x.is_finite() && y.is_finite()).then_some(Vec2::new(x, y))
+            })
+            .collect::<Option<_>>()?;
         // Each triangle on the image goes to the bands of its rows. A pixel's
         // centre is at +½; a pixel of margin keeps rounding on the safe side.
-        let mut spans = super::BinChunk::with_capacity(bands, mesh.indices.len());
-        for (t, tri) in mesh.indices.iter().enumerate() {
-            let (lo, hi) = bounds(tri.map(|v| projected[v as usize]));
-            let (left, right, lo, hi) = (lo.x, hi.x, lo.y, hi.y);
-            if hi < -1.0 || lo > rays.height as f32 + 1.0 {
-                continue;
-            }
-            if right < -1.0 || left > rays.width as f32 + 1.0 {
-                continue;
-            }
-            let first = ((lo - 1.0).max(0.0) as u32 / band_rows) as usize;
-            let last =
-                (((hi + 1.0).min(rays.height as f32 - 1.0)).max(0.0) as u32 / band_rows) as usize;
-            spans.push(t as u32, first, last.min(bands - 1));
-        }
-        let (triangles, starts) = super::bin_by_band(&[spans], bands);
+        const CHUNK: usize = 1 << 12;
+        let chunks: Vec<_> = mesh
+            .indices
+            .par_chunks(CHUNK)
+            .enumerate()
+            .map(|(chunk, tris)| {
+                let mut spans = super::BinChunk::with_capacity(bands, tris.len());
+                for (n, tri) in tris.iter().enumerate() {
+                    let (lo, hi) = bounds(tri.map(|v| projected[v as usize]));
+                    let (left, right, lo, hi) = (lo.x, hi.x, lo.y, hi.y);
+                    if hi < -1.0 || lo > rays.height as f32 + 1.0 {
+                        continue;
+                    }
+                    if right < -1.0 || left > rays.width as f32 + 1.0 {
+                        continue;
+                    }
+                    let first = ((lo - 1.0).max(0.0) as u32 / band_rows) as usize;
+                    let last = (((hi + 1.0).min(rays.height as f32 - 1.0)).max(0.0) as u32
+                        / band_rows) as usize;
+                    spans.push((chunk * CHUNK + n) as u32, first, last.min(bands - 1));
+                }
+                spans
+            })
+            .collect();
+        let (triangles, starts) = super::bin_by_band(&chunks, bands);
         Some(Self {
             band_rows,
             triangles,
