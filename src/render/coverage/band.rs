@@ -82,7 +82,7 @@ pub(super) fn distance_bits(d: f32) -> u32 {
     }
 }
 
-/// Sorts a band's segments nearest first, stably: they arrive by point, so this
+/// A band's segments sorted nearest first, stably: they arrive by point, so this
 /// is the total order (nearest to 1/4096 of itself, point). The order only
 /// decides how soon the fur in front hides a pixel (culling is exact in any
 /// order) and which of two candidates at one depth composites first, so the
@@ -95,7 +95,7 @@ pub(super) fn distance_bits(d: f32) -> u32 {
 /// of the frame's segments before binning took fewer instructions still, but
 /// twice the time: serial, and out of cache (binning 27–32 ms against 14–16 ms
 /// a frame).
-pub(super) fn sort_by_nearest(segments: &mut [BandSegment]) {
+pub(super) fn sorted_by_nearest(segments: &[BandSegment]) -> Vec<BandSegment> {
     const DROPPED_BITS: u32 = 12;
     // Digits (shift, bits) from the lowest, above the segment's place (the low
     // 32 bits): together they must cover every distance bit kept, in order.
@@ -137,10 +137,9 @@ pub(super) fn sort_by_nearest(segments: &mut [BandSegment]) {
         }
         std::mem::swap(&mut keys, &mut spare);
     }
-    let by_point = segments.to_vec();
-    for (slot, key) in segments.iter_mut().zip(keys) {
-        *slot = by_point[(key & u32::MAX as u64) as usize];
-    }
+    keys.iter()
+        .map(|&key| segments[(key & u32::MAX as u64) as usize])
+        .collect()
 }
 
 /// How a band composites: the overlap rule, and whether hidden segments are culled.
@@ -458,7 +457,7 @@ mod tests {
         let mut rng = Rng::new(9);
         let above = |steps: u32| f32::from_bits(1.25f32.to_bits() + steps);
         let values = [-0.3, -0.0, 0.0, 0.5, 1.25, above(3), above(5000), 7.0];
-        let mut segments: Vec<BandSegment> = (0..5000)
+        let segments: Vec<BandSegment> = (0..5000)
             .map(|n| BandSegment {
                 point: 3 * n + (rng.next_f32() * 3.0) as u32,
                 strand: n,
@@ -470,8 +469,8 @@ mod tests {
         let clamped = |d: f32| if d > 0.0 { d } else { 0.0 };
         // To 1/4096 of the distance: its last 12 bits dropped.
         want.sort_by_key(|s| (clamped(s.nearest).to_bits() >> 12, s.point));
-        sort_by_nearest(&mut segments);
+        let got = sorted_by_nearest(&segments);
         let key = |s: &BandSegment| (s.nearest.to_bits(), s.point, s.strand);
-        assert!(segments.iter().map(key).eq(want.iter().map(key)));
+        assert!(got.iter().map(key).eq(want.iter().map(key)));
     }
 }

@@ -59,6 +59,7 @@ mod fragment;
 mod piece;
 pub mod skin;
 
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use glam::Vec3;
@@ -70,7 +71,8 @@ use crate::accel::SceneAccel;
 use crate::scene::camera::CameraRays;
 use crate::scene::Scene;
 use band::{
-    distance_bits, hidden_over_tiles, rasterise_band, sort_by_nearest, BandInput, BandSegment, How,
+    distance_bits, hidden_over_tiles, rasterise_band, sorted_by_nearest, BandInput, BandSegment,
+    How,
 };
 pub use footprint::Footprint;
 use piece::{loose_bounds_of, project_run, ScreenPoint};
@@ -289,37 +291,30 @@ fn rasterise_all(
     let (screen, chunks) = project_and_find(scene, &rays, &skin, bands);
     secs.projection = lap();
     let projected_segments = chunks.iter().map(|c| c.items.len() as u64).sum();
-    let (mut bins, starts) = bin_by_band(&chunks, bands);
+    let (bins, starts) = bin_by_band(&chunks, bands);
     drop(chunks);
-    let mut band_bins: Vec<&mut [BandSegment]> = Vec::with_capacity(bands);
-    let mut rest = bins.as_mut_slice();
-    for band in 0..bands {
-        let (this, next) = rest.split_at_mut(starts[band + 1] - starts[band]);
-        band_bins.push(this);
-        rest = next;
-    }
     secs.binning = lap();
 
-    let outputs: Vec<BandOutput> = band_bins
-        .into_par_iter()
-        .enumerate()
-        .map(|(band, segments)| {
-            sort_by_nearest(segments);
+    let how = How {
+        overlap,
+        cull_hidden,
+    };
+    let outputs = rasterise_bands(
+        bands,
+        |band| {
+            let segments = sorted_by_nearest(&bins[starts[band]..starts[band + 1]]);
             let rows = band * band_pixels..((band + 1) * band_pixels).min(skin.depth.len());
             let input = BandInput {
                 band: band as u32,
-                segments,
+                segments: &segments,
                 screen: &screen,
                 skin_t: &skin.depth[rows],
                 skin_far: skin.band_farthest(band),
             };
-            let how = How {
-                overlap,
-                cull_hidden,
-            };
             rasterise_band(&rays, input, how)
-        })
-        .collect();
+        },
+        |band| starts[band + 1] - starts[band],
+    );
     drop(bins);
     secs.bands = lap();
 
@@ -351,6 +346,34 @@ fn rasterise_all(
 /// What a band hands back: its pixels' fragment counts, their pending fragments
 /// in pixel order, and what it did.
 type BandOutput = (Vec<u32>, Vec<Pending>, CoverageStats);
+
+/// Every band's output (`raster(band)`), in band order, the bands taken by every
+/// thread one at a time, heaviest first (`weight(band)`: its segments). Taken in
+/// image order, both threads ran until the last band of its half, and one then
+/// waited on the other (the bands stage kept both busy 96–97% of its time on
+/// paper.toml); heaviest first, the last bands anyone takes are the lightest.
+/// Each band's output is its own, so the result never depends on the threads.
+fn rasterise_bands(
+    bands: usize,
+    raster: impl Fn(usize) -> BandOutput + Sync,
+    weight: impl Fn(usize) -> usize,
+) -> Vec<BandOutput> {
+    let mut order: Vec<usize> = (0..bands).collect();
+    order.sort_by_key(|&band| std::cmp::Reverse(weight(band)));
+    let next = AtomicUsize::new(0);
+    let mut taken: Vec<(usize, BandOutput)> = rayon::broadcast(|_| {
+        let mut mine = Vec::new();
+        while let Some(&band) = order.get(next.fetch_add(1, Ordering::Relaxed)) {
+            mine.push((band, raster(band)));
+        }
+        mine
+    })
+    .into_iter()
+    .flatten()
+    .collect();
+    taken.sort_unstable_by_key(|&(band, _)| band);
+    taken.into_iter().map(|(_, output)| output).collect()
+}
 
 /// Every fur point projected (`project_run`), and every segment on the image not
 /// wholly behind the skin (`skin`), by point, in chunks of `BIN_STRANDS` strands.
