@@ -348,10 +348,10 @@ fn rasterise_all(
 type BandOutput = (Vec<u32>, Vec<Pending>, CoverageStats);
 
 /// Every band's output (`raster(band)`), in band order, the bands taken by every
-/// thread one at a time, heaviest first (`weight(band)`: its segments). Taken in
-/// image order, both threads ran until the last band of its half, and one then
-/// waited on the other (the bands stage kept both busy 96–97% of its time on
-/// paper.toml); heaviest first, the last bands anyone takes are the lightest.
+/// thread one at a time, heaviest first (`weight(band)`: its segments). Split in
+/// image order, each thread ran through one half of the image and the first done
+/// then waited on the other (the bands stage kept both busy 96–97% of its time
+/// on paper.toml); heaviest first, the last bands anyone takes are the lightest.
 /// Each band's output is its own, so the result never depends on the threads.
 fn rasterise_bands(
     bands: usize,
