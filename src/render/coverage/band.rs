@@ -329,8 +329,8 @@ pub(super) fn rasterise_band(
     }
     let mut counts = vec![0u32; pixels];
     // At most one fragment per candidate, and one behind the hair per pixel.
-    let taken_all: usize = by_row.iter().map(Vec::len).sum();
-    let mut out = Vec::with_capacity(taken_all + pixels);
+    let candidates: usize = by_row.iter().map(Vec::len).sum();
+    let mut out = Vec::with_capacity(candidates + pixels);
     let w = w as usize;
     let mut first = vec![0u32; w + 1];
     let mut fill = vec![0u32; w];

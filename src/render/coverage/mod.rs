@@ -69,6 +69,7 @@ use serde::{Deserialize, Serialize};
 use super::primary::{Fragment, PrimaryFrame};
 use crate::accel::SceneAccel;
 use crate::scene::camera::CameraRays;
+use crate::scene::fur::Fur;
 use crate::scene::Scene;
 use band::{
     distance_bits, hidden_over_tiles, rasterise_band, sorted_by_nearest, BandInput, BandSegment,
@@ -403,7 +404,7 @@ fn project_and_find(
         .into_par_iter()
         .map(|(run, points)| {
             project_run(fur, rays, run.clone(), points);
-            segments_in_front(scene, rays, run, points, skin, bands)
+            segments_in_front(fur, rays, run, points, skin, bands)
         })
         .collect();
     (screen, chunks)
@@ -412,7 +413,7 @@ fn project_and_find(
 /// The segments of strands `run` (their points `points`, projected) on the image
 /// and not wholly behind the skin, by point, each with the bands it touches.
 fn segments_in_front(
-    scene: &Scene,
+    fur: &Fur,
     rays: &CameraRays,
     run: std::ops::Range<usize>,
     points: &[ScreenPoint],
@@ -420,7 +421,6 @@ fn segments_in_front(
     bands: usize,
 ) -> BinChunk<BandSegment> {
     let (w, h) = (rays.width, rays.height);
-    let fur = &scene.fur;
     let base = fur.first_point[run.start] as usize;
     // At most a segment per pair of neighbouring points.
     let mut chunk_segments = BinChunk::with_capacity(bands, points.len());
