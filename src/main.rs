@@ -211,10 +211,26 @@ enum Command {
         /// one pass) at each of these strand counts, each in its own process.
         #[arg(long)]
         scaling: Option<String>,
+        /// Instead: the gather noise of each of these presets (comma-separated) in its
+        /// own configuration: error·√pass, seconds a pass, the brightest 1% of
+        /// pixels' share, the share of each term, time to 5% and 1%.
+        #[arg(long, num_args = 0..=1, default_missing_value = NOISE_PRESETS,
+              conflicts_with_all = ["samplers", "viewer", "scaling"])]
+        noise: Option<String>,
+        /// With `--noise`: each preset once per light-sampling step, each step added
+        /// to the one before, so each part is measured on its own.
+        #[arg(long, requires = "noise")]
+        ablation: bool,
+        /// Passes each `--noise` render runs.
+        #[arg(long, default_value_t = 32)]
+        noise_passes: u32,
         #[command(flatten)]
         size: SizeArgs,
     },
 }
+
+/// The presets `bench --noise` measures when given none.
+const NOISE_PRESETS: &str = "presets/sunlit.toml,presets/paper.toml,presets/bunny.toml";
 
 fn apply_size(preset: &mut Preset, size: &SizeArgs) -> Result<(), Error> {
     let cam = &mut preset.file.camera;
@@ -497,6 +513,40 @@ fn run(cli: Cli) -> Result<(), Error> {
             let mut p = furgather::load_preset(preset.as_deref())?;
             apply_size(&mut p, &size)?;
             report_cli::run(&p, &report, &output)
+        }
+        Command::Bench {
+            noise: Some(list),
+            noise_passes,
+            ablation,
+            size,
+            ..
+        } => {
+            let mut runs = Vec::new();
+            let steps: Vec<(&str, Option<furgather::render::LightSampling>)> = if ablation {
+                furgather::bench::noise::ablation_steps()
+                    .into_iter()
+                    .map(|(name, l)| (name, Some(l)))
+                    .collect()
+            } else {
+                vec![("", None)]
+            };
+            for path in list.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+                let mut p = Preset::load(std::path::Path::new(path))?;
+                apply_size(&mut p, &size)?;
+                for (step, light) in &steps {
+                    let mut run = furgather::bench::noise::measure(&p, noise_passes, *light)?;
+                    if !step.is_empty() {
+                        run.name = format!("{} {step}", run.name);
+                    }
+                    eprintln!(
+                        "{path} {step}: {:.3} error·√pass, {:.3} s a pass",
+                        run.error_sqrt_pass, run.secs_per_pass
+                    );
+                    runs.push(run);
+                }
+            }
+            print!("{}", furgather::bench::noise::table(&runs));
+            Ok(())
         }
         Command::Bench {
             preset,

@@ -701,8 +701,11 @@ mod tests {
             crate::render::aov::offset_origin(surf.position, surf.normal, surf.radius, 1.0);
         let mut blocked = 0;
         for _ in 0..5000 {
-            let d =
-                crate::render::aov::cosine_hemisphere(surf.normal, rng.next_f32(), rng.next_f32());
+            let d = crate::shading::sampling::cosine_hemisphere(
+                surf.normal,
+                rng.next_f32(),
+                rng.next_f32(),
+            );
             // Strand 0's own surface never stops it; strand 1 (0.1 away along +x) may.
             if accel.hair_occluded(origin, d, 0.0, f32::INFINITY) {
                 blocked += 1;

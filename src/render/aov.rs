@@ -105,7 +105,11 @@ pub fn ambient_occlusion(
                 let origin = offset_origin(f.surface.position, n, f.surface.radius, extent);
                 let mut open = 0u32;
                 for _ in 0..rays_per_sample {
-                    let d = cosine_hemisphere(n, rng.next_f32(), rng.next_f32());
+                    let d = crate::shading::sampling::cosine_hemisphere(
+                        n,
+                        rng.next_f32(),
+                        rng.next_f32(),
+                    );
                     if !accel.occluded(origin, d, 0.0, f32::INFINITY) {
                         open += 1;
                     }
@@ -135,15 +139,6 @@ pub fn offset_origin(p: Vec3, n: Vec3, radius: f32, extent: f32) -> Vec3 {
     };
     let rounding = 16.0 * f32::EPSILON * p.abs().max_element();
     p + n * (scale + rounding)
-}
-
-/// Direction about unit `n` with density cos θ / π.
-pub fn cosine_hemisphere(n: Vec3, u1: f32, u2: f32) -> Vec3 {
-    let r = u1.sqrt();
-    let phi = std::f32::consts::TAU * u2;
-    let z = (1.0 - u1).max(0.0).sqrt();
-    let (a, b) = n.any_orthonormal_pair();
-    (a * (r * phi.cos()) + b * (r * phi.sin()) + n * z).normalize()
 }
 
 /// The point-lit beauty image (Kajiya-Kay hair, Lambert skin under the distant
@@ -203,7 +198,7 @@ mod tests {
         let count = 100_000;
         let mut sum = 0.0f64;
         for _ in 0..count {
-            let d = cosine_hemisphere(n, rng.next_f32(), rng.next_f32());
+            let d = crate::shading::sampling::cosine_hemisphere(n, rng.next_f32(), rng.next_f32());
             assert!((d.length() - 1.0).abs() < 1e-5 && d.dot(n) >= -1e-6);
             sum += d.dot(n) as f64;
         }

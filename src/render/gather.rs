@@ -16,10 +16,9 @@ use super::RenderSettings;
 use crate::accel::support::SkinBound;
 use crate::accel::SceneAccel;
 use crate::cache::{CacheLayout, CacheLobe, Taps};
-use crate::rng::Rng;
 use crate::scene::Scene;
 use crate::shading::cone_shell::{ConeShell, Lobe};
-use crate::shading::gather::{gather_lobe_mis, LobeSum};
+use crate::shading::gather::{gather_lobe_mis, CosineLobe, LobeSum, ShellLobe, Stream};
 use crate::shading::{occlusion, Look, Occlusion};
 
 /// Running sums of one fragment: diffuse (or skin irradiance) and specular.
@@ -196,11 +195,17 @@ impl PassContext<'_> {
     }
 }
 
-/// Random stream of one shading point's pass: keyed by what the point is, never by
+/// Sample stream of one shading point's pass: keyed by what the point is, never by
 /// thread or order, so renders are bit-identical for any thread count and a cache
 /// node keeps its stream from frame to frame.
-fn point_rng(seed: u64, item: u64, tag: u64, pass: u32) -> Rng {
-    Rng::for_item(seed, item, tag, pass as u64)
+fn point_stream(settings: &RenderSettings, item: u64, tag: u64, pass: u32) -> Stream {
+    Stream::new(
+        settings.gather_seed,
+        item,
+        tag,
+        pass,
+        settings.light.low_discrepancy,
+    )
 }
 
 const TAG_HIT_DIFFUSE: u64 = 0x6a7e_0001;
@@ -385,11 +390,10 @@ fn run_hits(
                                 Lobe::Specular => &mut s.specular,
                             };
                             if sum.passes < ctx.goal && !cancelled {
-                                let mut rng =
-                                    point_rng(ctx.settings.gather_seed, item, tag, sum.passes);
-                                let traced = point
-                                    .gather_strand(ctx, lobe, n, sum, &mut rng, scratch)
-                                    as u64;
+                                let mut stream = point_stream(ctx.settings, item, tag, sum.passes);
+                                let traced =
+                                    point.gather_strand(ctx, lobe, n, sum, &mut stream, scratch)
+                                        as u64;
                                 match lobe {
                                     Lobe::Diffuse => out.rays.diffuse += traced,
                                     Lobe::Specular => out.rays.specular += traced,
@@ -404,10 +408,9 @@ fn run_hits(
                         }
                         let sum = &mut s.diffuse;
                         if sum.passes < ctx.goal && !cancelled {
-                            let mut rng =
-                                point_rng(ctx.settings.gather_seed, item, TAG_SKIN, sum.passes);
-                            point.gather_skin(rays.2, sum, &mut rng, scratch);
-                            out.rays.skin += rays.2 as u64;
+                            let mut stream = point_stream(ctx.settings, item, TAG_SKIN, sum.passes);
+                            out.rays.skin +=
+                                point.gather_skin(ctx, rays.2, sum, &mut stream, scratch) as u64;
                         }
                         out.count(sum.passes, ctx.goal);
                     }
@@ -458,12 +461,8 @@ fn run_nodes(
                     return out;
                 }
                 if sum.passes < ctx.goal && !ctx.cancelled() {
-                    let mut rng = point_rng(
-                        ctx.settings.gather_seed,
-                        node.strand as u64,
-                        tag | node.key,
-                        sum.passes,
-                    );
+                    let mut stream =
+                        point_stream(ctx.settings, node.strand as u64, tag | node.key, sum.passes);
                     let origin =
                         super::aov::offset_origin(node.position, node.normal, node.radius, extent);
                     let coat_normal = ctx.scene.fur.root_normals[node.strand as usize];
@@ -474,11 +473,13 @@ fn run_nodes(
                     };
                     let shell = ConeShell::new(lobe, node.tangent, node.eye, blur);
                     let traced = gather_lobe_mis(
-                        &shell,
-                        &ctx.settings.sampler,
+                        &ShellLobe {
+                            shell: &shell,
+                            sampler: &ctx.settings.sampler,
+                        },
                         lighting.env,
                         n,
-                        &mut rng,
+                        &mut stream,
                         scratch,
                         |d| lighting.incident(origin, d, coat),
                         sum,
@@ -517,7 +518,7 @@ impl HitPoint<'_> {
         lobe: Lobe,
         n: u32,
         sum: &mut LobeSum,
-        rng: &mut Rng,
+        stream: &mut Stream,
         scratch: &mut Vec<(f32, f32)>,
     ) -> u32 {
         let f = self.f;
@@ -536,19 +537,30 @@ impl HitPoint<'_> {
         let shell = ConeShell::new(lobe, f.surface.tangent, -f.view_dir(eye), blur);
         let lighting = self.lighting;
         gather_lobe_mis(
-            &shell,
-            &ctx.settings.sampler,
+            &ShellLobe {
+                shell: &shell,
+                sampler: &ctx.settings.sampler,
+            },
             lighting.env,
             n,
-            rng,
+            stream,
             scratch,
             |d| lighting.incident(origin, d, coat),
             sum,
         )
     }
 
-    /// Lambert: cosine-weighted directions make every ray's weight equal.
-    fn gather_skin(&self, n: u32, sum: &mut LobeSum, rng: &mut Rng, scratch: &mut Vec<(f32, f32)>) {
+    /// Lambert: the cosine-weighted mean of incident radiance (E/π), its rays drawn
+    /// from the cosine lobe and, where the settings say so, from the light as the
+    /// hair's lobes draw them.
+    fn gather_skin(
+        &self,
+        ctx: &PassContext,
+        n: u32,
+        sum: &mut LobeSum,
+        stream: &mut Stream,
+        scratch: &mut Vec<(f32, f32)>,
+    ) -> u32 {
         let origin = self.origin();
         let normal = self.f.surface.normal;
         // Skin lies at the bottom of the coat: h_O = 0 over its own normal.
@@ -558,12 +570,17 @@ impl HitPoint<'_> {
             normal,
             skin: SkinBound::NONE,
         };
-        crate::rng::stratified_2d(n, rng, scratch);
-        for &(u1, u2) in scratch.iter() {
-            let d = super::aov::cosine_hemisphere(normal, u1, u2);
-            sum.add(1.0, self.lighting.incident(origin, d, coat));
-        }
-        sum.passes += 1;
+        let env = self.lighting.env.filter(|_| ctx.settings.light.skin);
+        let lighting = self.lighting;
+        gather_lobe_mis(
+            &CosineLobe { normal },
+            env,
+            n,
+            stream,
+            scratch,
+            |d| lighting.incident(origin, d, coat),
+            sum,
+        )
     }
 }
 

@@ -118,6 +118,30 @@ pub struct RenderSettings {
     /// Gather half the rays from the environment's own density (MIS with the
     /// cone-shell's), where the environment is not constant.
     pub env_sampling: bool,
+    /// What the light sampling does beyond that (each part can be turned off to
+    /// measure it on its own; all are on by default).
+    pub light: LightSampling,
+}
+
+/// The parts of light sampling that `bench --noise --ablation` measures one by one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LightSampling {
+    /// Split the environment's sun off and sample its cap on its own.
+    pub sun_split: bool,
+    /// The skin's Lambert gather samples the light (MIS) as the hair's lobes do.
+    pub skin: bool,
+    /// Low-discrepancy points continued across passes instead of independent ones.
+    pub low_discrepancy: bool,
+}
+
+impl Default for LightSampling {
+    fn default() -> Self {
+        Self {
+            sun_split: true,
+            skin: true,
+            low_discrepancy: true,
+        }
+    }
 }
 
 impl Default for RenderSettings {
@@ -140,6 +164,7 @@ impl Default for RenderSettings {
             aov: Aov::Beauty,
             cache: CacheSettings::default(),
             env_sampling: true,
+            light: LightSampling::default(),
         }
     }
 }
@@ -386,6 +411,7 @@ impl Renderer {
             || look.density_rho != old_look.density_rho
             || settings.sampler != old_settings.sampler
             || settings.env_sampling != old_settings.env_sampling
+            || settings.light != old_settings.light
             || settings.gather_seed != old_settings.gather_seed;
         inv.diffuse = both || look.blur_diffuse_rad != old_look.blur_diffuse_rad;
         inv.specular = both || look.blur_specular_rad != old_look.blur_specular_rad;
@@ -398,6 +424,10 @@ impl Renderer {
             || settings != *old_settings;
         let specular_was_off =
             effective_cache(old_look, old_settings).is_none() || old_look.specular <= 0.0;
+        if settings.light.sun_split != old_settings.light.sun_split {
+            // The table is built with or without the sun split off.
+            self.accel.env = None;
+        }
         self.look = look;
         self.settings = settings;
         self.stats.plan = Plan::new(&self.scene, &self.look, &self.settings);
@@ -446,7 +476,12 @@ impl Renderer {
         }
         if self.stats.plan.env_sampling && self.accel.env.is_none() {
             let t = Instant::now();
-            self.accel.env = crate::scene::env_sampling::EnvSampler::build(&self.scene.environment);
+            let env = &self.scene.environment;
+            self.accel.env = if self.settings.light.sun_split {
+                crate::scene::env_sampling::EnvSampler::build(env)
+            } else {
+                crate::scene::env_sampling::EnvSampler::build_whole(env)
+            };
             self.stats.time("env sampler", t.elapsed().as_secs_f64());
         }
     }

@@ -202,6 +202,23 @@ impl Environment {
         l * self.intensity
     }
 
+    /// The sky's sun disc in world space (rotation applied), sampled on its own by
+    /// the environment's sampler. None for maps (found by their luminance
+    /// instead), constants and a sky without a sun.
+    pub fn sun_cap(&self) -> Option<super::env_sampling::SunCap> {
+        let EnvKind::Sky(s) = &self.kind else {
+            return None;
+        };
+        if s.sun_radiance.max_element() <= 0.0 || self.intensity <= 0.0 {
+            return None;
+        }
+        // The map turned by +rotation about Y carries its sun along.
+        let (sn, c) = self.rotation_rad.sin_cos();
+        let d = s.sun_direction;
+        let world = Vec3::new(c * d.x + sn * d.z, d.y, -sn * d.x + c * d.z);
+        super::env_sampling::SunCap::new(world, s.sun_cos_radius.clamp(-1.0, 1.0).acos())
+    }
+
     /// Mean radiance over all directions (the preview shading's ambient term).
     pub fn mean_radiance(&self) -> Vec3 {
         let l = match &self.kind {

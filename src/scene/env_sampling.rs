@@ -6,6 +6,14 @@
 //! The table is built from `Environment::radiance` at cell centres, in world space
 //! (rotation and intensity included), so any environment kind works; the density
 //! it defines is exact for its own samples whatever the map's resolution.
+//!
+//! A compact bright region (a sun: the sky's disc, or a map's few cells that hold
+//! a large share of its energy) is split off as a [`SunCap`]: the light arriving
+//! from directions inside the cap is estimated by its own samples, stratified over
+//! the cap, and the table describes only the rest, which is zero inside the cap.
+//! The two parts add up to the whole environment exactly (the split is by
+//! direction), so a sun stops being the variance of a needle in a haystack: no
+//! other strategy has to find it, and the cap's samples never miss it.
 
 use std::f32::consts::PI;
 
@@ -13,7 +21,63 @@ use glam::Vec3;
 
 use super::env::{direction_to_uv, uv_to_direction, Environment};
 
+/// A cap of directions about `direction` sampled on its own (a sun).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SunCap {
+    pub direction: Vec3,
+    pub radius_rad: f32,
+    pub cos_radius: f32,
+    /// sin(r/2): the cap's samples and solid angle without 1 − cos r's cancellation.
+    half_sin: f32,
+    u: Vec3,
+    v: Vec3,
+}
+
+impl SunCap {
+    /// None for a radius outside (0, π/2] or a direction that is not finite.
+    pub fn new(direction: Vec3, radius_rad: f32) -> Option<Self> {
+        let d = direction.try_normalize()?;
+        if !(radius_rad > 0.0 && radius_rad <= std::f32::consts::FRAC_PI_2) {
+            return None;
+        }
+        let (u, v) = d.any_orthonormal_pair();
+        Some(Self {
+            direction: d,
+            radius_rad,
+            cos_radius: radius_rad.cos(),
+            half_sin: (0.5 * radius_rad).sin(),
+            u,
+            v,
+        })
+    }
+
+    #[inline]
+    pub fn contains(&self, dir: Vec3) -> bool {
+        dir.dot(self.direction) >= self.cos_radius
+    }
+
+    /// 2π(1 − cos r) = 4π sin²(r/2).
+    pub fn solid_angle(&self) -> f32 {
+        4.0 * PI * self.half_sin * self.half_sin
+    }
+
+    /// A direction uniform in solid angle over the cap from (ξ1, ξ2) ∈ [0, 1)²: the
+    /// map (ξ1, ξ2) → (θ, φ) with sin²(θ/2) = ξ1 sin²(r/2) preserves area, so strata
+    /// of the square are strata of the cap. Its density is 1 / `solid_angle`.
+    pub fn sample(&self, xi1: f32, xi2: f32) -> Vec3 {
+        let s = xi1.max(0.0).sqrt() * self.half_sin;
+        // θ = 2 asin s: cos θ = 1 − 2s², sin θ = 2s·sqrt(1 − s²).
+        let cos_t = 1.0 - 2.0 * s * s;
+        let sin_t = 2.0 * s * (1.0 - s * s).max(0.0).sqrt();
+        let (sin_p, cos_p) = (std::f32::consts::TAU * xi2).sin_cos();
+        (self.direction * cos_t + (self.u * cos_p + self.v * sin_p) * sin_t).normalize()
+    }
+}
+
 pub struct EnvSampler {
+    /// The bright region split off, sampled on its own; the table below is zero
+    /// inside it.
+    sun: Option<SunCap>,
     width: usize,
     height: usize,
     /// Row CDF (height + 1 entries, from 0 to 1).
@@ -39,22 +103,105 @@ impl EnvSampler {
         if env.is_constant() {
             return None;
         }
+        let sun = env
+            .sun_cap()
+            .or_else(|| find_sun(WIDTH, HEIGHT, |d| env.radiance(d)));
+        Self::from_fn_split(WIDTH, HEIGHT, |d| env.radiance(d), sun)
+    }
+
+    /// A table of the whole environment, with no cap split off.
+    pub fn build_whole(env: &Environment) -> Option<Self> {
+        if env.is_constant() {
+            return None;
+        }
         Self::from_fn(WIDTH, HEIGHT, |d| env.radiance(d))
     }
 
+    /// A table of the whole of `radiance`, with no cap split off.
     pub fn from_fn(width: usize, height: usize, radiance: impl Fn(Vec3) -> Vec3) -> Option<Self> {
+        Self::from_fn_split(width, height, radiance, None)
+    }
+
+    /// The cap split off `sun` (when given), and a table of the rest. None when
+    /// the rest is black and there is no cap either.
+    pub fn from_fn_split(
+        width: usize,
+        height: usize,
+        radiance: impl Fn(Vec3) -> Vec3,
+        sun: Option<SunCap>,
+    ) -> Option<Self> {
+        let mut table = Self::table(width, height, |d| {
+            if sun.is_some_and(|s| s.contains(d)) {
+                Vec3::ZERO
+            } else {
+                radiance(d)
+            }
+        });
+        match (&mut table, sun) {
+            (Some(t), _) => {
+                t.sun = sun;
+                table
+            }
+            // Everything is in the cap: a table that is never sampled (density 0).
+            (None, Some(sun)) => Some(Self {
+                sun: Some(sun),
+                width: 1,
+                height: 1,
+                rows: vec![0.0, 1.0],
+                columns: vec![0.0, 1.0],
+                density: vec![0.0],
+            }),
+            (None, None) => None,
+        }
+    }
+
+    /// The cap sampled on its own, if any.
+    pub fn sun(&self) -> Option<&SunCap> {
+        self.sun.as_ref()
+    }
+
+    /// False when the table holds no light (all of it is in the cap): its
+    /// strategy is then left out.
+    pub fn has_table(&self) -> bool {
+        self.density.iter().any(|&d| d > 0.0)
+    }
+
+    /// A cell's mass is the largest luminance of its centre and four corners times
+    /// its solid angle: a cell that a small bright feature (or the rest beside a
+    /// split cap) lights only in part is still sampled as bright as that part, so
+    /// the table's density is never far below the radiance it stands for. Read at
+    /// the centre alone, such a cell got the dim side's density, and the lobe's
+    /// rays that found its bright part carried weights hundreds of times the
+    /// mean: fireflies, and a heavy tail that made short runs read low.
+    fn table(width: usize, height: usize, radiance: impl Fn(Vec3) -> Vec3) -> Option<Self> {
+        let lum = |u: f32, v: f32| {
+            let l = luminance(radiance(uv_to_direction(u, v)));
+            if l.is_finite() {
+                l
+            } else {
+                0.0
+            }
+        };
+        let corners: Vec<f32> = (0..=height)
+            .flat_map(|y| {
+                let v = y as f32 / height as f32;
+                (0..=width).map(move |x| (x as f32 / width as f32, v))
+            })
+            .map(|(u, v)| lum(u.min(1.0 - f32::EPSILON), v))
+            .collect();
+        let corner = |x: usize, y: usize| corners[y * (width + 1) + x];
         let mut mass = vec![0.0f64; width * height];
         for y in 0..height {
             let v = (y as f32 + 0.5) / height as f32;
             let sin_theta = (PI * v).sin() as f64;
             for x in 0..width {
                 let u = (x as f32 + 0.5) / width as f32;
-                let l = luminance(radiance(uv_to_direction(u, v)));
-                mass[y * width + x] = if l.is_finite() {
-                    l as f64 * sin_theta
-                } else {
-                    0.0
-                };
+                let l = lum(u, v)
+                    .max(corner(x, y))
+                    .max(corner(x + 1, y))
+                    .max(corner(x, y + 1))
+                    .max(corner(x + 1, y + 1));
+                mass[y * width + x] = l as f64 * sin_theta;
             }
         }
         let total: f64 = mass.iter().sum();
@@ -92,6 +239,7 @@ impl EnvSampler {
             columns[y * (width + 1) + width] = 1.0;
         }
         Some(Self {
+            sun: None,
             width,
             height,
             rows,
@@ -128,6 +276,62 @@ impl EnvSampler {
         }
         self.density[y * self.width + x] / (2.0 * PI * PI * sin_theta)
     }
+}
+
+/// Cap radii tried around a map's brightest cell, smallest first.
+const SUN_RADII_DEG: [f32; 9] = [0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0];
+
+/// A map's sun, if it has one: a cap about its brightest cell, of the smallest
+/// radius in `SUN_RADII_DEG` that holds 90% of what the largest one holds, kept
+/// when that is at least 20% of the whole environment's light (so sampling it
+/// apart pays) and its mean radiance is 20× the sphere's (so it is compact and
+/// bright, not a wide bright sky). The radius is widened by one cell's diagonal,
+/// so the cells the sun lights partly lie inside it rather than on its edge.
+pub fn find_sun(width: usize, height: usize, radiance: impl Fn(Vec3) -> Vec3) -> Option<SunCap> {
+    let mut cells = Vec::with_capacity(width * height);
+    let (mut total, mut brightest) = (0.0f64, (0.0f32, Vec3::Y));
+    for y in 0..height {
+        let v = (y as f32 + 0.5) / height as f32;
+        let area = (PI * v).sin() as f64;
+        for x in 0..width {
+            let d = uv_to_direction((x as f32 + 0.5) / width as f32, v);
+            let l = luminance(radiance(d));
+            if !l.is_finite() {
+                continue;
+            }
+            total += l as f64 * area;
+            if l > brightest.0 {
+                brightest = (l, d);
+            }
+            cells.push((d, l as f64 * area));
+        }
+    }
+    if !(total > 0.0 && total.is_finite()) {
+        return None;
+    }
+    let centre = brightest.1;
+    let energy = |r_deg: f32| -> f64 {
+        let c = r_deg.to_radians().cos();
+        cells
+            .iter()
+            .filter(|(d, _)| d.dot(centre) >= c)
+            .map(|(_, m)| m)
+            .sum()
+    };
+    let widest = energy(SUN_RADII_DEG[SUN_RADII_DEG.len() - 1]);
+    let r_deg = SUN_RADII_DEG
+        .iter()
+        .copied()
+        .find(|&r| energy(r) >= 0.9 * widest)?;
+    let held = energy(r_deg);
+    let cap_fraction = (1.0 - r_deg.to_radians().cos()) as f64 / 2.0;
+    // Mean radiance over the cap against the sphere's: (held/cap) / (total/sphere).
+    let contrast = held / total / cap_fraction.max(1e-12);
+    if held < 0.2 * total || contrast < 20.0 {
+        return None;
+    }
+    let cell_deg = 180.0 / height as f32 * std::f32::consts::SQRT_2;
+    SunCap::new(centre, (r_deg + cell_deg).to_radians())
 }
 
 /// The interval of `cdf` holding ξ and ξ's fraction across it (cells of zero mass
@@ -243,6 +447,134 @@ mod tests {
         assert!(
             (mean - quad).abs() < 5.0 * se + 1e-3 * quad,
             "{mean} ± {se} vs {quad}"
+        );
+    }
+
+    /// The cap's samples are uniform in solid angle over it: cos θ about the axis
+    /// uniform on [cos r, 1] and the azimuth uniform, binned 16 × 16 and tested by
+    /// χ² (the bins are read off the direction, not the sampler's own map). Every
+    /// sample lies in the cap, and the solid angle is 2π(1 − cos r) in f64.
+    #[test]
+    fn sun_cap_samples_are_uniform_over_the_cap_chi_squared() {
+        use crate::shading::sampling::tests::{chi2, chi2_quantile, z_upper};
+        for (dir, r_deg) in [
+            (Vec3::new(0.4, 0.8, 0.45), 2.5f32),
+            (Vec3::new(0.0, -1.0, 0.0), 0.27),
+            (Vec3::new(1.0, 0.0, 0.0), 60.0),
+        ] {
+            let cap = SunCap::new(dir, r_deg.to_radians()).unwrap();
+            let r = (r_deg as f64).to_radians();
+            let exact = std::f64::consts::TAU * 2.0 * (0.5 * r).sin().powi(2);
+            assert!(
+                (cap.solid_angle() as f64 / exact - 1.0).abs() < 1e-5,
+                "{r_deg}°: {} vs {exact}",
+                cap.solid_angle()
+            );
+            let (u, v) = cap.direction.any_orthonormal_pair();
+            let k = 16usize;
+            let mut counts = vec![0.0f64; k * k];
+            let mut rng = Rng::new(21);
+            let n = 256_000;
+            // 1 − cos θ over 1 − cos r, in f64 from the direction's own chord, so a
+            // cap of 0.27° still resolves 16 bins.
+            let one_minus_cos_r = 2.0 * (0.5 * r).sin().powi(2);
+            for _ in 0..n {
+                let d = cap.sample(rng.next_f32(), rng.next_f32());
+                assert!((d.length() - 1.0).abs() < 1e-5);
+                let dd = d.as_dvec3();
+                let chord2 = (dd - cap.direction.as_dvec3()).length_squared();
+                let a = 0.5 * chord2 / one_minus_cos_r;
+                assert!(a <= 1.0 + 2e-3, "{r_deg}°: sample outside the cap ({a})");
+                let phi = dd.dot(v.as_dvec3()).atan2(dd.dot(u.as_dvec3()));
+                let b = (phi / std::f64::consts::TAU).rem_euclid(1.0);
+                let (i, j) = (
+                    ((a * k as f64) as usize).min(k - 1),
+                    ((b * k as f64) as usize).min(k - 1),
+                );
+                counts[i * k + j] += 1.0;
+            }
+            let expected = vec![n as f64 / (k * k) as f64; k * k];
+            let (stat, dof) = chi2(&counts, &expected);
+            assert!(
+                stat < chi2_quantile(dof, z_upper(1e-4)),
+                "{r_deg}°: χ² {stat} over {dof}"
+            );
+        }
+    }
+
+    /// A map with a compact sun gets a cap about it that holds the sun whole; a
+    /// smooth sky (however bright) and a broad bright region get none.
+    #[test]
+    fn find_sun_splits_a_compact_bright_region_only() {
+        let sun_dir = Vec3::new(-0.5, 0.6, 0.62).normalize();
+        let sky = |d: Vec3| Vec3::splat(0.3 + 0.5 * d.y.max(0.0));
+        let with_sun = |r_deg: f32, l: f32| {
+            let c = r_deg.to_radians().cos();
+            move |d: Vec3| {
+                sky(d)
+                    + if d.dot(sun_dir) >= c {
+                        Vec3::splat(l)
+                    } else {
+                        Vec3::ZERO
+                    }
+            }
+        };
+        let cap = find_sun(512, 256, with_sun(1.5, 2000.0)).expect("a sun");
+        assert!(cap.direction.dot(sun_dir) > 1.5f32.to_radians().cos());
+        // The whole disc lies in the cap: its axis is within a cell of the sun's.
+        let off = cap.direction.dot(sun_dir).clamp(-1.0, 1.0).acos();
+        assert!(cap.radius_rad >= 1.5f32.to_radians() + off, "{cap:?}");
+        assert!(cap.radius_rad < 6f32.to_radians(), "{cap:?}");
+        assert!(find_sun(512, 256, sky).is_none());
+        // A wide bright patch (40° radius) is not a sun.
+        assert!(find_sun(512, 256, with_sun(40.0, 5.0)).is_none());
+        // A faint small disc carries too little of the light to be split off.
+        assert!(find_sun(512, 256, with_sun(1.5, 1.0)).is_none());
+    }
+
+    /// Split or whole, the table and the cap together integrate the environment:
+    /// E[L/p] over the table plus Ω·mean(L) over the cap, against quadrature.
+    #[test]
+    fn the_cap_and_the_rest_integrate_the_whole_environment() {
+        let cap = SunCap::new(Vec3::new(0.3, 0.8, 0.52), 0.1).unwrap();
+        let s = EnvSampler::from_fn_split(128, 64, sunny, Some(cap)).unwrap();
+        assert!(s.sun().is_some() && s.has_table());
+        let mut rng = Rng::new(5);
+        let n = 200_000;
+        let (mut rest, mut rest2, mut sun, mut sun2) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        for _ in 0..n {
+            let (d, p) = s.sample(rng.next_f32(), rng.next_f32());
+            let x = if cap.contains(d) {
+                0.0
+            } else {
+                luminance(sunny(d)) as f64 / p as f64
+            };
+            rest += x;
+            rest2 += x * x;
+            let d = cap.sample(rng.next_f32(), rng.next_f32());
+            let y = luminance(sunny(d)) as f64 * cap.solid_angle() as f64;
+            sun += y;
+            sun2 += y * y;
+        }
+        let nf = n as f64;
+        let mean = rest / nf + sun / nf;
+        let var = (rest2 / nf - (rest / nf).powi(2)) / nf + (sun2 / nf - (sun / nf).powi(2)) / nf;
+        let (gu, gz) = (4000usize, 4000usize);
+        let mut quad = 0.0f64;
+        for j in 0..gz {
+            let y = 1.0 - 2.0 * (j as f64 + 0.5) / gz as f64;
+            let r = (1.0 - y * y).sqrt();
+            for i in 0..gu {
+                let phi = std::f64::consts::TAU * (i as f64 + 0.5) / gu as f64;
+                let d = Vec3::new((r * phi.sin()) as f32, y as f32, (-r * phi.cos()) as f32);
+                quad += luminance(sunny(d)) as f64;
+            }
+        }
+        quad *= 4.0 * std::f64::consts::PI / (gu * gz) as f64;
+        assert!(
+            (mean - quad).abs() < 5.0 * var.sqrt() + 2e-3 * quad,
+            "{mean} ± {} vs {quad}",
+            var.sqrt()
         );
     }
 

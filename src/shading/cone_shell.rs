@@ -98,6 +98,21 @@ impl ConeShell {
         self.z_span
     }
 
+    /// The shell's axis T.
+    pub fn tangent(&self) -> Vec3 {
+        self.t.as_vec3()
+    }
+
+    /// Whether some direction within `radius` of unit `dir` has weight: the cap's
+    /// angles from T span θ_dir ± radius, and the shell's weight is positive on the
+    /// open interval of its bounds.
+    pub fn reaches_cap(&self, dir: Vec3, radius: f64) -> bool {
+        let d = dir.as_dvec3();
+        let theta = theta_of(d.dot(self.t).clamp(-1.0, 1.0), d, self.t);
+        let (lo, hi) = self.bounds();
+        theta - radius < hi && theta + radius > lo
+    }
+
     /// Untapered weight cos(θ − θmid) = z cos θmid + sqrt(1 − z²) sin θmid.
     pub fn raw_weight(&self, z: f64) -> f64 {
         z * self.cos_mid + ((1.0 - z) * (1.0 + z)).max(0.0).sqrt() * self.sin_mid

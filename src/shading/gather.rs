@@ -9,12 +9,14 @@
 //! environment with no occlusion gives exactly 1 per lobe for any β, E and T.
 //! Incident radiance comes from a closure, so nothing here traces rays.
 
+use std::f32::consts::PI;
+
 use glam::Vec3;
 
-use super::cone_shell::ConeShell;
+use super::cone_shell::{ConeShell, ShellSample};
 use super::sampling::Sampler;
 use crate::rng::Rng;
-use crate::scene::env_sampling::EnvSampler;
+use crate::scene::env_sampling::{EnvSampler, SunCap};
 
 /// Running sums of one lobe at one shading point.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -45,7 +47,145 @@ impl LobeSum {
     }
 }
 
-/// Adds n gather rays of `shell` to `sum`. `incident(dir)` returns V·L along dir.
+/// What the light-sampling estimator needs of a lobe: its samples, its weight and
+/// density at any direction, and the exact integral of its weight.
+pub trait GatherLobe {
+    /// A direction from (ξ1, ξ2) with its weight, its ξ1 density q (the
+    /// self-normalised estimator's) and its solid-angle density.
+    fn sample(&self, xi1: f32, xi2: f32) -> ShellSample;
+    /// Weight of a direction (zero where the lobe does not reach).
+    fn weight(&self, dir: Vec3) -> f32;
+    /// Solid-angle density of `sample` at a direction.
+    fn pdf(&self, dir: Vec3) -> f32;
+    /// ∫ weight dω.
+    fn integral(&self) -> f64;
+    /// Whether some direction of the cap has weight (else the cap gets no rays).
+    fn reaches(&self, cap: &SunCap) -> bool;
+}
+
+/// A cone-shell lobe sampled by one of the ξ1 samplers.
+pub struct ShellLobe<'a> {
+    pub shell: &'a ConeShell,
+    pub sampler: &'a Sampler,
+}
+
+impl GatherLobe for ShellLobe<'_> {
+    fn sample(&self, xi1: f32, xi2: f32) -> ShellSample {
+        self.shell.sample(self.sampler, xi1, xi2)
+    }
+    fn weight(&self, dir: Vec3) -> f32 {
+        self.shell.weight(dir)
+    }
+    fn pdf(&self, dir: Vec3) -> f32 {
+        self.shell.pdf(self.sampler, dir)
+    }
+    fn integral(&self) -> f64 {
+        self.shell.weight_integral()
+    }
+    fn reaches(&self, cap: &SunCap) -> bool {
+        self.shell.reaches_cap(cap.direction, cap.radius_rad as f64)
+    }
+}
+
+/// Lambert's lobe about a skin normal: weight max(0, N·L), cosine-weighted samples
+/// (density cos θ / π), ∫ weight dω = π. Its estimate is the cosine-weighted mean
+/// of incident radiance, E/π.
+pub struct CosineLobe {
+    pub normal: Vec3,
+}
+
+impl GatherLobe for CosineLobe {
+    fn sample(&self, xi1: f32, xi2: f32) -> ShellSample {
+        let dir = super::sampling::cosine_hemisphere(self.normal, xi1, xi2);
+        let cos = dir.dot(self.normal).max(0.0);
+        ShellSample {
+            dir,
+            weight: cos,
+            // w/q = 1: every cosine-weighted ray counts the same.
+            q: cos,
+            pdf: cos / PI,
+        }
+    }
+    fn weight(&self, dir: Vec3) -> f32 {
+        dir.dot(self.normal).max(0.0)
+    }
+    fn pdf(&self, dir: Vec3) -> f32 {
+        dir.dot(self.normal).max(0.0) / PI
+    }
+    fn integral(&self) -> f64 {
+        std::f64::consts::PI
+    }
+    fn reaches(&self, cap: &SunCap) -> bool {
+        // Some direction of the cap lies above the horizon: the angle from N to the
+        // cap's nearest edge is under 90°.
+        cap.direction.dot(self.normal) > -cap.radius_rad.sin()
+    }
+}
+
+/// Where one shading point's (ξ1, ξ2) come from in one pass. Independent: n
+/// stratified points from the pass's own stream. Low-discrepancy: the pass's n
+/// points continue the point's own R2 sequence (Roberts' rank-1 Kronecker lattice
+/// on the plastic number), x_k = frac(o + k·α) for k = pass·n + i, with one random
+/// shift o per point and strategy (Cranley–Patterson), so every point is uniform
+/// and the estimate stays unbiased, while the points of successive passes fill
+/// the square's gaps instead of falling anywhere: a point's n is fixed from pass
+/// to pass, so the sequence runs on without overlap.
+pub struct Stream {
+    key: u64,
+    pass: u32,
+    low_discrepancy: bool,
+    rng: Rng,
+}
+
+/// 1/g and 1/g² for the plastic number g, the real root of x³ = x + 1.
+const R2_ALPHA: (f64, f64) = (0.754_877_666_246_692_7, 0.569_840_290_998_053_3);
+
+impl Stream {
+    /// The stream of the item (a, b) under `seed` in `pass`: the independent one is
+    /// `Rng::for_item(seed, a, b, pass)`.
+    pub fn new(seed: u64, a: u64, b: u64, pass: u32, low_discrepancy: bool) -> Self {
+        Self {
+            key: crate::rng::stream_id(seed, a, b, u64::MAX),
+            pass,
+            low_discrepancy,
+            rng: Rng::for_item(seed, a, b, pass as u64),
+        }
+    }
+
+    /// n points of strategy `dim` for this pass.
+    pub fn points(&mut self, dim: u64, n: u32, out: &mut Vec<(f32, f32)>) {
+        if !self.low_discrepancy {
+            crate::rng::stratified_2d(n, &mut self.rng, out);
+            return;
+        }
+        out.clear();
+        let mut shift = Rng::new(crate::rng::mix64(self.key ^ dim.wrapping_mul(0x9e37_79b9)));
+        let (o1, o2) = (shift.next_f64(), shift.next_f64());
+        let start = self.pass as u64 * n as u64;
+        for k in start..start + n as u64 {
+            let x1 = (o1 + k as f64 * R2_ALPHA.0).fract();
+            let x2 = (o2 + k as f64 * R2_ALPHA.1).fract();
+            // f64 → f32 may round up to 1; the samplers want [0, 1).
+            out.push((unit_f32(x1), unit_f32(x2)));
+        }
+    }
+
+    /// A uniform number in [0, 1) for a one-off choice.
+    pub fn choice(&mut self) -> f32 {
+        self.rng.next_f32()
+    }
+}
+
+fn unit_f32(x: f64) -> f32 {
+    (x as f32).min(1.0 - f32::EPSILON / 2.0)
+}
+
+const DIM_LOBE: u64 = 1;
+const DIM_ENV: u64 = 2;
+const DIM_SUN: u64 = 3;
+
+/// Adds n gather rays of `shell` to `sum`, independent and self-normalised (the
+/// estimator with no light sampling). `incident(dir)` returns V·L along dir.
 /// Returns the rays traced (directions of no weight are not).
 pub fn gather_lobe(
     shell: &ConeShell,
@@ -53,78 +193,23 @@ pub fn gather_lobe(
     n: u32,
     rng: &mut Rng,
     scratch: &mut Vec<(f32, f32)>,
-    incident: impl FnMut(Vec3) -> Vec3,
-    sum: &mut LobeSum,
-) -> u32 {
-    gather_lobe_mis(shell, sampler, None, n, rng, scratch, incident, sum)
-}
-
-/// As `gather_lobe`, and with an environment sampler half the rays are drawn from
-/// it instead, each ray's weight w'/(n_s·p_s + n_e·p_e) (the balance heuristic over
-/// both techniques, solid-angle densities): the numerator is then an unbiased MIS
-/// estimate of ∫w'VL, and the denominator is ∫w' itself (`weight_integral`), not
-/// its estimate. Self-normalising here would undo what MIS buys: with a bright
-/// sun, the environment's rays go to the sun and estimate ∫w' poorly, and the
-/// noisy denominator both adds noise and biases the ratio (measured: +7% at 8
-/// rays). Narrow shells get the environment's rays too: on paper.toml 86% of them
-/// miss the 12° specular shell (and are not traced), yet keeping those shells to
-/// their own rays measured worse (noise 0.0761 against 0.0729 at 8 passes), since
-/// the ones that land find the sun's glints. A ring of zero width (no density) or
-/// a single ray keeps to the shell alone, self-normalised. A point sees the same choice every pass:
-/// n, the shell and the environment are fixed per point.
-#[allow(clippy::too_many_arguments)]
-pub fn gather_lobe_mis(
-    shell: &ConeShell,
-    sampler: &Sampler,
-    env: Option<&EnvSampler>,
-    n: u32,
-    rng: &mut Rng,
-    scratch: &mut Vec<(f32, f32)>,
     mut incident: impl FnMut(Vec3) -> Vec3,
     sum: &mut LobeSum,
 ) -> u32 {
-    let mut traced = 0;
-    // The integral is needed (and paid for) only where the environment is sampled.
-    let mis = env
-        .filter(|_| n >= 2)
-        .map(|e| (e, shell.weight_integral()))
-        .filter(|(_, integral)| *integral > 0.0);
-    if let Some((env, integral)) = mis {
-        let n_env = n / 2;
-        let n_shell = n - n_env;
-        let (ns, ne) = (n_shell as f32, n_env as f32);
-        crate::rng::stratified_2d(n_shell, rng, scratch);
-        for &(x1, x2) in scratch.iter() {
-            let s = shell.sample(sampler, x1, x2);
-            if s.weight <= 0.0 || !(s.pdf > 0.0 && s.pdf.is_finite()) {
-                continue;
-            }
-            let w = s.weight / (ns * s.pdf + ne * env.pdf(s.dir));
-            sum.radiance += w * incident(s.dir);
-            traced += 1;
-        }
-        crate::rng::stratified_2d(n_env, rng, scratch);
-        for &(x1, x2) in scratch.iter() {
-            let (dir, pe) = env.sample(x1, x2);
-            let weight = shell.weight(dir);
-            if weight <= 0.0 {
-                // Outside the shell: no weight, so no ray.
-                continue;
-            }
-            let w = weight / (ns * shell.pdf(sampler, dir) + ne * pe);
-            if w.is_finite() && w > 0.0 {
-                sum.radiance += w * incident(dir);
-                traced += 1;
-            }
-        }
-        sum.weight += integral as f32;
-        sum.passes += 1;
-        return traced;
-    }
-    // Stratified (ξ1, ξ2): a pass of n rays covers the shell evenly in both.
     crate::rng::stratified_2d(n, rng, scratch);
-    for &(x1, x2) in scratch.iter() {
-        let s = shell.sample(sampler, x1, x2);
+    self_normalised(&ShellLobe { shell, sampler }, scratch, &mut incident, sum)
+}
+
+/// The plain estimator: Σ (w/q)·L / Σ w/q over `points`.
+fn self_normalised(
+    lobe: &impl GatherLobe,
+    points: &[(f32, f32)],
+    incident: &mut impl FnMut(Vec3) -> Vec3,
+    sum: &mut LobeSum,
+) -> u32 {
+    let mut traced = 0;
+    for &(x1, x2) in points {
+        let s = lobe.sample(x1, x2);
         if s.weight <= 0.0 || s.q <= 0.0 {
             // The ray carries no weight: the estimate is the same without tracing it.
             continue;
@@ -132,6 +217,127 @@ pub fn gather_lobe_mis(
         sum.add(s.weight / s.q, incident(s.dir));
         traced += 1;
     }
+    sum.passes += 1;
+    traced
+}
+
+/// How a gather's n rays are shared between the strategies.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Split {
+    sun: u32,
+    lobe: u32,
+    env: u32,
+}
+
+/// Half the rays to the sun where it reaches the lobe (it carries most of the
+/// light where there is one, and its samples never miss it); of the rest, half to
+/// the environment's table where it holds light, the others to the lobe. A single
+/// ray goes to the sun or to the rest by a fair coin (`sun_chance`).
+fn split(n: u32, sun: bool, table: bool) -> Split {
+    let sun_rays = match (sun, n) {
+        (false, _) => 0,
+        (true, 1) => 1,
+        (true, n) => n / 2,
+    };
+    let rest = if sun && n == 1 { 1 } else { n - sun_rays };
+    let env = if table && rest >= 2 { rest / 2 } else { 0 };
+    Split {
+        sun: sun_rays,
+        lobe: rest - env,
+        env,
+    }
+}
+
+/// As `gather_lobe`, with the light sampled too. The light is split by direction:
+/// the environment's sun cap (when it has one and it reaches the lobe) is
+/// estimated by its own uniform samples, ∫cap w'VL ≈ Ω/n_c Σ w'VL; the rest by the
+/// lobe's samples and the table's, each ray weighted w'/(n_l·p_l + n_e·p_e) (the
+/// balance heuristic, solid-angle densities), directions inside the cap counting
+/// nothing there. Both numerators are unbiased estimates of ∫w'VL over their parts,
+/// and the denominator is ∫w' itself (`GatherLobe::integral`), not its estimate:
+/// self-normalising would undo what the light samples buy (with a bright sun, the
+/// table's rays go to the sun and estimate ∫w' poorly, and the noisy denominator
+/// both adds noise and biases the ratio: measured +7% at 8 rays). Narrow shells
+/// keep the table's rays: most miss the shell and are not traced, and those that
+/// land find the glints. A lobe of no weight (a ring of zero width) keeps to its
+/// own rays, self-normalised; so does every lobe without an environment sampler.
+/// A point sees the same split every pass: n, the lobe and the environment are
+/// fixed per point.
+pub fn gather_lobe_mis(
+    lobe: &impl GatherLobe,
+    env: Option<&EnvSampler>,
+    n: u32,
+    stream: &mut Stream,
+    scratch: &mut Vec<(f32, f32)>,
+    mut incident: impl FnMut(Vec3) -> Vec3,
+    sum: &mut LobeSum,
+) -> u32 {
+    let integral = env.map_or(0.0, |_| lobe.integral());
+    let Some(env) = env.filter(|_| integral > 0.0 && n >= 1) else {
+        stream.points(DIM_LOBE, n, scratch);
+        return self_normalised(lobe, scratch, &mut incident, sum);
+    };
+    let sun = env.sun().filter(|c| lobe.reaches(c));
+    let has_table = env.has_table();
+    let mut plan = split(n, sun.is_some(), has_table);
+    // A single ray: the sun's part or the rest's, each with chance ½ and counted twice.
+    let mut scale = (1.0f32, 1.0f32);
+    if sun.is_some() && n == 1 {
+        if stream.choice() < 0.5 {
+            plan.lobe = 0;
+            scale.0 = 2.0;
+        } else {
+            plan.sun = 0;
+            scale.1 = 2.0;
+        }
+    }
+    let mut traced = 0;
+    let in_cap = |d: Vec3| sun.is_some_and(|c| c.contains(d));
+    let (nl, ne) = (plan.lobe as f32, plan.env as f32);
+    if plan.sun > 0 {
+        if let Some(cap) = sun {
+            let each = scale.0 * cap.solid_angle() / plan.sun as f32;
+            stream.points(DIM_SUN, plan.sun, scratch);
+            for &(x1, x2) in scratch.iter() {
+                let dir = cap.sample(x1, x2);
+                let w = lobe.weight(dir);
+                if w > 0.0 {
+                    sum.radiance += (w * each) * incident(dir);
+                    traced += 1;
+                }
+            }
+        }
+    }
+    if plan.lobe > 0 {
+        stream.points(DIM_LOBE, plan.lobe, scratch);
+        for &(x1, x2) in scratch.iter() {
+            let s = lobe.sample(x1, x2);
+            if s.weight <= 0.0 || !(s.pdf > 0.0 && s.pdf.is_finite()) || in_cap(s.dir) {
+                continue;
+            }
+            let pe = if ne > 0.0 { env.pdf(s.dir) } else { 0.0 };
+            let w = scale.1 * s.weight / (nl * s.pdf + ne * pe);
+            sum.radiance += w * incident(s.dir);
+            traced += 1;
+        }
+    }
+    if plan.env > 0 {
+        stream.points(DIM_ENV, plan.env, scratch);
+        for &(x1, x2) in scratch.iter() {
+            let (dir, pe) = env.sample(x1, x2);
+            let weight = lobe.weight(dir);
+            if weight <= 0.0 || in_cap(dir) {
+                // No weight here (or the cap's part): no ray.
+                continue;
+            }
+            let w = scale.1 * weight / (nl * lobe.pdf(dir) + ne * pe);
+            if w.is_finite() && w > 0.0 {
+                sum.radiance += w * incident(dir);
+                traced += 1;
+            }
+        }
+    }
+    sum.weight += integral as f32;
     sum.passes += 1;
     traced
 }
@@ -270,6 +476,12 @@ mod tests {
         }
     }
 
+    /// A stream of its own for one independent gather.
+    pub(crate) fn fresh(rng: &mut Rng) -> Stream {
+        let seed = rng.next_u32() as u64 | (rng.next_u32() as u64) << 32;
+        Stream::new(seed, 0, 0, 0, false)
+    }
+
     /// Batch means of `batches` independent n-ray gathers: (mean, standard error, variance of one batch).
     fn batch_stats(batches: usize, mut one: impl FnMut() -> Vec3) -> (Vec3, Vec3, Vec3) {
         let means: Vec<Vec3> = (0..batches).map(|_| one()).collect();
@@ -291,7 +503,8 @@ mod tests {
     /// standard errors, for wide and narrow lobes and every sampler.
     #[test]
     fn env_sampling_reads_one_in_a_white_furnace_on_average() {
-        let env = EnvSampler::from_fn(64, 32, sunny).unwrap();
+        let whole = EnvSampler::from_fn(64, 32, sunny).unwrap();
+        let split = EnvSampler::from_fn_split(64, 32, sunny, Some(sunny_cap())).unwrap();
         let mut rng = Rng::new(12);
         let mut scratch = Vec::new();
         for k in 0..12 {
@@ -305,28 +518,82 @@ mod tests {
             };
             let shell = ConeShell::new(lobe, t, e, beta);
             for sampler in SAMPLERS {
-                let (mean, se, _) = batch_stats(2000, || {
-                    let mut sum = LobeSum::default();
-                    gather_lobe_mis(
-                        &shell,
-                        &sampler,
-                        Some(&env),
-                        8,
-                        &mut rng,
-                        &mut scratch,
-                        |_| Vec3::ONE,
-                        &mut sum,
+                // 8 rays, and 1 (the sun's part or the rest's by a coin).
+                for (env, n) in [(&whole, 8), (&split, 8), (&split, 1)] {
+                    let (mean, se, _) = batch_stats(2000, || {
+                        let mut sum = LobeSum::default();
+                        gather_lobe_mis(
+                            &ShellLobe {
+                                shell: &shell,
+                                sampler: &sampler,
+                            },
+                            Some(env),
+                            n,
+                            &mut fresh(&mut rng),
+                            &mut scratch,
+                            |_| Vec3::ONE,
+                            &mut sum,
+                        );
+                        sum.mean()
+                    });
+                    assert!(
+                        (mean.x - 1.0).abs() < 5.0 * se.x + 1e-4,
+                        "β {} {} n {n} split {}: {mean} (se {se})",
+                        beta.to_degrees(),
+                        sampler.name(),
+                        env.sun().is_some()
                     );
-                    sum.mean()
-                });
-                assert!(
-                    (mean.x - 1.0).abs() < 5.0 * se.x + 1e-4,
-                    "β {} {}: {mean} (se {se})",
-                    beta.to_degrees(),
-                    sampler.name()
-                );
+                }
             }
         }
+    }
+
+    /// The lobe integral of `sunny` with its disc's edge resolved: the smooth sky by
+    /// `quadrature` over the shell, and the sun's 200 by a polar quadrature over its
+    /// own disc, so no grid cell straddles the edge.
+    fn sunny_quadrature(shell: &ConeShell, t: Vec3) -> Vec3 {
+        let base = |d: Vec3| Vec3::new(0.3, 0.35, 0.4) * (0.5 + 0.5 * d.y.max(0.0));
+        let sky = quadrature(shell, t, base).as_dvec3();
+        let (lo, hi) = shell.bounds();
+        let den: f64 = {
+            let m = 20_000;
+            (0..m)
+                .map(|i| {
+                    let th = lo + (hi - lo) * (i as f64 + 0.5) / m as f64;
+                    shell.taper(th) * th.sin()
+                })
+                .sum::<f64>()
+                * (hi - lo)
+                / m as f64
+                * std::f64::consts::TAU
+        };
+        let s = Vec3::new(0.3, 0.8, 0.52).normalize().as_dvec3();
+        let (u, v) = s.any_orthonormal_pair();
+        let radius = 0.995f64.acos();
+        let (na, np) = (400, 400);
+        let mut sun = 0.0f64;
+        for i in 0..na {
+            let a = radius * (i as f64 + 0.5) / na as f64;
+            for j in 0..np {
+                let p = std::f64::consts::TAU * (j as f64 + 0.5) / np as f64;
+                let d = s * a.cos() + (u * p.cos() + v * p.sin()) * a.sin();
+                let theta = d.dot(t.as_dvec3()).clamp(-1.0, 1.0).acos();
+                sun += shell.taper(theta) * a.sin();
+            }
+        }
+        sun *= radius / na as f64 * std::f64::consts::TAU / np as f64;
+        (sky + glam::DVec3::splat(200.0 * sun / den)).as_vec3()
+    }
+
+    /// The cap of `sunny`'s sun (d·s > 0.995).
+    fn sunny_cap() -> SunCap {
+        SunCap::new(Vec3::new(0.3, 0.8, 0.52), 0.995f32.acos()).unwrap()
+    }
+
+    /// A stream with a fresh random shift, low-discrepancy, at pass 0.
+    fn fresh_low_discrepancy(rng: &mut Rng) -> Stream {
+        let seed = rng.next_u32() as u64 | (rng.next_u32() as u64) << 32;
+        Stream::new(seed, 0, 0, 0, true)
     }
 
     #[test]
@@ -368,7 +635,8 @@ mod tests {
     /// under a small sun, far less noisy than the shell's own samples.
     #[test]
     fn env_sampling_is_unbiased_and_finds_the_sun() {
-        let env = EnvSampler::from_fn(256, 128, sunny).unwrap();
+        let whole = EnvSampler::from_fn(256, 128, sunny).unwrap();
+        let split = EnvSampler::from_fn_split(256, 128, sunny, Some(sunny_cap())).unwrap();
         let mut rng = Rng::new(77);
         let mut scratch = Vec::new();
         let t = Vec3::new(0.9, 0.1, -0.3).normalize();
@@ -379,20 +647,27 @@ mod tests {
             (Lobe::Specular, 30.0),
         ] {
             let shell = ConeShell::new(lobe, t, e, beta_deg.to_radians());
-            let exact = quadrature(&shell, t, sunny);
+            let exact = sunny_quadrature(&shell, t);
             for sampler in SAMPLERS {
                 // 8 rays a batch (a few passes' worth): with the exact denominator there
                 // is no ratio bias left to allow for, however few the rays.
                 let (batches, n) = (4000, 8);
-                let mut run = |env: Option<&EnvSampler>| {
+                let mut run = |env: Option<&EnvSampler>, low_discrepancy: bool| {
                     batch_stats(batches, || {
                         let mut sum = LobeSum::default();
+                        let mut stream = if low_discrepancy {
+                            fresh_low_discrepancy(&mut rng)
+                        } else {
+                            fresh(&mut rng)
+                        };
                         gather_lobe_mis(
-                            &shell,
-                            &sampler,
+                            &ShellLobe {
+                                shell: &shell,
+                                sampler: &sampler,
+                            },
                             env,
                             n,
-                            &mut rng,
+                            &mut stream,
                             &mut scratch,
                             sunny,
                             &mut sum,
@@ -400,24 +675,136 @@ mod tests {
                         sum.mean()
                     })
                 };
-                let (mean, se, var) = run(Some(&env));
-                let (_, _, var_shell) = run(None);
-                let err = (mean - exact).abs();
+                let (_, _, var_shell) = run(None, false);
+                for (env, low_discrepancy) in [(&whole, false), (&split, false), (&split, true)] {
+                    let (mean, se, var) = run(Some(env), low_discrepancy);
+                    let err = (mean - exact).abs();
+                    let what = format!(
+                        "{lobe:?} β {beta_deg} {} split {} low discrepancy {low_discrepancy}",
+                        sampler.name(),
+                        env.sun().is_some()
+                    );
+                    assert!(
+                        err.cmple(5.0 * se + Vec3::splat(1e-4)).all(),
+                        "{what}: {mean} vs {exact} (se {se})"
+                    );
+                    // With 4000 batches each variance is known to ~3%: a ratio under 0.5
+                    // is no accident.
+                    assert!(
+                        var.x < 0.5 * var_shell.x,
+                        "{what}: variance {} with the environment vs {} without",
+                        var.x,
+                        var_shell.x
+                    );
+                }
+            }
+        }
+    }
+
+    /// The skin's Lambert gather with the light sampled (cosine lobe, table, sun cap)
+    /// estimates (1/π)∫ L cos⁺ dω: the sky by quadrature over the hemisphere, the
+    /// sun's disc in closed form (a cap above the horizon: ∫cap N·ω dω = (N·s) π sin² r).
+    /// It must agree within 5 standard errors for independent and low-discrepancy
+    /// points, and under the sun far beat cosine samples alone.
+    #[test]
+    fn skin_light_sampling_is_unbiased_and_finds_the_sun() {
+        let split = EnvSampler::from_fn_split(256, 128, sunny, Some(sunny_cap())).unwrap();
+        let cap = sunny_cap();
+        let base = |d: Vec3| Vec3::new(0.3, 0.35, 0.4) * (0.5 + 0.5 * d.y.max(0.0));
+        let mut rng = Rng::new(31);
+        let mut scratch = Vec::new();
+        let sin2_r = 1.0 - 0.995f64 * 0.995;
+        for normal in [
+            Vec3::new(0.2, 0.9, 0.3),
+            // The sun 30° above this horizon, then below another.
+            cap.direction + Vec3::new(0.0, -0.3, 0.9).normalize() * 3.0,
+            Vec3::new(-0.3, -0.8, -0.5),
+        ] {
+            let n_dir = normal.normalize();
+            let (u, v) = n_dir.any_orthonormal_pair();
+            let (nt, np) = (1000, 1000);
+            let mut quad = glam::DVec3::ZERO;
+            for i in 0..nt {
+                let th = std::f64::consts::FRAC_PI_2 * (i as f64 + 0.5) / nt as f64;
+                for j in 0..np {
+                    let ph = std::f64::consts::TAU * (j as f64 + 0.5) / np as f64;
+                    let d = (n_dir.as_dvec3() * th.cos()
+                        + (u.as_dvec3() * ph.cos() + v.as_dvec3() * ph.sin()) * th.sin())
+                    .as_vec3();
+                    quad += base(d).as_dvec3() * (th.cos() * th.sin());
+                }
+            }
+            quad *= std::f64::consts::FRAC_PI_2 / nt as f64 * std::f64::consts::TAU / np as f64;
+            let cos_s = n_dir.dot(cap.direction) as f64;
+            if cos_s > sin2_r.sqrt() {
+                quad += glam::DVec3::splat(200.0 * cos_s * std::f64::consts::PI * sin2_r);
+            } else {
                 assert!(
-                    err.cmple(5.0 * se + Vec3::splat(1e-4)).all(),
-                    "{lobe:?} β {beta_deg} {}: {mean} vs {exact} (se {se})",
-                    sampler.name()
-                );
-                // With 4000 batches each variance is known to ~3%: a ratio under 0.5
-                // is no accident.
-                assert!(
-                    var.x < 0.5 * var_shell.x,
-                    "{lobe:?} β {beta_deg} {}: variance {} with the environment vs {} without",
-                    sampler.name(),
-                    var.x,
-                    var_shell.x
+                    cos_s < -sin2_r.sqrt(),
+                    "the test wants the cap wholly above or below"
                 );
             }
+            let exact = (quad / std::f64::consts::PI).as_vec3();
+            let lobe = CosineLobe { normal: n_dir };
+            let mut run = |env: Option<&EnvSampler>, low_discrepancy: bool| {
+                batch_stats(4000, || {
+                    let mut sum = LobeSum::default();
+                    let mut stream = if low_discrepancy {
+                        fresh_low_discrepancy(&mut rng)
+                    } else {
+                        fresh(&mut rng)
+                    };
+                    gather_lobe_mis(&lobe, env, 4, &mut stream, &mut scratch, sunny, &mut sum);
+                    sum.mean()
+                })
+            };
+            let (mean_cos, se_cos, var_cos) = run(None, false);
+            assert!(
+                ((mean_cos - exact).abs())
+                    .cmple(5.0 * se_cos + Vec3::splat(1e-4))
+                    .all(),
+                "cosine only, N {n_dir}: {mean_cos} vs {exact} (se {se_cos})"
+            );
+            for low_discrepancy in [false, true] {
+                let (mean, se, var) = run(Some(&split), low_discrepancy);
+                assert!(
+                    ((mean - exact).abs())
+                        .cmple(5.0 * se + Vec3::splat(1e-4))
+                        .all(),
+                    "N {n_dir} low discrepancy {low_discrepancy}: {mean} vs {exact} (se {se})"
+                );
+                if cos_s > 0.0 {
+                    assert!(
+                        var.x < 0.05 * var_cos.x,
+                        "N {n_dir}: variance {} with the light vs {} without",
+                        var.x,
+                        var_cos.x
+                    );
+                }
+            }
+        }
+    }
+
+    /// The low-discrepancy points of one stream, pass after pass, fill the square
+    /// far more evenly than independent points: 64 passes of 4 points in 16 × 16
+    /// cells give a χ² (one point expected a cell) far under the 255 of random ones,
+    /// and every pass's points lie in [0, 1)².
+    #[test]
+    fn low_discrepancy_points_fill_the_square_across_passes() {
+        let mut scratch = Vec::new();
+        for seed in 0..8u64 {
+            let mut counts = [0.0f64; 256];
+            for pass in 0..64 {
+                let mut stream = Stream::new(seed, 3, 4, pass, true);
+                stream.points(DIM_SUN, 4, &mut scratch);
+                for &(x, y) in &scratch {
+                    assert!((0.0..1.0).contains(&x) && (0.0..1.0).contains(&y));
+                    counts[(y * 16.0) as usize * 16 + (x * 16.0) as usize] += 1.0;
+                }
+            }
+            let stat: f64 = counts.iter().map(|c| (c - 1.0) * (c - 1.0)).sum();
+            // Random points: χ² ≈ 255 ± 23; under 150 is 4.6 sd below.
+            assert!(stat < 150.0, "seed {seed}: χ² {stat}");
         }
     }
 

@@ -121,6 +121,15 @@ fn semicircle_inverse_cdf(g: f64) -> f64 {
     theta.sin()
 }
 
+/// Direction about unit `n` with density cos θ / π.
+pub fn cosine_hemisphere(n: glam::Vec3, u1: f32, u2: f32) -> glam::Vec3 {
+    let r = u1.sqrt();
+    let phi = std::f32::consts::TAU * u2;
+    let z = (1.0 - u1).max(0.0).sqrt();
+    let (a, b) = n.any_orthonormal_pair();
+    (a * (r * phi.cos()) + b * (r * phi.sin()) + n * z).normalize()
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;

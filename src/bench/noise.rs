@@ -1,0 +1,304 @@
+//! `furgather bench --noise`: where a preset's gather noise is and what it costs.
+//!
+//! A few renders of `passes` progressive passes in the preset's own
+//! configuration, each with its own gather seed. The error is the per-pixel
+//! luminance rRMSE of one render over the pixels the object covers, from the
+//! replicates' spread; with a consistent estimator that is its error against its
+//! own converged image. The budget splits that variance by term (skin, hair diffuse, hair specular: the
+//! beauty is their sum over the background), and says how much of it the
+//! brightest 1% of pixels hold, which is where fireflies show.
+
+use std::fmt::Write;
+use std::time::Instant;
+
+use glam::Vec3;
+
+use crate::preset::Preset;
+use crate::render::gather::fragment_radiance;
+use crate::render::metrics;
+use crate::render::primary::FragmentKind;
+use crate::render::{Image, LightSampling, Renderer};
+use crate::shading::Look;
+use crate::Error;
+
+/// What one preset's noise run measured.
+#[derive(Clone, Debug)]
+pub struct NoiseRun {
+    pub name: String,
+    pub passes: u32,
+    /// Primary pass, cache layout and BVHs: what a render pays before its first pass.
+    pub setup_secs: f64,
+    /// Median wall time of one gather pass (without the resolve).
+    pub secs_per_pass: f64,
+    /// rRMSE of one render after all passes (the replicates' spread), times √passes.
+    pub error_sqrt_pass: f64,
+    /// (passes, rRMSE) at 1, 2, 4, … passes and at the last: the error falls as
+    /// 1/√passes with independent points, faster with low-discrepancy ones.
+    pub ladder: Vec<(u32, f64)>,
+    /// Share of the squared error held by the brightest 1% of covered pixels.
+    pub top_percent_share: f64,
+    /// Share of the squared error by term: skin, hair diffuse, hair specular.
+    pub term_shares: [f64; 3],
+    pub gather_rays_per_pass: f64,
+}
+
+impl NoiseRun {
+    /// Passes to reach a relative error `target`: the first measured point at or
+    /// under it, else log-log interpolation between the two points about it, else
+    /// 1/√passes from the last point (no faster than independent points).
+    pub fn passes_to(&self, target: f64) -> f64 {
+        let mut prev: Option<(u32, f64)> = None;
+        for &(p, e) in &self.ladder {
+            if e <= target {
+                return match prev {
+                    Some((p0, e0)) if e0 > e => {
+                        let f = (e0 / target).ln() / (e0 / e).ln();
+                        ((p0 as f64).ln() + f * (p as f64 / p0 as f64).ln())
+                            .exp()
+                            .ceil()
+                    }
+                    _ => p as f64,
+                };
+            }
+            prev = Some((p, e));
+        }
+        (self.error_sqrt_pass / target).powi(2).ceil().max(1.0)
+    }
+
+    /// Seconds to reach a relative error `target` (setup and passes).
+    pub fn secs_to(&self, target: f64) -> f64 {
+        self.setup_secs + self.passes_to(target) * self.secs_per_pass
+    }
+}
+
+/// The look with only one term of the beauty left: 0 skin, 1 hair diffuse, 2 hair
+/// specular (the fragments' sums are the same, so each image is that term alone).
+fn term_look(look: &Look, term: usize) -> Look {
+    let mut l = look.clone();
+    if term != 0 {
+        l.skin_color = Vec3::ZERO;
+    }
+    if term != 1 {
+        l.hair_color = Vec3::ZERO;
+    }
+    if term != 2 {
+        l.specular = 0.0;
+    }
+    l
+}
+
+fn term_image(renderer: &Renderer, look: &Look) -> Image {
+    let scene = &renderer.scene;
+    let Some((frame, layout, sums)) = renderer.shading_state() else {
+        return Image::new(scene.camera.width, scene.camera.height);
+    };
+    let pixels = (0..frame.pixel_count())
+        .map(|i| {
+            let (start, end) = (frame.first[i] as usize, frame.first[i + 1] as usize);
+            frame.fragments[start..end]
+                .iter()
+                .zip(&sums[start..end])
+                .filter(|(f, _)| f.kind != FragmentKind::Background)
+                .map(|(f, s)| fragment_radiance(scene, look, layout, f, s) * f.weight)
+                .sum()
+        })
+        .collect();
+    Image {
+        width: frame.width,
+        height: frame.height,
+        pixels,
+    }
+}
+
+/// The light-sampling steps `--ablation` measures, each added to the one before:
+/// none (the table of the whole environment for hair only, independent points),
+/// the sun split off, the skin's gather sampling the light, low-discrepancy points.
+pub fn ablation_steps() -> [(&'static str, LightSampling); 4] {
+    let none = LightSampling {
+        sun_split: false,
+        skin: false,
+        low_discrepancy: false,
+    };
+    let sun = LightSampling {
+        sun_split: true,
+        ..none
+    };
+    let skin = LightSampling { skin: true, ..sun };
+    [
+        ("hair env MIS only", none),
+        ("+ sun cap", sun),
+        ("+ skin MIS", skin),
+        ("+ low discrepancy", LightSampling::default()),
+    ]
+}
+
+/// Per-pixel luminance sums over independent replicates of one render.
+#[derive(Clone, Debug, Default)]
+struct Replicates {
+    sum: Vec<f64>,
+    sum2: Vec<f64>,
+    n: u32,
+}
+
+impl Replicates {
+    fn add(&mut self, image: &Image) {
+        if self.sum.len() != image.pixels.len() {
+            self.sum = vec![0.0; image.pixels.len()];
+            self.sum2 = vec![0.0; image.pixels.len()];
+        }
+        for (i, p) in image.pixels.iter().enumerate() {
+            let l = metrics::luminance(*p);
+            self.sum[i] += l;
+            self.sum2[i] += l * l;
+        }
+        self.n += 1;
+    }
+
+    /// The variance of one replicate at pixel i (unbiased over the replicates).
+    fn variance(&self, i: usize) -> f64 {
+        let n = self.n as f64;
+        ((self.sum2[i] - self.sum[i] * self.sum[i] / n) / (n - 1.0)).max(0.0)
+    }
+
+    fn mean(&self, i: usize) -> f64 {
+        self.sum[i] / self.n as f64
+    }
+}
+
+/// Replicates (independent gather seeds) a noise run renders.
+pub const REPLICATES: u32 = 4;
+
+/// Renders the preset `REPLICATES` times with independent gather seeds for
+/// `passes` passes each and measures the noise of one render: the spread between
+/// replicates, which holds for independent and low-discrepancy points alike (the
+/// pass-to-pass spread that `PassVariance` reads assumes independent passes).
+/// `light` replaces the default light sampling.
+pub fn measure(
+    preset: &Preset,
+    passes: u32,
+    light: Option<LightSampling>,
+) -> Result<NoiseRun, Error> {
+    let passes = passes.max(4);
+    let mut ladder_passes: Vec<u32> = (0..)
+        .map(|k| 1u32 << k)
+        .take_while(|&p| p < passes)
+        .collect();
+    ladder_passes.push(passes);
+    let scene = preset.scene()?;
+    let look = preset.look();
+    let mut settings = preset.render_settings();
+    if let Some(l) = light {
+        settings.light = l;
+    }
+    let looks = [0, 1, 2].map(|t| term_look(&look, t));
+    // The beauty at each ladder point; the beauty, then each term, at the last.
+    let mut at: Vec<Replicates> = vec![Replicates::default(); ladder_passes.len()];
+    let mut last: [Replicates; 4] = Default::default();
+    let mut mask = Vec::new();
+    let mut pass_secs = Vec::new();
+    let mut setup_secs = f64::INFINITY;
+    let mut rays_first = 0;
+    for r in 0..REPLICATES {
+        let mut s = settings.clone();
+        s.gather_seed = settings.gather_seed.wrapping_add(r as u64 * 0x9e37_79b9);
+        let start = Instant::now();
+        let mut renderer = Renderer::new(scene.clone(), look.clone(), s);
+        if mask.is_empty() {
+            let coverage = renderer.coverage();
+            mask = coverage.pixels.iter().map(|c| c.x > 0.01).collect();
+        }
+        renderer.resolve();
+        setup_secs = setup_secs.min(start.elapsed().as_secs_f64());
+        let rays_before = renderer.stats().rays.total();
+        for pass in 1..=passes {
+            let t = Instant::now();
+            renderer.run_pass();
+            pass_secs.push(t.elapsed().as_secs_f64());
+            if pass == 1 {
+                rays_first = renderer.stats().rays.total() - rays_before;
+            }
+            let Some(slot) = ladder_passes.iter().position(|&p| p == pass) else {
+                continue;
+            };
+            at[slot].add(renderer.resolve());
+            if pass == passes {
+                last[0].add(renderer.resolve());
+                for (k, l) in looks.iter().enumerate() {
+                    last[k + 1].add(&term_image(&renderer, l));
+                }
+            }
+        }
+    }
+    pass_secs.sort_by(f64::total_cmp);
+    let secs_per_pass = pass_secs[pass_secs.len() / 2];
+    let covered: Vec<usize> = (0..mask.len()).filter(|&i| mask[i]).collect();
+    let error = |rep: &Replicates| {
+        let num: f64 = covered.iter().map(|&i| rep.variance(i)).sum();
+        let den: f64 = covered.iter().map(|&i| rep.mean(i).powi(2)).sum();
+        if den > 0.0 {
+            (num / den).sqrt()
+        } else {
+            0.0
+        }
+    };
+    let mut variances: Vec<f64> = covered.iter().map(|&i| last[0].variance(i)).collect();
+    variances.sort_by(|a, b| b.total_cmp(a));
+    let all: f64 = variances.iter().sum();
+    let top: f64 = variances[..variances.len().div_ceil(100)].iter().sum();
+    let term_shares = [1, 2, 3].map(|k| {
+        let v: f64 = covered.iter().map(|&i| last[k].variance(i)).sum();
+        if all > 0.0 {
+            v / all
+        } else {
+            0.0
+        }
+    });
+    Ok(NoiseRun {
+        name: preset.file.name.clone(),
+        passes,
+        setup_secs,
+        secs_per_pass,
+        error_sqrt_pass: error(&last[0]) * (passes as f64).sqrt(),
+        ladder: ladder_passes
+            .iter()
+            .zip(&at)
+            .map(|(&p, r)| (p, error(r)))
+            .collect(),
+        top_percent_share: if all > 0.0 { top / all } else { 0.0 },
+        term_shares,
+        gather_rays_per_pass: rays_first as f64,
+    })
+}
+
+/// The table of `bench --noise` over several presets.
+pub fn table(runs: &[NoiseRun]) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "| preset | s/pass | setup s | error·√pass | error at 1, 2, 4, … passes | brightest 1% | skin / hair diffuse / specular | to 5% | to 1% | rays/pass |"
+    );
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|");
+    for r in runs {
+        let _ = writeln!(
+            out,
+            "| {} | {:.3} | {:.2} | {:.3} | {} | {:.1}% | {:.0}% / {:.0}% / {:.0}% | {:.1} s | {:.1} s | {:.2} M |",
+            r.name,
+            r.secs_per_pass,
+            r.setup_secs,
+            r.error_sqrt_pass,
+            r.ladder
+                .iter()
+                .map(|(_, e)| format!("{:.4}", e))
+                .collect::<Vec<_>>()
+                .join(", "),
+            100.0 * r.top_percent_share,
+            100.0 * r.term_shares[0],
+            100.0 * r.term_shares[1],
+            100.0 * r.term_shares[2],
+            r.secs_to(0.05),
+            r.secs_to(0.01),
+            r.gather_rays_per_pass / 1e6,
+        );
+    }
+    out
+}
