@@ -22,6 +22,8 @@ fn small() -> (furgather::Scene, Look, RenderSettings) {
     // environment sampling, directions that fall outside a shell are not, and how
     // many do depends on β.
     settings.env_sampling = false;
+    // Ray-traced visibility, so the primary pass shows in the ray counts too.
+    settings.primary = furgather::render::PrimaryMethod::Rays;
     (p.scene().unwrap(), p.look(), settings)
 }
 

@@ -29,7 +29,16 @@ fn render_writes_png_exr_and_stats() {
     let exr = dir.path().join("r.exr");
     let stats = dir.path().join("s.json");
     let out = furgather()
-        .args(["render", "--width", "48", "--spp", "1", "-o"])
+        .args([
+            "render",
+            "--width",
+            "48",
+            "--spp",
+            "1",
+            "--primary",
+            "rays",
+            "-o",
+        ])
         .arg(&png)
         .arg("--exr")
         .arg(&exr)
@@ -58,6 +67,19 @@ fn render_writes_png_exr_and_stats() {
         serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
     assert_eq!(json["plan"]["hair_bvh"], true);
     assert_eq!(json["rays"]["primary"].as_u64().unwrap(), 48 * 36);
+    // The embedded default renders by coverage: no hair BVH, no primary rays.
+    let out = furgather()
+        .args(["render", "--width", "48", "-o"])
+        .arg(&png)
+        .arg("--stats")
+        .arg(&stats)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    assert_eq!(json["plan"]["hair_bvh"], false, "{json}");
+    assert_eq!(json["rays"]["primary"].as_u64().unwrap(), 0);
 }
 
 #[test]

@@ -145,3 +145,90 @@ fn emissive_mesh_from_gltf_lights_fur() {
     );
     assert!(img.mean().x > 1e-3, "mean {}", img.mean());
 }
+
+/// The mean luminance over covered pixels of `replicates` independent renders
+/// (gather seeds) and the variance of that mean.
+fn mean_and_variance(p: &Preset, light: furgather::render::LightSampling) -> (f64, f64) {
+    let scene = p.scene().unwrap();
+    let cov = common::render(p, Aov::Coverage).0;
+    let covered: Vec<usize> = (0..cov.pixels.len())
+        .filter(|&i| cov.pixels[i].x > 0.01)
+        .collect();
+    assert!(covered.len() > 500);
+    let replicates = 12;
+    let means: Vec<f64> = (0..replicates)
+        .map(|r| {
+            let mut settings = p.render_settings();
+            settings.light = light;
+            settings.gather_seed = 1000 + r;
+            let mut renderer = Renderer::new(scene.clone(), p.look(), settings);
+            let img = renderer.render();
+            covered
+                .iter()
+                .map(|&i| {
+                    let c = img.pixels[i];
+                    0.2126 * c.x as f64 + 0.7152 * c.y as f64 + 0.0722 * c.z as f64
+                })
+                .sum::<f64>()
+                / covered.len() as f64
+        })
+        .collect();
+    let n = means.len() as f64;
+    let mean = means.iter().sum::<f64>() / n;
+    let var = means.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, var / n)
+}
+
+/// Light sampling off against on: the same expectation (within 5 standard errors
+/// of the difference, read off the renders' own spread), and far less noise.
+fn assert_light_sampling_keeps_the_expected_image(p: &Preset) {
+    use furgather::render::LightSampling;
+    let off = LightSampling {
+        sun_split: false,
+        skin: false,
+        low_discrepancy: false,
+        emitters: false,
+    };
+    let (old, old_se2) = mean_and_variance(p, off);
+    let (new, new_se2) = mean_and_variance(p, LightSampling::default());
+    let se = (old_se2 + new_se2).sqrt();
+    assert!(
+        (old - new).abs() < 5.0 * se,
+        "{}: old {old} vs new {new} (se of the difference {se})",
+        p.file.name
+    );
+    assert!(
+        new_se2 < 0.25 * old_se2,
+        "{}: {new_se2} vs {old_se2}",
+        p.file.name
+    );
+}
+
+/// Light sampling (the sun's cap, the skin's MIS, low-discrepancy points) changes
+/// the noise, not the expectation, on the sunlit preset, small.
+#[test]
+fn light_sampling_keeps_the_expected_image_under_a_sun() {
+    let mut p = common::preset("sunlit.toml");
+    common::shrink(&mut p, 64, 2);
+    p.file.fur.strands = Some(6000);
+    p.file.render.passes = 2;
+    assert_light_sampling_keeps_the_expected_image(&p);
+}
+
+/// And with an emissive quad close to the fur, under a dim constant sky: the
+/// emitters sampled by area keep the expectation of the lobes' rays alone.
+#[test]
+fn light_sampling_keeps_the_expected_image_near_an_emitter() {
+    let p = Preset::from_toml(
+        "[skin]\nrings = 32\n[fur]\nstrands = 6000\n\
+         [camera]\nposition = [0, 0.3, 4.6]\nwidth = 64\nheight = 48\n\
+         [environment]\nkind = \"constant\"\ncolor = [0.05, 0.05, 0.06]\n\
+         [[emissive]]\nshape = \"quad\"\ncenter = [0.9, 1.1, 0.6]\nnormal = [-0.6, -0.7, -0.4]\n\
+         width = 0.5\nheight = 0.5\nradiance = [30, 28, 25]\n\
+         [render]\nprimary = \"coverage\"\npasses = 2\n",
+        "emitter.toml",
+        None,
+    )
+    .unwrap();
+    assert_light_sampling_keeps_the_expected_image(&p);
+}

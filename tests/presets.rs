@@ -39,10 +39,14 @@ fn every_preset_renders_a_plausible_image() {
         let m = lum.iter().sum::<f32>() / lum.len() as f32;
         let var = lum.iter().map(|l| (l - m) * (l - m)).sum::<f32>() / lum.len() as f32;
         assert!(var > 1e-4, "{name}: uniform image");
-        assert_eq!(
-            stats.rays.primary,
-            (p.file.camera.width * p.file.camera.height * 2) as u64
-        );
+        // Ray-traced visibility traces spp rays a pixel; coverage traces none.
+        let expected_primary = match p.file.render.primary {
+            furgather::render::PrimaryMethod::Rays => {
+                (p.file.camera.width * p.file.camera.height * 2) as u64
+            }
+            furgather::render::PrimaryMethod::Coverage => 0,
+        };
+        assert_eq!(stats.rays.primary, expected_primary, "{name}");
     }
 }
 

@@ -88,24 +88,31 @@ fn traced_fragments_see_along_their_pixels_rays() {
 
 #[test]
 fn render_is_bit_identical_for_any_thread_count() {
-    let mut p = common::preset("default.toml");
-    common::shrink(&mut p, 64, 4);
-    p.file.render.ao_samples = 2;
-    let run = |threads: usize, aov: Aov| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| common::render(&p, aov).0)
-    };
-    for aov in [Aov::Beauty, Aov::Ao] {
-        let a = run(1, aov);
-        let b = run(3, aov);
-        assert!(a
-            .pixels
-            .iter()
-            .zip(&b.pixels)
-            .all(|(x, y)| x.to_array().map(f32::to_bits) == y.to_array().map(f32::to_bits)));
+    // A map (city) and the sky with its sun split off (sunlit): light sampling,
+    // low-discrepancy streams and the skin's MIS are keyed by point, not thread.
+    for name in ["default.toml", "sunlit.toml"] {
+        let mut p = common::preset(name);
+        common::shrink(&mut p, 64, 4);
+        p.file.fur.strands = Some(8000);
+        p.file.render.ao_samples = 2;
+        let run = |threads: usize, aov: Aov| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| common::render(&p, aov).0)
+        };
+        for aov in [Aov::Beauty, Aov::Ao] {
+            let a = run(1, aov);
+            let b = run(3, aov);
+            assert!(
+                a.pixels
+                    .iter()
+                    .zip(&b.pixels)
+                    .all(|(x, y)| x.to_array().map(f32::to_bits) == y.to_array().map(f32::to_bits)),
+                "{name} {aov:?}"
+            );
+        }
     }
 }
 
@@ -128,6 +135,10 @@ fn plan_builds_only_what_the_scene_needs() {
     let mut p = common::preset("default.toml");
     common::shrink(&mut p, 32, 1);
     p.file.look.specular = 0.0;
+    // Coverage (the shipped default) needs no hair BVH; ray-traced visibility does.
+    let r = Renderer::new(p.scene().unwrap(), p.look(), p.render_settings());
+    assert!(r.plan().skin_bvh && !r.plan().hair_bvh && r.accel().hair.is_none());
+    p.file.render.primary = furgather::render::PrimaryMethod::Rays;
     let r = Renderer::new(p.scene().unwrap(), p.look(), p.render_settings());
     let plan = r.plan();
     assert!(plan.skin_bvh && plan.hair_bvh && plan.env_lookups && !plan.specular);
@@ -145,7 +156,7 @@ fn beauty_render_traces_no_ao_rays() {
     common::shrink(&mut p, 32, 2);
     let (_, stats) = common::render(&p, Aov::Beauty);
     assert_eq!(stats.rays.ao, 0);
-    assert!(stats.secs("primary").is_some() && stats.secs("hair bvh").is_some());
+    assert!(stats.secs("primary").is_some() && stats.secs("skin bvh").is_some());
 }
 
 #[test]

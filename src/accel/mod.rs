@@ -118,12 +118,38 @@ impl ObjectBvh {
         TriBvh::build(&tris, &owner).map(Self)
     }
 
-    /// Nearest emitter hit: (distance, emitter index).
-    pub fn closest(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<(f32, u32)> {
-        self.0
-            .closest(origin, dir, tmin, tmax)
-            .map(|(h, e)| (h.t, e))
+    /// Nearest emitter hit: its distance, emitter and the triangle's unit normal.
+    pub fn closest(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<ObjectHit> {
+        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
+        let tris = &self.0;
+        let mut best = None;
+        let mut hit = obvhs::ray::RayHit::none();
+        tris.bvh.ray_traverse(ray, &mut hit, |r, id| {
+            match triangle::intersect(&tris.tris[id], origin, dir, r.tmin, r.tmax) {
+                Some(h) => {
+                    best = Some((h.t, id));
+                    h.t
+                }
+                None => f32::INFINITY,
+            }
+        });
+        best.map(|(t, id)| {
+            let [a, b, c] = tris.tris[id];
+            ObjectHit {
+                t,
+                emitter: tris.ids[id],
+                normal: (b - a).cross(c - a).normalize_or_zero(),
+            }
+        })
     }
+}
+
+/// Where a ray meets an emissive object first.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ObjectHit {
+    pub t: f32,
+    pub emitter: u32,
+    pub normal: Vec3,
 }
 
 /// What the frame needs, built by the plan: any BVH may be absent.
@@ -134,6 +160,8 @@ pub struct SceneAccel {
     pub objects: Option<ObjectBvh>,
     /// The environment's importance table (not a BVH, but built and kept alike).
     pub env: Option<crate::scene::env_sampling::EnvSampler>,
+    /// The emitters' area sampler, built with the object BVH.
+    pub emitters: Option<crate::scene::emitter_sampling::EmitterSampler>,
     pub hair_build_secs: f64,
     pub skin_build_secs: f64,
 }

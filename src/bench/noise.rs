@@ -112,22 +112,29 @@ fn term_image(renderer: &Renderer, look: &Look) -> Image {
 
 /// The light-sampling steps `--ablation` measures, each added to the one before:
 /// none (the table of the whole environment for hair only, independent points),
-/// the sun split off, the skin's gather sampling the light, low-discrepancy points.
-pub fn ablation_steps() -> [(&'static str, LightSampling); 4] {
+/// the sun split off, the skin's gather sampling the light, emitters sampled by
+/// area, low-discrepancy points.
+pub fn ablation_steps() -> [(&'static str, LightSampling); 5] {
     let none = LightSampling {
         sun_split: false,
         skin: false,
         low_discrepancy: false,
+        emitters: false,
     };
     let sun = LightSampling {
         sun_split: true,
         ..none
     };
     let skin = LightSampling { skin: true, ..sun };
+    let emitters = LightSampling {
+        emitters: true,
+        ..skin
+    };
     [
         ("hair env MIS only", none),
         ("+ sun cap", sun),
         ("+ skin MIS", skin),
+        ("+ emitters by area", emitters),
         ("+ low discrepancy", LightSampling::default()),
     ]
 }

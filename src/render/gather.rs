@@ -18,7 +18,9 @@ use crate::accel::SceneAccel;
 use crate::cache::{CacheLayout, CacheLobe, Taps};
 use crate::scene::Scene;
 use crate::shading::cone_shell::{ConeShell, Lobe};
-use crate::shading::gather::{gather_lobe_mis, CosineLobe, LobeSum, ShellLobe, Stream};
+use crate::shading::gather::{
+    gather_lobe_mis, CosineLobe, Incident, Lights, LobeSum, ShellLobe, Stream,
+};
 use crate::shading::{occlusion, Look, Occlusion};
 
 /// Running sums of one fragment: diffuse (or skin irradiance) and specular.
@@ -64,6 +66,8 @@ struct Lighting<'a> {
     accel: &'a SceneAccel,
     /// Where hair lobes also sample the environment (the plan's choice).
     env: Option<&'a crate::scene::env_sampling::EnvSampler>,
+    /// Where gathers also sample the emitters by area.
+    emitters: Option<&'a crate::scene::emitter_sampling::EmitterSampler>,
     occlusion: Occlusion,
     rho: f32,
 }
@@ -77,25 +81,37 @@ struct CoatPoint {
     skin: SkinBound,
 }
 
-impl Lighting<'_> {
+impl<'a> Lighting<'a> {
+    /// V·L along `dir` from `origin`, and where the ray meets an emitter first
+    /// with the emitter strategy's density of `dir` (for MIS).
     #[inline]
-    fn incident(&self, origin: Vec3, dir: Vec3, coat: CoatPoint) -> Vec3 {
+    fn incident(&self, origin: Vec3, dir: Vec3, coat: CoatPoint) -> Incident {
         let emitted = self
             .accel
             .objects
             .as_ref()
             .and_then(|o| o.closest(origin, dir, 0.0, f32::INFINITY));
-        let tmax = emitted.map_or(f32::INFINITY, |e| e.0);
+        let tmax = emitted.map_or(f32::INFINITY, |e| e.t);
+        let emitter = emitted.map(|h| {
+            let pdf = self
+                .emitters
+                .map_or(0.0, |s| s.pdf(h.emitter, h.t, dir, h.normal));
+            (h.t, pdf)
+        });
+        let dark = Incident {
+            radiance: Vec3::ZERO,
+            emitter,
+        };
         let occ = self.occlusion;
         if occ.traces_skin()
             && self
                 .accel
                 .skin_occluded_beyond(&coat.skin, origin, dir, tmax)
         {
-            return Vec3::ZERO;
+            return dark;
         }
         if occ.traces_hair() && self.accel.hair_occluded(origin, dir, 0.0, tmax) {
-            return Vec3::ZERO;
+            return dark;
         }
         let v = if occ.volumetric() {
             occlusion::visibility(self.rho, coat.height, coat.normal, dir)
@@ -103,13 +119,25 @@ impl Lighting<'_> {
             1.0
         };
         if v == 0.0 {
-            return Vec3::ZERO;
+            return dark;
         }
         let l = match emitted {
-            Some((_, e)) => self.scene.emitters[e as usize].radiance,
+            Some(h) => self.scene.emitters[h.emitter as usize].radiance,
             None => self.scene.environment.radiance(dir),
         };
-        l * v
+        Incident {
+            radiance: l * v,
+            emitter,
+        }
+    }
+
+    /// The light sampled from `origin`: the environment's table and sun, and the
+    /// emitters as seen from there.
+    fn lights(&self, origin: Vec3) -> Lights<'a> {
+        Lights {
+            env: self.env,
+            emitters: self.emitters.map(|e| (e, origin)),
+        }
     }
 }
 
@@ -189,6 +217,11 @@ impl PassContext<'_> {
                 .env
                 .as_ref()
                 .filter(|_| self.settings.env_sampling),
+            emitters: self
+                .accel
+                .emitters
+                .as_ref()
+                .filter(|_| self.settings.light.emitters),
             occlusion: self.look.occlusion,
             rho: self.look.density_rho,
         }
@@ -477,7 +510,7 @@ fn run_nodes(
                             shell: &shell,
                             sampler: &ctx.settings.sampler,
                         },
-                        lighting.env,
+                        &lighting.lights(origin),
                         n,
                         &mut stream,
                         scratch,
@@ -541,7 +574,7 @@ impl HitPoint<'_> {
                 shell: &shell,
                 sampler: &ctx.settings.sampler,
             },
-            lighting.env,
+            &lighting.lights(origin),
             n,
             stream,
             scratch,
@@ -570,11 +603,15 @@ impl HitPoint<'_> {
             normal,
             skin: SkinBound::NONE,
         };
-        let env = self.lighting.env.filter(|_| ctx.settings.light.skin);
         let lighting = self.lighting;
+        let lights = if ctx.settings.light.skin {
+            lighting.lights(origin)
+        } else {
+            Lights::default()
+        };
         gather_lobe_mis(
             &CosineLobe { normal },
-            env,
+            &lights,
             n,
             stream,
             scratch,

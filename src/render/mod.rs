@@ -132,6 +132,8 @@ pub struct LightSampling {
     pub skin: bool,
     /// Low-discrepancy points continued across passes instead of independent ones.
     pub low_discrepancy: bool,
+    /// Emissive objects sampled by area (MIS), not only found by the lobes' rays.
+    pub emitters: bool,
 }
 
 impl Default for LightSampling {
@@ -140,6 +142,7 @@ impl Default for LightSampling {
             sun_split: true,
             skin: true,
             low_discrepancy: true,
+            emitters: true,
         }
     }
 }
@@ -258,6 +261,7 @@ impl Renderer {
         if stats.plan.object_bvh {
             let t = Instant::now();
             accel.objects = crate::accel::ObjectBvh::build(&scene.emitters);
+            accel.emitters = crate::scene::emitter_sampling::EmitterSampler::build(&scene.emitters);
             stats.time("object bvh", t.elapsed().as_secs_f64());
         }
         if accel.hair.is_some() {

@@ -24,7 +24,7 @@ pub struct Plan {
     pub hair_bvh: bool,
     /// BVH over skin triangles: only when there is skin.
     pub skin_bvh: bool,
-    /// BVH over emissive objects: none exist yet, so never.
+    /// BVH over emissive objects (and their area sampler): only when there are some.
     pub object_bvh: bool,
     pub environment: String,
     /// Environment texture lookups happen only for a map or sky.
@@ -169,8 +169,12 @@ impl std::fmt::Display for Plan {
         )?;
         writeln!(
             f,
-            "  object BVH   {} (no emissive objects)",
-            yes_no(self.object_bvh)
+            "  object BVH   {}",
+            if self.object_bvh {
+                "build (emissive objects, also sampled by area)"
+            } else {
+                "skip (no emissive objects)"
+            }
         )?;
         writeln!(f, "  environment  {}", self.environment)?;
         writeln!(f, "  output       {}", self.aov.name())?;
@@ -206,10 +210,22 @@ impl std::fmt::Display for Plan {
                         (false, false) => ", no occlusion rays",
                     }
                 )?;
-                if self.env_sampling {
+                let lights = [
+                    (
+                        self.env_sampling,
+                        "the environment's table, a sun on its own",
+                    ),
+                    (self.object_bvh, "emitters by area"),
+                ]
+                .iter()
+                .filter(|(on, _)| *on)
+                .map(|(_, what)| *what)
+                .collect::<Vec<_>>();
+                if !lights.is_empty() {
                     writeln!(
                         f,
-                        "               half of each hair lobe's rays sampled from the environment (MIS)"
+                        "               hair and skin gathers sample the light too (MIS): {}",
+                        lights.join("; ")
                     )?;
                 }
                 writeln!(f, "  cache        {}", self.cache_mode)?;

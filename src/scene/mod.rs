@@ -2,6 +2,7 @@
 //! generation live here; nothing here traces rays.
 
 pub mod camera;
+pub mod emitter_sampling;
 pub mod env;
 pub mod env_sampling;
 pub mod fur;

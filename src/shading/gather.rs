@@ -16,6 +16,7 @@ use glam::Vec3;
 use super::cone_shell::{ConeShell, ShellSample};
 use super::sampling::Sampler;
 use crate::rng::Rng;
+use crate::scene::emitter_sampling::EmitterSampler;
 use crate::scene::env_sampling::{EnvSampler, SunCap};
 
 /// Running sums of one lobe at one shading point.
@@ -180,9 +181,47 @@ fn unit_f32(x: f64) -> f32 {
     (x as f32).min(1.0 - f32::EPSILON / 2.0)
 }
 
+/// The light a gather samples besides its lobe.
+#[derive(Clone, Copy, Default)]
+pub struct Lights<'a> {
+    /// The environment's table and its sun.
+    pub env: Option<&'a EnvSampler>,
+    /// The emitters' area sampler and the point the rays leave from.
+    pub emitters: Option<(&'a EmitterSampler, Vec3)>,
+}
+
+impl<'a> Lights<'a> {
+    /// The environment alone.
+    pub fn env(env: Option<&'a EnvSampler>) -> Self {
+        Self {
+            env,
+            emitters: None,
+        }
+    }
+}
+
+/// What one gather ray brings back: V·L, and where it meets an emitter first
+/// (distance, and the emitter strategy's density of that direction), so the
+/// balance heuristic can weigh every ray with the emitters' density too.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Incident {
+    pub radiance: Vec3,
+    pub emitter: Option<(f32, f32)>,
+}
+
+impl From<Vec3> for Incident {
+    fn from(radiance: Vec3) -> Self {
+        Self {
+            radiance,
+            emitter: None,
+        }
+    }
+}
+
 const DIM_LOBE: u64 = 1;
 const DIM_ENV: u64 = 2;
 const DIM_SUN: u64 = 3;
+const DIM_EMITTER: u64 = 4;
 
 /// Adds n gather rays of `shell` to `sum`, independent and self-normalised (the
 /// estimator with no light sampling). `incident(dir)` returns V·L along dir.
@@ -201,10 +240,10 @@ pub fn gather_lobe(
 }
 
 /// The plain estimator: Σ (w/q)·L / Σ w/q over `points`.
-fn self_normalised(
+fn self_normalised<R: Into<Incident>>(
     lobe: &impl GatherLobe,
     points: &[(f32, f32)],
-    incident: &mut impl FnMut(Vec3) -> Vec3,
+    incident: &mut impl FnMut(Vec3) -> R,
     sum: &mut LobeSum,
 ) -> u32 {
     let mut traced = 0;
@@ -214,7 +253,7 @@ fn self_normalised(
             // The ray carries no weight: the estimate is the same without tracing it.
             continue;
         }
-        sum.add(s.weight / s.q, incident(s.dir));
+        sum.add(s.weight / s.q, incident(s.dir).into().radiance);
         traced += 1;
     }
     sum.passes += 1;
@@ -227,33 +266,42 @@ struct Split {
     sun: u32,
     lobe: u32,
     env: u32,
+    emitters: u32,
 }
 
 /// Half the rays to the sun where it reaches the lobe (it carries most of the
-/// light where there is one, and its samples never miss it); of the rest, half to
-/// the environment's table where it holds light, the others to the lobe. A single
-/// ray goes to the sun or to the rest by a fair coin (`sun_chance`).
-fn split(n: u32, sun: bool, table: bool) -> Split {
+/// light where there is one, and its samples never miss it). Of the rest, a third
+/// (at least one) to the emitters where there are some, half of what remains to
+/// the environment's table where it holds light, the others to the lobe, which
+/// keeps at least one. A single ray goes to the sun or to the rest by a fair coin.
+fn split(n: u32, sun: bool, table: bool, emitters: bool) -> Split {
     let sun_rays = match (sun, n) {
         (false, _) => 0,
         (true, 1) => 1,
         (true, n) => n / 2,
     };
     let rest = if sun && n == 1 { 1 } else { n - sun_rays };
-    let env = if table && rest >= 2 { rest / 2 } else { 0 };
+    let emitter_rays = if emitters && rest >= 2 {
+        (rest / 3).max(1)
+    } else {
+        0
+    };
+    let env = if table { (rest - emitter_rays) / 2 } else { 0 };
     Split {
         sun: sun_rays,
-        lobe: rest - env,
+        lobe: rest - emitter_rays - env,
         env,
+        emitters: emitter_rays,
     }
 }
 
 /// As `gather_lobe`, with the light sampled too. The light is split by direction:
 /// the environment's sun cap (when it has one and it reaches the lobe) is
 /// estimated by its own uniform samples, ∫cap w'VL ≈ Ω/n_c Σ w'VL; the rest by the
-/// lobe's samples and the table's, each ray weighted w'/(n_l·p_l + n_e·p_e) (the
-/// balance heuristic, solid-angle densities), directions inside the cap counting
-/// nothing there. Both numerators are unbiased estimates of ∫w'VL over their parts,
+/// lobe's samples, the table's and the emitters', each ray weighted
+/// w'/(n_l·p_l + n_e·p_e + n_m·p_m) (the balance heuristic, solid-angle
+/// densities; p_m read off the first emitter the ray meets), directions inside
+/// the cap counting nothing there. Both numerators are unbiased estimates of ∫w'VL over their parts,
 /// and the denominator is ∫w' itself (`GatherLobe::integral`), not its estimate:
 /// self-normalising would undo what the light samples buy (with a bright sun, the
 /// table's rays go to the sun and estimate ∫w' poorly, and the noisy denominator
@@ -263,23 +311,24 @@ fn split(n: u32, sun: bool, table: bool) -> Split {
 /// own rays, self-normalised; so does every lobe without an environment sampler.
 /// A point sees the same split every pass: n, the lobe and the environment are
 /// fixed per point.
-pub fn gather_lobe_mis(
+pub fn gather_lobe_mis<R: Into<Incident>>(
     lobe: &impl GatherLobe,
-    env: Option<&EnvSampler>,
+    lights: &Lights,
     n: u32,
     stream: &mut Stream,
     scratch: &mut Vec<(f32, f32)>,
-    mut incident: impl FnMut(Vec3) -> Vec3,
+    mut incident: impl FnMut(Vec3) -> R,
     sum: &mut LobeSum,
 ) -> u32 {
-    let integral = env.map_or(0.0, |_| lobe.integral());
-    let Some(env) = env.filter(|_| integral > 0.0 && n >= 1) else {
+    let sampled = lights.env.is_some() || lights.emitters.is_some();
+    let integral = if sampled { lobe.integral() } else { 0.0 };
+    if !(integral > 0.0 && n >= 1) {
         stream.points(DIM_LOBE, n, scratch);
         return self_normalised(lobe, scratch, &mut incident, sum);
-    };
-    let sun = env.sun().filter(|c| lobe.reaches(c));
-    let has_table = env.has_table();
-    let mut plan = split(n, sun.is_some(), has_table);
+    }
+    let env = lights.env.filter(|e| e.has_table());
+    let sun = lights.env.and_then(|e| e.sun()).filter(|c| lobe.reaches(c));
+    let mut plan = split(n, sun.is_some(), env.is_some(), lights.emitters.is_some());
     // A single ray: the sun's part or the rest's, each with chance ½ and counted twice.
     let mut scale = (1.0f32, 1.0f32);
     if sun.is_some() && n == 1 {
@@ -293,7 +342,19 @@ pub fn gather_lobe_mis(
     }
     let mut traced = 0;
     let in_cap = |d: Vec3| sun.is_some_and(|c| c.contains(d));
-    let (nl, ne) = (plan.lobe as f32, plan.env as f32);
+    let (nl, ne, nm) = (plan.lobe as f32, plan.env as f32, plan.emitters as f32);
+    let env_pdf = |d: Vec3| match env {
+        Some(e) if ne > 0.0 => e.pdf(d),
+        _ => 0.0,
+    };
+    // The emitters' density of a traced direction, from where it met one first.
+    let emitter_pdf = |i: &Incident| {
+        if nm > 0.0 {
+            i.emitter.map_or(0.0, |e| e.1)
+        } else {
+            0.0
+        }
+    };
     if plan.sun > 0 {
         if let Some(cap) = sun {
             let each = scale.0 * cap.solid_angle() / plan.sun as f32;
@@ -302,7 +363,7 @@ pub fn gather_lobe_mis(
                 let dir = cap.sample(x1, x2);
                 let w = lobe.weight(dir);
                 if w > 0.0 {
-                    sum.radiance += (w * each) * incident(dir);
+                    sum.radiance += (w * each) * incident(dir).into().radiance;
                     traced += 1;
                 }
             }
@@ -315,24 +376,53 @@ pub fn gather_lobe_mis(
             if s.weight <= 0.0 || !(s.pdf > 0.0 && s.pdf.is_finite()) || in_cap(s.dir) {
                 continue;
             }
-            let pe = if ne > 0.0 { env.pdf(s.dir) } else { 0.0 };
-            let w = scale.1 * s.weight / (nl * s.pdf + ne * pe);
-            sum.radiance += w * incident(s.dir);
+            let hit = incident(s.dir).into();
+            let w =
+                scale.1 * s.weight / (nl * s.pdf + ne * env_pdf(s.dir) + nm * emitter_pdf(&hit));
+            sum.radiance += w * hit.radiance;
             traced += 1;
         }
     }
-    if plan.env > 0 {
+    if let Some(e) = env.filter(|_| plan.env > 0) {
         stream.points(DIM_ENV, plan.env, scratch);
         for &(x1, x2) in scratch.iter() {
-            let (dir, pe) = env.sample(x1, x2);
+            let (dir, pe) = e.sample(x1, x2);
             let weight = lobe.weight(dir);
             if weight <= 0.0 || in_cap(dir) {
                 // No weight here (or the cap's part): no ray.
                 continue;
             }
-            let w = scale.1 * weight / (nl * lobe.pdf(dir) + ne * pe);
+            let hit = incident(dir).into();
+            let w = scale.1 * weight / (nl * lobe.pdf(dir) + ne * pe + nm * emitter_pdf(&hit));
             if w.is_finite() && w > 0.0 {
-                sum.radiance += w * incident(dir);
+                sum.radiance += w * hit.radiance;
+                traced += 1;
+            }
+        }
+    }
+    if let Some((emitters, origin)) = lights.emitters.filter(|_| plan.emitters > 0) {
+        stream.points(DIM_EMITTER, plan.emitters, scratch);
+        for &(x1, x2) in scratch.iter() {
+            let Some(smp) = emitters.sample(origin, x1, x2) else {
+                continue;
+            };
+            let weight = lobe.weight(smp.dir);
+            if weight <= 0.0 || in_cap(smp.dir) {
+                continue;
+            }
+            let hit = incident(smp.dir).into();
+            // Only a point on the first emitter surface along its ray counts, so
+            // the strategy's density is the one every other ray reads off its hit.
+            let first = hit
+                .emitter
+                .is_some_and(|(t, _)| (t - smp.distance).abs() <= 1e-3 * smp.distance.max(1e-3));
+            if !first {
+                continue;
+            }
+            let w =
+                scale.1 * weight / (nl * lobe.pdf(smp.dir) + ne * env_pdf(smp.dir) + nm * smp.pdf);
+            if w.is_finite() && w > 0.0 {
+                sum.radiance += w * hit.radiance;
                 traced += 1;
             }
         }
@@ -527,7 +617,7 @@ mod tests {
                                 shell: &shell,
                                 sampler: &sampler,
                             },
-                            Some(env),
+                            &Lights::env(Some(env)),
                             n,
                             &mut fresh(&mut rng),
                             &mut scratch,
@@ -583,6 +673,137 @@ mod tests {
         }
         sun *= radius / na as f64 * std::f64::consts::TAU / np as f64;
         (sky + glam::DVec3::splat(200.0 * sun / den)).as_vec3()
+    }
+
+    /// An emissive quad lighting a point from above, found only by the test's own
+    /// plane intersection (no BVH): the light-sampled estimate of the cosine and
+    /// diffuse shell lobes agrees with a quadrature over the quad's surface
+    /// (dω = |cos_y| dA / t²) within 5 standard errors, and has a fraction of the
+    /// variance of the lobe's own rays.
+    #[test]
+    fn emitters_sampled_by_area_are_unbiased_and_cut_the_noise() {
+        use crate::scene::Emitter;
+        let (centre, normal) = (
+            Vec3::new(0.4, 1.2, -0.2),
+            Vec3::new(0.2, -1.0, 0.1).normalize(),
+        );
+        let quad = Emitter::quad(centre, normal, 0.6, 0.9, Vec3::splat(6.0));
+        let sampler = EmitterSampler::build(std::slice::from_ref(&quad)).unwrap();
+        let [a, b, _] = quad.mesh.triangle(0);
+        let [_, _, d] = quad.mesh.triangle(1);
+        let (eu, ev) = (b - a, d - a);
+        let n_quad = eu.cross(ev).normalize();
+        let origin = Vec3::ZERO;
+        // V·L along a direction, and the emitter strategy's density there.
+        let incident = |dir: Vec3| -> Incident {
+            let denom = dir.dot(n_quad);
+            if denom.abs() < 1e-9 {
+                return Incident::default();
+            }
+            let t = (a - origin).dot(n_quad) / denom;
+            let y = origin + dir * t - a;
+            let (u, v) = (
+                y.dot(eu) / eu.length_squared(),
+                y.dot(ev) / ev.length_squared(),
+            );
+            if t > 0.0 && (0.0..=1.0).contains(&u) && (0.0..=1.0).contains(&v) {
+                Incident {
+                    radiance: Vec3::splat(6.0),
+                    emitter: Some((t, sampler.pdf(0, t, dir, n_quad))),
+                }
+            } else {
+                Incident::default()
+            }
+        };
+        let t_hair = Vec3::new(1.0, 0.3, 0.2).normalize();
+        let shell = ConeShell::new(Lobe::Diffuse, t_hair, Vec3::Z, std::f32::consts::FRAC_PI_2);
+        let sampler_xi = Sampler::RaisedTriangle { raise: TALK_RAISE };
+        let cosine = CosineLobe { normal: Vec3::Y };
+        let shell_lobe = ShellLobe {
+            shell: &shell,
+            sampler: &sampler_xi,
+        };
+        type Weight<'a> = &'a dyn Fn(Vec3) -> f64;
+        let lobes: [(Weight, f64, &str); 2] = [
+            (
+                &|d: Vec3| d.y.max(0.0) as f64,
+                std::f64::consts::PI,
+                "cosine",
+            ),
+            (
+                &|d: Vec3| shell.weight(d) as f64,
+                shell.weight_integral(),
+                "shell",
+            ),
+        ];
+        for (k, (weight, integral, name)) in lobes.iter().enumerate() {
+            let m = 500;
+            let mut quad_sum = 0.0f64;
+            for i in 0..m {
+                for j in 0..m {
+                    let y =
+                        a + eu * ((i as f32 + 0.5) / m as f32) + ev * ((j as f32 + 0.5) / m as f32);
+                    let r = y - origin;
+                    let dir = r.normalize();
+                    let cos_y = dir.dot(n_quad).abs() as f64;
+                    quad_sum += 6.0 * weight(dir) * cos_y / r.length_squared() as f64;
+                }
+            }
+            let exact = quad_sum * (eu.cross(ev).length() as f64) / (m * m) as f64 / integral;
+            let mut rng = Rng::new(40 + k as u64);
+            let mut scratch = Vec::new();
+            let lights = Lights {
+                env: None,
+                emitters: Some((&sampler, origin)),
+            };
+            let mut run = |lights: &Lights, low_discrepancy: bool| {
+                batch_stats(4000, || {
+                    let mut sum = LobeSum::default();
+                    let mut stream = if low_discrepancy {
+                        fresh_low_discrepancy(&mut rng)
+                    } else {
+                        fresh(&mut rng)
+                    };
+                    match k {
+                        0 => gather_lobe_mis(
+                            &cosine,
+                            lights,
+                            6,
+                            &mut stream,
+                            &mut scratch,
+                            incident,
+                            &mut sum,
+                        ),
+                        _ => gather_lobe_mis(
+                            &shell_lobe,
+                            lights,
+                            6,
+                            &mut stream,
+                            &mut scratch,
+                            incident,
+                            &mut sum,
+                        ),
+                    };
+                    sum.mean()
+                })
+            };
+            let (_, _, var_lobe) = run(&Lights::default(), false);
+            for low_discrepancy in [false, true] {
+                let (mean, se, var) = run(&lights, low_discrepancy);
+                assert!(
+                    (mean.x as f64 - exact).abs() < 5.0 * se.x as f64 + 1e-4,
+                    "{name} low discrepancy {low_discrepancy}: {} vs {exact} (se {})",
+                    mean.x,
+                    se.x
+                );
+                assert!(
+                    var.x < 0.3 * var_lobe.x,
+                    "{name}: variance {} with the emitters vs {} without",
+                    var.x,
+                    var_lobe.x
+                );
+            }
+        }
     }
 
     /// The cap of `sunny`'s sun (d·s > 0.995).
@@ -665,7 +886,7 @@ mod tests {
                                 shell: &shell,
                                 sampler: &sampler,
                             },
-                            env,
+                            &Lights::env(env),
                             n,
                             &mut stream,
                             &mut scratch,
@@ -754,7 +975,15 @@ mod tests {
                     } else {
                         fresh(&mut rng)
                     };
-                    gather_lobe_mis(&lobe, env, 4, &mut stream, &mut scratch, sunny, &mut sum);
+                    gather_lobe_mis(
+                        &lobe,
+                        &Lights::env(env),
+                        4,
+                        &mut stream,
+                        &mut scratch,
+                        sunny,
+                        &mut sum,
+                    );
                     sum.mean()
                 })
             };
