@@ -188,6 +188,7 @@ fn assert_light_sampling_keeps_the_expected_image(p: &Preset) {
         skin: false,
         low_discrepancy: false,
         emitters: false,
+        table_corners: false,
     };
     let (old, old_se2) = mean_and_variance(p, off);
     let (new, new_se2) = mean_and_variance(p, LightSampling::default());

@@ -111,19 +111,24 @@ fn term_image(renderer: &Renderer, look: &Look) -> Image {
 }
 
 /// The light-sampling steps `--ablation` measures, each added to the one before:
-/// none (the table of the whole environment for hair only, independent points),
-/// the sun split off, the skin's gather sampling the light, emitters sampled by
+/// none (the table of the whole environment, read at cell centres, for hair
+/// only; independent points), the table read at cell corners too, the sun split off, the skin's gather sampling the light, emitters sampled by
 /// area, low-discrepancy points.
-pub fn ablation_steps() -> [(&'static str, LightSampling); 5] {
+pub fn ablation_steps() -> [(&'static str, LightSampling); 6] {
     let none = LightSampling {
         sun_split: false,
         skin: false,
         low_discrepancy: false,
         emitters: false,
+        table_corners: false,
+    };
+    let corners = LightSampling {
+        table_corners: true,
+        ..none
     };
     let sun = LightSampling {
         sun_split: true,
-        ..none
+        ..corners
     };
     let skin = LightSampling { skin: true, ..sun };
     let emitters = LightSampling {
@@ -132,6 +137,7 @@ pub fn ablation_steps() -> [(&'static str, LightSampling); 5] {
     };
     [
         ("hair env MIS only", none),
+        ("+ table cell corners", corners),
         ("+ sun cap", sun),
         ("+ skin MIS", skin),
         ("+ emitters by area", emitters),

@@ -134,6 +134,9 @@ pub struct LightSampling {
     pub low_discrepancy: bool,
     /// Emissive objects sampled by area (MIS), not only found by the lobes' rays.
     pub emitters: bool,
+    /// The environment's table reads each cell at its centre and corners (else at
+    /// its centre alone).
+    pub table_corners: bool,
 }
 
 impl Default for LightSampling {
@@ -143,6 +146,7 @@ impl Default for LightSampling {
             skin: true,
             low_discrepancy: true,
             emitters: true,
+            table_corners: true,
         }
     }
 }
@@ -428,7 +432,12 @@ impl Renderer {
             || settings != *old_settings;
         let specular_was_off =
             effective_cache(old_look, old_settings).is_none() || old_look.specular <= 0.0;
-        if settings.light.sun_split != old_settings.light.sun_split {
+        if (settings.light.sun_split, settings.light.table_corners)
+            != (
+                old_settings.light.sun_split,
+                old_settings.light.table_corners,
+            )
+        {
             // The table is built with or without the sun split off.
             self.accel.env = None;
         }
@@ -481,12 +490,16 @@ impl Renderer {
         if self.stats.plan.env_sampling && self.accel.env.is_none() {
             let t = Instant::now();
             let env = &self.scene.environment;
-            self.accel.env = if self.settings.light.sun_split {
-                crate::scene::env_sampling::EnvSampler::build(env)
-            } else {
-                crate::scene::env_sampling::EnvSampler::build_whole(env)
-            };
+            let light = self.settings.light;
+            self.accel.env = crate::scene::env_sampling::EnvSampler::build_with(
+                env,
+                light.sun_split,
+                light.table_corners,
+            );
             self.stats.time("env sampler", t.elapsed().as_secs_f64());
+        }
+        if self.stats.plan.env_sampling {
+            self.stats.plan.light_sampling = self.accel.env.as_ref().map(|e| e.describe());
         }
     }
 
@@ -495,6 +508,7 @@ impl Renderer {
     pub fn set_camera(&mut self, camera: crate::scene::Camera) {
         self.scene.camera = camera;
         self.stats.plan = Plan::new(&self.scene, &self.look, &self.settings);
+        self.build_missing_bvhs();
         self.reset_primary();
     }
 

@@ -32,6 +32,8 @@ pub struct Plan {
     /// Half of each lobe's gather rays drawn from the environment (MIS): only when
     /// gathering under a map or sky with the setting on.
     pub env_sampling: bool,
+    /// What the environment's sampler split off (filled in when it is built).
+    pub light_sampling: Option<String>,
     pub aov: Aov,
     /// Ambient-occlusion rays per primary sample (0 unless the ao output is asked for).
     pub ao_rays_per_sample: u32,
@@ -91,6 +93,7 @@ impl Plan {
             environment: scene.environment.describe(),
             env_lookups: !scene.environment.is_constant(),
             env_sampling: gathering && settings.env_sampling && !scene.environment.is_constant(),
+            light_sampling: None,
             aov: settings.aov,
             ao_rays_per_sample: if settings.aov == Aov::Ao {
                 settings.ao_samples
@@ -227,6 +230,9 @@ impl std::fmt::Display for Plan {
                         "               hair and skin gathers sample the light too (MIS): {}",
                         lights.join("; ")
                     )?;
+                }
+                if let Some(s) = &self.light_sampling {
+                    writeln!(f, "               {s}")?;
                 }
                 writeln!(f, "  cache        {}", self.cache_mode)?;
                 if let Some(c) = &self.cache {

@@ -78,6 +78,9 @@ pub struct EnvSampler {
     /// The bright region split off, sampled on its own; the table below is zero
     /// inside it.
     sun: Option<SunCap>,
+    /// The share of the environment's light (luminance over the sphere) inside
+    /// the cap.
+    sun_share: f32,
     width: usize,
     height: usize,
     /// Row CDF (height + 1 entries, from 0 to 1).
@@ -100,21 +103,27 @@ impl EnvSampler {
     /// None when sampling the environment cannot help: a constant environment
     /// (the cone-shell's own samples are then as good as any) or a black one.
     pub fn build(env: &Environment) -> Option<Self> {
-        if env.is_constant() {
-            return None;
-        }
-        let sun = env
-            .sun_cap()
-            .or_else(|| find_sun(WIDTH, HEIGHT, |d| env.radiance(d)));
-        Self::from_fn_split(WIDTH, HEIGHT, |d| env.radiance(d), sun)
+        Self::build_with(env, true, true)
     }
 
-    /// A table of the whole environment, with no cap split off.
-    pub fn build_whole(env: &Environment) -> Option<Self> {
+    /// `split`: split a sun off (the sky's disc, or `find_sun`'s cap on a map)
+    /// where it holds at least `MIN_SUN_SHARE` of the light: a dimmer one is not
+    /// worth the rays a cap takes, and the table finds it well enough. `corners`:
+    /// cells read at their centre and corners (else at the centre alone, kept to
+    /// measure what the corners buy).
+    pub fn build_with(env: &Environment, split: bool, corners: bool) -> Option<Self> {
         if env.is_constant() {
             return None;
         }
-        Self::from_fn(WIDTH, HEIGHT, |d| env.radiance(d))
+        let radiance = |d| env.radiance(d);
+        let sun = if split {
+            env.sun_cap()
+                .or_else(|| find_sun(WIDTH, HEIGHT, radiance))
+                .filter(|cap| cap_share(WIDTH, HEIGHT, &radiance, cap) >= MIN_SUN_SHARE)
+        } else {
+            None
+        };
+        Self::from_fn_with(WIDTH, HEIGHT, radiance, sun, corners)
     }
 
     /// A table of the whole of `radiance`, with no cap split off.
@@ -130,21 +139,34 @@ impl EnvSampler {
         radiance: impl Fn(Vec3) -> Vec3,
         sun: Option<SunCap>,
     ) -> Option<Self> {
-        let mut table = Self::table(width, height, |d| {
+        Self::from_fn_with(width, height, radiance, sun, true)
+    }
+
+    fn from_fn_with(
+        width: usize,
+        height: usize,
+        radiance: impl Fn(Vec3) -> Vec3,
+        sun: Option<SunCap>,
+        corners: bool,
+    ) -> Option<Self> {
+        let mut table = Self::table(width, height, corners, |d| {
             if sun.is_some_and(|s| s.contains(d)) {
                 Vec3::ZERO
             } else {
                 radiance(d)
             }
         });
+        let sun_share = sun.map_or(0.0, |cap| cap_share(width, height, &radiance, &cap));
         match (&mut table, sun) {
             (Some(t), _) => {
                 t.sun = sun;
+                t.sun_share = sun_share;
                 table
             }
             // Everything is in the cap: a table that is never sampled (density 0).
             (None, Some(sun)) => Some(Self {
                 sun: Some(sun),
+                sun_share,
                 width: 1,
                 height: 1,
                 rows: vec![0.0, 1.0],
@@ -160,6 +182,21 @@ impl EnvSampler {
         self.sun.as_ref()
     }
 
+    /// One line for the plan: the sun split off, if any.
+    pub fn describe(&self) -> String {
+        match &self.sun {
+            Some(c) => format!(
+                "sun split off: a cap of {:.2}° about ({:.2}, {:.2}, {:.2}) holding {:.0}% of the light, sampled on its own",
+                c.radius_rad.to_degrees(),
+                c.direction.x,
+                c.direction.y,
+                c.direction.z,
+                100.0 * self.sun_share
+            ),
+            None => "no compact sun: the table samples the whole environment".to_string(),
+        }
+    }
+
     /// False when the table holds no light (all of it is in the cap): its
     /// strategy is then left out.
     pub fn has_table(&self) -> bool {
@@ -173,7 +210,12 @@ impl EnvSampler {
     /// the centre alone, such a cell got the dim side's density, and the lobe's
     /// rays that found its bright part carried weights hundreds of times the
     /// mean: fireflies, and a heavy tail that made short runs read low.
-    fn table(width: usize, height: usize, radiance: impl Fn(Vec3) -> Vec3) -> Option<Self> {
+    fn table(
+        width: usize,
+        height: usize,
+        corners: bool,
+        radiance: impl Fn(Vec3) -> Vec3,
+    ) -> Option<Self> {
         let lum = |u: f32, v: f32| {
             let l = luminance(radiance(uv_to_direction(u, v)));
             if l.is_finite() {
@@ -182,14 +224,18 @@ impl EnvSampler {
                 0.0
             }
         };
-        let corners: Vec<f32> = (0..=height)
-            .flat_map(|y| {
-                let v = y as f32 / height as f32;
-                (0..=width).map(move |x| (x as f32 / width as f32, v))
-            })
-            .map(|(u, v)| lum(u.min(1.0 - f32::EPSILON), v))
-            .collect();
-        let corner = |x: usize, y: usize| corners[y * (width + 1) + x];
+        let corner_lum: Vec<f32> = if corners {
+            (0..=height)
+                .flat_map(|y| {
+                    let v = y as f32 / height as f32;
+                    (0..=width).map(move |x| (x as f32 / width as f32, v))
+                })
+                .map(|(u, v)| lum(u.min(1.0 - f32::EPSILON), v))
+                .collect()
+        } else {
+            vec![0.0; (width + 1) * (height + 1)]
+        };
+        let corner = |x: usize, y: usize| corner_lum[y * (width + 1) + x];
         let mut mass = vec![0.0f64; width * height];
         for y in 0..height {
             let v = (y as f32 + 0.5) / height as f32;
@@ -240,6 +286,7 @@ impl EnvSampler {
         }
         Some(Self {
             sun: None,
+            sun_share: 0.0,
             width,
             height,
             rows,
@@ -277,6 +324,41 @@ impl EnvSampler {
         self.density[y * self.width + x] / (2.0 * PI * PI * sin_theta)
     }
 }
+
+/// The share of `radiance`'s luminance over the sphere inside `cap`, on a grid
+/// of cell centres, with the cap's own part by its samples' mean (a small cap
+/// may hold few centres).
+fn cap_share(width: usize, height: usize, radiance: &impl Fn(Vec3) -> Vec3, cap: &SunCap) -> f32 {
+    let mut outside = 0.0f64;
+    let cell = 2.0 * PI as f64 * PI as f64 / (width * height) as f64;
+    for y in 0..height {
+        let v = (y as f32 + 0.5) / height as f32;
+        let area = (PI * v).sin() as f64 * cell;
+        for x in 0..width {
+            let d = uv_to_direction((x as f32 + 0.5) / width as f32, v);
+            if !cap.contains(d) {
+                outside += luminance(radiance(d)) as f64 * area;
+            }
+        }
+    }
+    let k = 32;
+    let mut inside = 0.0f64;
+    for i in 0..k {
+        for j in 0..k {
+            let d = cap.sample((i as f32 + 0.5) / k as f32, (j as f32 + 0.5) / k as f32);
+            inside += luminance(radiance(d)) as f64;
+        }
+    }
+    inside *= cap.solid_angle() as f64 / (k * k) as f64;
+    if inside + outside > 0.0 {
+        (inside / (inside + outside)) as f32
+    } else {
+        0.0
+    }
+}
+
+/// The least share of the light a cap must hold to be sampled on its own.
+pub const MIN_SUN_SHARE: f32 = 0.1;
 
 /// Cap radii tried around a map's brightest cell, smallest first.
 const SUN_RADII_DEG: [f32; 9] = [0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0];
