@@ -189,7 +189,6 @@ fn assert_light_sampling_keeps_the_expected_image(p: &Preset) {
         low_discrepancy: false,
         emitters: false,
         table_corners: false,
-        control_variate: false,
     };
     let (old, old_se2) = mean_and_variance(p, off);
     let (new, new_se2) = mean_and_variance(p, LightSampling::default());

@@ -113,15 +113,14 @@ fn term_image(renderer: &Renderer, look: &Look) -> Image {
 /// The light-sampling steps `--ablation` measures, each added to the one before:
 /// none (the table of the whole environment, read at cell centres, for hair
 /// only; independent points), the table read at cell corners too, the sun split off, the skin's gather sampling the light, emitters sampled by
-/// area, low-discrepancy points, the environment's bands 0–2 as a control variate.
-pub fn ablation_steps() -> [(&'static str, LightSampling); 7] {
+/// area, low-discrepancy points.
+pub fn ablation_steps() -> [(&'static str, LightSampling); 6] {
     let none = LightSampling {
         sun_split: false,
         skin: false,
         low_discrepancy: false,
         emitters: false,
         table_corners: false,
-        control_variate: false,
     };
     let corners = LightSampling {
         table_corners: true,
@@ -142,14 +141,7 @@ pub fn ablation_steps() -> [(&'static str, LightSampling); 7] {
         ("+ sun cap", sun),
         ("+ skin MIS", skin),
         ("+ emitters by area", emitters),
-        (
-            "+ low discrepancy",
-            LightSampling {
-                low_discrepancy: true,
-                ..emitters
-            },
-        ),
-        ("+ control variate", LightSampling::default()),
+        ("+ low discrepancy", LightSampling::default()),
     ]
 }
 

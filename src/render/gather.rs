@@ -68,8 +68,6 @@ struct Lighting<'a> {
     env: Option<&'a crate::scene::env_sampling::EnvSampler>,
     /// Where gathers also sample the emitters by area.
     emitters: Option<&'a crate::scene::emitter_sampling::EmitterSampler>,
-    /// Whether gathers take the environment's low frequencies in closed form.
-    control_variate: bool,
     occlusion: Occlusion,
     rho: f32,
 }
@@ -139,7 +137,6 @@ impl<'a> Lighting<'a> {
         Lights {
             env: self.env,
             emitters: self.emitters.map(|e| (e, origin)),
-            control_variate: self.control_variate,
         }
     }
 }
@@ -225,7 +222,6 @@ impl PassContext<'_> {
                 .emitters
                 .as_ref()
                 .filter(|_| self.settings.light.emitters),
-            control_variate: self.settings.light.control_variate,
             occlusion: self.look.occlusion,
             rho: self.look.density_rho,
         }

@@ -137,9 +137,6 @@ pub struct LightSampling {
     /// The environment's table reads each cell at its centre and corners (else at
     /// its centre alone).
     pub table_corners: bool,
-    /// Gathers take the environment's bands 0–2 in closed form and estimate only
-    /// what is left (a control variate).
-    pub control_variate: bool,
 }
 
 impl Default for LightSampling {
@@ -150,7 +147,6 @@ impl Default for LightSampling {
             low_discrepancy: true,
             emitters: true,
             table_corners: true,
-            control_variate: true,
         }
     }
 }

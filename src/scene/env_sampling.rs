@@ -81,8 +81,6 @@ pub struct EnvSampler {
     /// The share of the environment's light (luminance over the sphere) inside
     /// the cap.
     sun_share: f32,
-    /// The whole environment's bands 0–2, the gathers' control variate.
-    sh: super::env_sh::EnvSh,
     width: usize,
     height: usize,
     /// Row CDF (height + 1 entries, from 0 to 1).
@@ -159,27 +157,16 @@ impl EnvSampler {
             }
         });
         let sun_share = sun.map_or(0.0, |cap| cap_share(width, height, &radiance, &cap));
-        // The rest's low frequencies: the cap's bright disc would ring through
-        // every band, and its own samples leave little noise to cancel.
-        let sh = super::env_sh::EnvSh::project(128, 64, |d| {
-            if sun.is_some_and(|s| s.contains(d)) {
-                Vec3::ZERO
-            } else {
-                radiance(d)
-            }
-        });
         match (&mut table, sun) {
             (Some(t), _) => {
                 t.sun = sun;
                 t.sun_share = sun_share;
-                t.sh = sh;
                 table
             }
             // Everything is in the cap: a table that is never sampled (density 0).
             (None, Some(sun)) => Some(Self {
                 sun: Some(sun),
                 sun_share,
-                sh,
                 width: 1,
                 height: 1,
                 rows: vec![0.0, 1.0],
@@ -188,11 +175,6 @@ impl EnvSampler {
             }),
             (None, None) => None,
         }
-    }
-
-    /// The environment's bands 0–2 (the rest's, where a cap is split off).
-    pub fn sh(&self) -> &super::env_sh::EnvSh {
-        &self.sh
     }
 
     /// The cap sampled on its own, if any.
@@ -305,7 +287,6 @@ impl EnvSampler {
         Some(Self {
             sun: None,
             sun_share: 0.0,
-            sh: Default::default(),
             width,
             height,
             rows,

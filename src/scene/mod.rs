@@ -5,7 +5,6 @@ pub mod camera;
 pub mod emitter_sampling;
 pub mod env;
 pub mod env_sampling;
-pub mod env_sh;
 pub mod fur;
 pub mod hair_file;
 pub mod mesh;

@@ -163,35 +163,25 @@ impl ConeShell {
         std::f64::consts::TAU * (f(hi) - f(lo)) / (1.0 - cos_b)
     }
 
-    /// The shell's zonal moments λ_l = 2π ∫ w'(θ) P_l(cos θ) sin θ dθ, l = 0, 1, 2
-    /// (λ_0 is ∫w' dω): what a band-limited environment's integral against the
-    /// shell needs (Funk–Hecke). The integrand is smooth over the bounds (a cosine
-    /// bump times polynomials in cos θ), so 12-point Gauss–Legendre is exact to
-    /// rounding for the shells used here.
-    pub fn zonal_moments(&self) -> [f64; 3] {
-        let (lo, hi) = self.bounds();
-        if self.z_span() <= 0.0 || hi <= lo {
-            return [0.0; 3];
-        }
-        let (mid, half) = (0.5 * (lo + hi), 0.5 * (hi - lo));
-        let mut m = [0.0f64; 3];
-        for (x, w) in GL12_X.iter().zip(GL12_W) {
-            for theta in [mid - half * x, mid + half * x] {
-                let (s, z) = theta.sin_cos();
-                let f = w * self.taper(theta) * s;
-                m[0] += f;
-                m[1] += f * z;
-                m[2] += f * 0.5 * (3.0 * z * z - 1.0);
-            }
-        }
-        m.map(|v| std::f64::consts::TAU * half * v)
-    }
-
     /// `weight_integral` by Gauss–Legendre, for narrow shells (and the test that
     /// checks the closed form).
     pub fn weight_integral_quadrature(&self) -> f64 {
-        const X: [f64; 6] = GL12_X;
-        const W: [f64; 6] = GL12_W;
+        const X: [f64; 6] = [
+            0.125_233_408_511_468_9,
+            0.367_831_498_998_180_2,
+            0.587_317_954_286_617_4,
+            0.769_902_674_194_304_7,
+            0.904_117_256_370_474_9,
+            0.981_560_634_246_719_3,
+        ];
+        const W: [f64; 6] = [
+            0.249_147_045_813_402_8,
+            0.233_492_536_538_354_8,
+            0.203_167_426_723_065_9,
+            0.160_078_328_543_346_2,
+            0.106_939_325_995_318_4,
+            0.047_175_336_386_511_8,
+        ];
         let (lo, hi) = self.bounds();
         if self.z_span() <= 0.0 || hi <= lo {
             return 0.0;
@@ -268,24 +258,6 @@ impl ConeShell {
         }
     }
 }
-
-/// 12-point Gauss–Legendre on [−1, 1]: the positive nodes and their weights.
-const GL12_X: [f64; 6] = [
-    0.125_233_408_511_468_9,
-    0.367_831_498_998_180_2,
-    0.587_317_954_286_617_4,
-    0.769_902_674_194_304_7,
-    0.904_117_256_370_474_9,
-    0.981_560_634_246_719_3,
-];
-const GL12_W: [f64; 6] = [
-    0.249_147_045_813_402_8,
-    0.233_492_536_538_354_8,
-    0.203_167_426_723_065_9,
-    0.160_078_328_543_346_2,
-    0.106_939_325_995_318_4,
-    0.047_175_336_386_511_8,
-];
 
 /// θ of a unit direction from T, well conditioned near the poles (atan2 of the
 /// perpendicular length, not acos).

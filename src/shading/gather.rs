@@ -62,9 +62,6 @@ pub trait GatherLobe {
     fn integral(&self) -> f64;
     /// Whether some direction of the cap has weight (else the cap gets no rays).
     fn reaches(&self, cap: &SunCap) -> bool;
-    /// The axis the weight is symmetric about, and its zonal moments
-    /// (λ_0, λ_1, λ_2) for the control variate.
-    fn zonal(&self) -> (Vec3, [f64; 3]);
 }
 
 /// A cone-shell lobe sampled by one of the ξ1 samplers.
@@ -88,9 +85,6 @@ impl GatherLobe for ShellLobe<'_> {
     }
     fn reaches(&self, cap: &SunCap) -> bool {
         self.shell.reaches_cap(cap.direction, cap.radius_rad as f64)
-    }
-    fn zonal(&self) -> (Vec3, [f64; 3]) {
-        (self.shell.tangent(), self.shell.zonal_moments())
     }
 }
 
@@ -126,11 +120,6 @@ impl GatherLobe for CosineLobe {
         // Some direction of the cap lies above the horizon: the angle from N to the
         // cap's nearest edge is under 90°.
         cap.direction.dot(self.normal) > -cap.radius_rad.sin()
-    }
-    fn zonal(&self) -> (Vec3, [f64; 3]) {
-        // 2π ∫₀¹ z P_l(z) dz for l = 0, 1, 2.
-        let pi = std::f64::consts::PI;
-        (self.normal, [pi, 2.0 * pi / 3.0, pi / 4.0])
     }
 }
 
@@ -199,18 +188,14 @@ pub struct Lights<'a> {
     pub env: Option<&'a EnvSampler>,
     /// The emitters' area sampler and the point the rays leave from.
     pub emitters: Option<(&'a EmitterSampler, Vec3)>,
-    /// Take the environment's bands 0–2 in closed form and estimate only the
-    /// rest (a control variate).
-    pub control_variate: bool,
 }
 
 impl<'a> Lights<'a> {
-    /// The environment alone, with its control variate.
+    /// The environment alone.
     pub fn env(env: Option<&'a EnvSampler>) -> Self {
         Self {
             env,
             emitters: None,
-            control_variate: true,
         }
     }
 }
@@ -357,17 +342,6 @@ pub fn gather_lobe_mis<R: Into<Incident>>(
     }
     let mut traced = 0;
     let in_cap = |d: Vec3| sun.is_some_and(|c| c.contains(d));
-    // The control variate g: its integral is added in closed form, and every ray
-    // brings V·L − g(ω).
-    let cv = lights
-        .env
-        .filter(|_| lights.control_variate)
-        .map(|e| e.sh());
-    if let Some(sh) = cv {
-        let (axis, lambda) = lobe.zonal();
-        sum.radiance += sh.convolve(axis, lambda);
-    }
-    let g = |d: Vec3| cv.map_or(Vec3::ZERO, |sh| sh.eval(d));
     let (nl, ne, nm) = (plan.lobe as f32, plan.env as f32, plan.emitters as f32);
     let env_pdf = |d: Vec3| match env {
         Some(e) if ne > 0.0 => e.pdf(d),
@@ -389,7 +363,7 @@ pub fn gather_lobe_mis<R: Into<Incident>>(
                 let dir = cap.sample(x1, x2);
                 let w = lobe.weight(dir);
                 if w > 0.0 {
-                    sum.radiance += (w * each) * (incident(dir).into().radiance - g(dir));
+                    sum.radiance += (w * each) * incident(dir).into().radiance;
                     traced += 1;
                 }
             }
@@ -421,7 +395,7 @@ pub fn gather_lobe_mis<R: Into<Incident>>(
             let hit = incident(dir).into();
             let w = scale.1 * weight / (nl * lobe.pdf(dir) + ne * pe + nm * emitter_pdf(&hit));
             if w.is_finite() && w > 0.0 {
-                sum.radiance += w * (hit.radiance - g(dir));
+                sum.radiance += w * hit.radiance;
                 traced += 1;
             }
         }
