@@ -13,6 +13,7 @@ use std::time::Instant;
 
 use glam::Vec3;
 
+use crate::cache::CacheLobe;
 use crate::preset::Preset;
 use crate::render::gather::fragment_radiance;
 use crate::render::metrics;
@@ -37,8 +38,10 @@ pub struct NoiseRun {
     pub ladder: Vec<(u32, f64)>,
     /// Share of the squared error held by the brightest 1% of covered pixels.
     pub top_percent_share: f64,
-    /// Share of the squared error by term: skin, hair diffuse, hair specular.
-    pub term_shares: [f64; 3],
+    /// Share of the squared error by term: skin, hair diffuse read from cache
+    /// nodes, hair diffuse shaded per hit (strands too short to cache), hair
+    /// specular.
+    pub term_shares: [f64; 4],
     pub gather_rays_per_pass: f64,
 }
 
@@ -71,23 +74,39 @@ impl NoiseRun {
     }
 }
 
-/// The look with only one term of the beauty left: 0 skin, 1 hair diffuse, 2 hair
-/// specular (the fragments' sums are the same, so each image is that term alone).
-fn term_look(look: &Look, term: usize) -> Look {
+/// The terms of the noise budget, in `NoiseRun::term_shares` order.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Term {
+    Skin,
+    DiffuseCached,
+    DiffusePerHit,
+    Specular,
+}
+
+const TERMS: [Term; 4] = [
+    Term::Skin,
+    Term::DiffuseCached,
+    Term::DiffusePerHit,
+    Term::Specular,
+];
+
+/// The look with only one term of the beauty left (the fragments' sums are the
+/// same, so each image is that term alone).
+fn term_look(look: &Look, term: Term) -> Look {
     let mut l = look.clone();
-    if term != 0 {
+    if term != Term::Skin {
         l.skin_color = Vec3::ZERO;
     }
-    if term != 1 {
+    if !matches!(term, Term::DiffuseCached | Term::DiffusePerHit) {
         l.hair_color = Vec3::ZERO;
     }
-    if term != 2 {
+    if term != Term::Specular {
         l.specular = 0.0;
     }
     l
 }
 
-fn term_image(renderer: &Renderer, look: &Look) -> Image {
+fn term_image(renderer: &Renderer, look: &Look, term: Term) -> Image {
     let scene = &renderer.scene;
     let Some((frame, layout, sums)) = renderer.shading_state() else {
         return Image::new(scene.camera.width, scene.camera.height);
@@ -99,6 +118,15 @@ fn term_image(renderer: &Renderer, look: &Look) -> Image {
                 .iter()
                 .zip(&sums[start..end])
                 .filter(|(f, _)| f.kind != FragmentKind::Background)
+                .filter(|(f, _)| {
+                    let cached = f.kind == FragmentKind::Strand
+                        && layout.is_cached(f.surface.strand, CacheLobe::Diffuse);
+                    match term {
+                        Term::DiffuseCached => cached,
+                        Term::DiffusePerHit => !cached,
+                        _ => true,
+                    }
+                })
                 .map(|(f, s)| fragment_radiance(scene, look, layout, f, s) * f.weight)
                 .sum()
         })
@@ -203,10 +231,10 @@ pub fn measure(
     if let Some(l) = light {
         settings.light = l;
     }
-    let looks = [0, 1, 2].map(|t| term_look(&look, t));
+    let looks = TERMS.map(|t| term_look(&look, t));
     // The beauty at each ladder point; the beauty, then each term, at the last.
     let mut at: Vec<Replicates> = vec![Replicates::default(); ladder_passes.len()];
-    let mut last: [Replicates; 4] = Default::default();
+    let mut last: [Replicates; 5] = Default::default();
     let mut mask = Vec::new();
     let mut pass_secs = Vec::new();
     let mut setup_secs = f64::INFINITY;
@@ -236,8 +264,8 @@ pub fn measure(
             at[slot].add(renderer.resolve());
             if pass == passes {
                 last[0].add(renderer.resolve());
-                for (k, l) in looks.iter().enumerate() {
-                    last[k + 1].add(&term_image(&renderer, l));
+                for (k, (l, t)) in looks.iter().zip(TERMS).enumerate() {
+                    last[k + 1].add(&term_image(&renderer, l, t));
                 }
             }
         }
@@ -258,7 +286,7 @@ pub fn measure(
     variances.sort_by(|a, b| b.total_cmp(a));
     let all: f64 = variances.iter().sum();
     let top: f64 = variances[..variances.len().div_ceil(100)].iter().sum();
-    let term_shares = [1, 2, 3].map(|k| {
+    let term_shares = [1, 2, 3, 4].map(|k| {
         let v: f64 = covered.iter().map(|&i| last[k].variance(i)).sum();
         if all > 0.0 {
             v / all
@@ -288,13 +316,13 @@ pub fn table(runs: &[NoiseRun]) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "| preset | s/pass | setup s | error·√pass | error at 1, 2, 4, … passes | brightest 1% | skin / hair diffuse / specular | to 5% | to 1% | rays/pass |"
+        "| preset | s/pass | setup s | error·√pass | error at 1, 2, 4, … passes | brightest 1% | skin / diffuse cached / diffuse per hit / specular | to 5% | to 1% | rays/pass |"
     );
     let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|");
     for r in runs {
         let _ = writeln!(
             out,
-            "| {} | {:.3} | {:.2} | {:.3} | {} | {:.1}% | {:.0}% / {:.0}% / {:.0}% | {:.1} s | {:.1} s | {:.2} M |",
+            "| {} | {:.3} | {:.2} | {:.3} | {} | {:.1}% | {:.0}% / {:.0}% / {:.0}% / {:.0}% | {:.1} s | {:.1} s | {:.2} M |",
             r.name,
             r.secs_per_pass,
             r.setup_secs,
@@ -308,6 +336,7 @@ pub fn table(runs: &[NoiseRun]) -> String {
             100.0 * r.term_shares[0],
             100.0 * r.term_shares[1],
             100.0 * r.term_shares[2],
+            100.0 * r.term_shares[3],
             r.secs_to(0.05),
             r.secs_to(0.01),
             r.gather_rays_per_pass / 1e6,

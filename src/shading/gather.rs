@@ -271,10 +271,11 @@ struct Split {
 
 /// Half the rays to the sun where it reaches the lobe (it carries most of the
 /// light where there is one, and its samples never miss it). Of the rest, a third
-/// (at least one) to the emitters where there are some, half of what remains to
-/// the environment's table where it holds light, the others to the lobe, which
-/// keeps at least one. A single ray goes to the sun or to the rest by a fair coin.
-fn split(n: u32, sun: bool, table: bool, emitters: bool) -> Split {
+/// (at least one) to the emitters where there are some; of what remains, the
+/// environment's table takes three quarters for a wide lobe and half for a narrow
+/// one (whose table rays mostly fall outside it and are not traced), the lobe the
+/// others, at least one. A single ray goes to the sun or to the rest by a fair coin.
+fn split(n: u32, sun: bool, table: bool, emitters: bool, wide: bool) -> Split {
     let sun_rays = match (sun, n) {
         (false, _) => 0,
         (true, 1) => 1,
@@ -286,7 +287,13 @@ fn split(n: u32, sun: bool, table: bool, emitters: bool) -> Split {
     } else {
         0
     };
-    let env = if table { (rest - emitter_rays) / 2 } else { 0 };
+    let shared = rest - emitter_rays;
+    let env = match (table, wide) {
+        (false, _) => 0,
+        (true, true) => (3 * shared / 4).max(1),
+        (true, false) => shared / 2,
+    };
+    let env = env.min(shared.saturating_sub(1));
     Split {
         sun: sun_rays,
         lobe: rest - emitter_rays - env,
@@ -294,6 +301,11 @@ fn split(n: u32, sun: bool, table: bool, emitters: bool) -> Split {
         emitters: emitter_rays,
     }
 }
+
+/// A lobe whose weight covers more than this solid angle (∫w' dω, sr) counts as
+/// wide: the cosine lobe (π) and diffuse shells (π² at β = 90°), not a 12°
+/// specular ring (~0.7).
+const WIDE_LOBE_SR: f64 = 1.5;
 
 /// As `gather_lobe`, with the light sampled too. The light is split by direction:
 /// the environment's sun cap (when it has one and it reaches the lobe) is
@@ -328,7 +340,13 @@ pub fn gather_lobe_mis<R: Into<Incident>>(
     }
     let env = lights.env.filter(|e| e.has_table());
     let sun = lights.env.and_then(|e| e.sun()).filter(|c| lobe.reaches(c));
-    let mut plan = split(n, sun.is_some(), env.is_some(), lights.emitters.is_some());
+    let mut plan = split(
+        n,
+        sun.is_some(),
+        env.is_some(),
+        lights.emitters.is_some(),
+        integral > WIDE_LOBE_SR,
+    );
     // A single ray: the sun's part or the rest's, each with chance ½ and counted twice.
     let mut scale = (1.0f32, 1.0f32);
     if sun.is_some() && n == 1 {
