@@ -523,7 +523,7 @@ fn run(cli: Cli) -> Result<(), Error> {
         } => {
             let mut runs = Vec::new();
             let steps: Vec<(&str, Option<furgather::render::LightSampling>)> = if ablation {
-                furgather::bench::noise::ablation_steps()
+                furgather::report::noise::ablation_steps()
                     .into_iter()
                     .map(|(name, l)| (name, Some(l)))
                     .collect()
@@ -534,7 +534,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 let mut p = Preset::load(std::path::Path::new(path))?;
                 apply_size(&mut p, &size)?;
                 for (step, light) in &steps {
-                    let mut run = furgather::bench::noise::measure(&p, noise_passes, *light)?;
+                    let mut run = furgather::report::noise::measure(&p, noise_passes, *light)?;
                     if !step.is_empty() {
                         run.name = format!("{} {step}", run.name);
                     }
@@ -545,7 +545,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                     runs.push(run);
                 }
             }
-            print!("{}", furgather::bench::noise::table(&runs));
+            print!("{}", furgather::report::noise::table(&runs));
             Ok(())
         }
         Command::Bench {

@@ -42,6 +42,10 @@ pub struct ReportArgs {
     /// Where references are kept between reports (default: the user's cache folder).
     #[arg(long)]
     reference_dir: Option<PathBuf>,
+    /// Passes of each of the noise section's renders of the preset's own
+    /// configuration (0 leaves the section out).
+    #[arg(long, default_value_t = 16)]
+    noise_passes: u32,
 }
 
 fn list<T>(
@@ -86,6 +90,7 @@ pub fn options(args: &ReportArgs, preset: &Preset, output: &Path) -> Result<Opti
         "positive integers",
     )?;
     o.converged_factor = args.converged_factor;
+    o.noise_passes = args.noise_passes;
     o.max_config_secs = args.max_secs;
     o.reference_frames = args.reference_frames;
     o.reference_spp = args.reference_spp;

@@ -125,6 +125,11 @@ fn the_report_on_the_default_preset_shows_error_falling_above_the_reference_nois
     assert!(stdout.contains("reference reused"), "{stdout}");
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(md.contains("reused from"), "{md}");
+    // The preset's own noise, with its budget and times to 5% and 1%.
+    assert!(
+        md.contains("## Noise of the preset's own configuration") && md.contains("brightest 1%"),
+        "{md}"
+    );
 }
 
 #[test]

@@ -1,8 +1,6 @@
 //! `furgather bench`: figures measured on this machine in one run, side by side, so
 //! ratios are meaningful on a shared, noisy machine. Not a test: nothing here asserts.
 
-pub mod noise;
-
 use std::fmt::Write;
 use std::time::Instant;
 

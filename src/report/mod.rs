@@ -7,6 +7,7 @@
 //! and the CSV carries that estimate beside the measured noise so the two can be
 //! checked against each other.
 
+pub mod noise;
 pub mod plot;
 pub mod reference;
 pub mod study;
@@ -37,6 +38,8 @@ pub struct Options {
     pub samplers: Vec<Sampler>,
     /// Where references are kept between reports.
     pub reference_dir: PathBuf,
+    /// Passes of the preset's own noise run (`noise::measure`); 0 leaves it out.
+    pub noise_passes: u32,
 }
 
 impl Options {
@@ -66,6 +69,7 @@ impl Options {
                 Sampler::Semicircle,
             ],
             reference_dir,
+            noise_passes: 16,
         }
     }
 
@@ -154,6 +158,9 @@ pub struct Report {
     pub scored_pixels: usize,
     pub runs: Vec<Run>,
     pub options: Options,
+    /// The preset's own configuration: noise per pass, its budget by term, and
+    /// times to 5% and 1% against its own converged image.
+    pub noise: Option<noise::NoiseRun>,
 }
 
 pub fn run(
@@ -233,7 +240,13 @@ pub fn run(
             },
         ));
     }
+    let noise = if options.noise_passes > 0 {
+        Some(noise::measure(preset, options.noise_passes, None)?)
+    } else {
+        None
+    };
     Ok(Report {
+        noise,
         preset_name: preset.file.name.clone(),
         width: scene.camera.width,
         height: scene.camera.height,
@@ -329,6 +342,15 @@ impl Report {
                 verdict(0, 2.0),
                 cell(2),
                 verdict(2, 30.0)
+            );
+        }
+        if let Some(n) = &self.noise {
+            let _ = writeln!(
+                out,
+                "\n## Noise of the preset's own configuration\n\n{} independent renders of {} passes (gather seeds apart): per-pixel luminance rRMSE of one render over the covered pixels, from their spread, which is its error against its own converged image; the share of that squared error held by the brightest 1% of pixels and by each term; times to 5% and 1% from the measured errors (1/√passes past the last).\n\n{}",
+                noise::REPLICATES,
+                n.passes,
+                noise::table(std::slice::from_ref(n))
             );
         }
         if self.preset_name == "paper" {
