@@ -140,9 +140,10 @@ fn term_image(renderer: &Renderer, look: &Look, term: Term) -> Image {
 
 /// The light-sampling steps `--ablation` measures, each added to the one before:
 /// none (the table of the whole environment, read at cell centres, for hair
-/// only; independent points), the table read at cell corners too, the sun split off, the skin's gather sampling the light, emitters sampled by
-/// area, low-discrepancy points.
-pub fn ablation_steps() -> [(&'static str, LightSampling); 6] {
+/// only; independent points), the table read at cell corners too, the sun split
+/// off, the skin's gather sampling the light, emitters sampled by area,
+/// low-discrepancy points; then each part left out of the whole, alone.
+pub fn ablation_steps() -> [(&'static str, LightSampling); 11] {
     let none = LightSampling {
         sun_split: false,
         skin: false,
@@ -163,6 +164,7 @@ pub fn ablation_steps() -> [(&'static str, LightSampling); 6] {
         emitters: true,
         ..skin
     };
+    let all = LightSampling::default();
     [
         ("hair env MIS only", none),
         ("+ table cell corners", corners),
@@ -170,6 +172,35 @@ pub fn ablation_steps() -> [(&'static str, LightSampling); 6] {
         ("+ skin MIS", skin),
         ("+ emitters by area", emitters),
         ("+ low discrepancy", LightSampling::default()),
+        (
+            "all but table corners",
+            LightSampling {
+                table_corners: false,
+                ..all
+            },
+        ),
+        (
+            "all but sun cap",
+            LightSampling {
+                sun_split: false,
+                ..all
+            },
+        ),
+        ("all but skin MIS", LightSampling { skin: false, ..all }),
+        (
+            "all but emitters",
+            LightSampling {
+                emitters: false,
+                ..all
+            },
+        ),
+        (
+            "all but low discrepancy",
+            LightSampling {
+                low_discrepancy: false,
+                ..all
+            },
+        ),
     ]
 }
 
