@@ -85,3 +85,46 @@ fn rho_must_be_finite_and_non_negative() {
         assert!(e.contains("look.density_rho"), "{e}");
     }
 }
+
+/// One straight isolated strand under a constant white environment, white hair,
+/// no specular: its own shadowing is already in the cone-shell weight, so every
+/// occlusion mode, true hair included, reads k_d = 1 on the strand, and every
+/// pixel (strand or background) reads 1 to rounding.
+#[test]
+fn an_isolated_strand_reads_one_in_a_white_furnace_in_every_mode() {
+    let mut p = Preset::from_toml(
+        "[skin]\nshape = \"sphere\"\n[fur]\nstrands = 10\n[camera]\nposition = [0, 0, 3]\nwidth = 48\nheight = 36\n\
+         [environment]\nkind = \"constant\"\ncolor = [1, 1, 1]\n\
+         [look]\nhair_color = [1, 1, 1]\nspecular = 0.0\n\
+         [cache]\nenabled = false\n\
+         [render]\nprimary = \"rays\"\nsamples_per_pixel = 2\npasses = 2\n",
+        "strand.toml",
+        None,
+    )
+    .unwrap();
+    p.file.fur.color_variation = 0.0;
+    let mut scene = p.scene().unwrap();
+    scene.skin = None;
+    let points: Vec<glam::Vec3> = (0..9)
+        .map(|i| glam::Vec3::new(-0.8 + 0.2 * i as f32, 0.05 * i as f32 - 0.2, 0.0))
+        .collect();
+    scene.fur = furgather::scene::fur::Fur::from_polylines(vec![(
+        points,
+        vec![0.03; 9],
+        glam::Vec3::Y,
+        glam::Vec3::ONE,
+    )]);
+    for mode in ["none", "skin", "volumetric", "combined", "true-hair"] {
+        let mut look = p.look();
+        look.occlusion = Occlusion::parse(mode).unwrap();
+        // ρ = 0: the volumetric model's coat is not there (one strand, no fur).
+        look.density_rho = 0.0;
+        let mut r = Renderer::new(scene.clone(), look, p.render_settings());
+        let img = r.render().clone();
+        let covered = r.coverage().pixels.iter().filter(|c| c.x > 0.5).count();
+        assert!(covered > 20, "{mode}: the strand covers {covered} pixels");
+        for c in &img.pixels {
+            assert!((c.x - 1.0).abs() < 1e-4, "{mode}: {c}");
+        }
+    }
+}

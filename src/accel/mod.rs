@@ -317,6 +317,22 @@ impl HairBvh {
                 .map_or(f32::INFINITY, |h| h.t)
         })
     }
+
+    /// As `occluded`, with the segments of strand `skip` left out.
+    fn occluded_except(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32, skip: u32) -> bool {
+        if self.cones.is_empty() {
+            return false;
+        }
+        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
+        !self.bvh.ray_traverse_miss(ray, |r, id| {
+            if self.segment_strand[id] == skip {
+                return f32::INFINITY;
+            }
+            self.cones[id]
+                .intersect(origin, dir, r.tmin, r.tmax)
+                .map_or(f32::INFINITY, |h| h.t)
+        })
+    }
 }
 
 /// Zero tangents (zero-length segments) take the nearest valid one along the strand;
@@ -480,6 +496,24 @@ impl SceneAccel {
         self.hair
             .as_ref()
             .is_some_and(|h| h.occluded(origin, dir, tmin, tmax))
+    }
+
+    /// As `hair_occluded`, ignoring the segments of strand `skip`.
+    pub fn hair_occluded_except(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        tmin: f32,
+        tmax: f32,
+        skip: Option<u32>,
+    ) -> bool {
+        match skip {
+            None => self.hair_occluded(origin, dir, tmin, tmax),
+            Some(strand) => self
+                .hair
+                .as_ref()
+                .is_some_and(|h| h.occluded_except(origin, dir, tmin, tmax, strand)),
+        }
     }
 
     /// Shading geometry of a hit along (origin, dir).

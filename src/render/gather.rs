@@ -79,6 +79,9 @@ struct CoatPoint {
     normal: Vec3,
     /// A plane the skin lies below, for rays that provably miss it.
     skin: SkinBound,
+    /// The strand the ray leaves from: true-hair occlusion ignores it, since the
+    /// cone-shell weight already holds the strand's own shadowing (MODEL.md §4).
+    strand: Option<u32>,
 }
 
 impl<'a> Lighting<'a> {
@@ -110,7 +113,11 @@ impl<'a> Lighting<'a> {
         {
             return dark;
         }
-        if occ.traces_hair() && self.accel.hair_occluded(origin, dir, 0.0, tmax) {
+        if occ.traces_hair()
+            && self
+                .accel
+                .hair_occluded_except(origin, dir, 0.0, tmax, coat.strand)
+        {
             return dark;
         }
         let v = if occ.volumetric() {
@@ -503,6 +510,7 @@ fn run_nodes(
                         height: node.t,
                         normal: coat_normal,
                         skin: ctx.accel.skin_plane(coat_normal),
+                        strand: Some(node.strand),
                     };
                     let shell = ConeShell::new(lobe, node.tangent, node.eye, blur);
                     let traced = gather_lobe_mis(
@@ -561,6 +569,7 @@ impl HitPoint<'_> {
             height: f.surface.strand_t,
             normal,
             skin: self.lighting.accel.skin_plane(normal),
+            strand: Some(f.surface.strand),
         };
         let blur = match lobe {
             Lobe::Diffuse => ctx.look.blur_diffuse_rad,
@@ -602,6 +611,7 @@ impl HitPoint<'_> {
             height: 0.0,
             normal,
             skin: SkinBound::NONE,
+            strand: None,
         };
         let lighting = self.lighting;
         let lights = if ctx.settings.light.skin {
