@@ -313,14 +313,16 @@ const WIDE_LOBE_SR: f64 = 1.5;
 /// lobe's samples, the table's and the emitters', each ray weighted
 /// w'/(n_l·p_l + n_e·p_e + n_m·p_m) (the balance heuristic, solid-angle
 /// densities; p_m read off the first emitter the ray meets), directions inside
-/// the cap counting nothing there. Both numerators are unbiased estimates of ∫w'VL over their parts,
-/// and the denominator is ∫w' itself (`GatherLobe::integral`), not its estimate:
+/// the cap counting nothing there. Both numerators are unbiased estimates of
+/// ∫w'VL over their parts, and the denominator is ∫w' itself
+/// (`GatherLobe::integral`), not its estimate:
 /// self-normalising would undo what the light samples buy (with a bright sun, the
 /// table's rays go to the sun and estimate ∫w' poorly, and the noisy denominator
 /// both adds noise and biases the ratio: measured +7% at 8 rays). Narrow shells
 /// keep the table's rays: most miss the shell and are not traced, and those that
 /// land find the glints. A lobe of no weight (a ring of zero width) keeps to its
-/// own rays, self-normalised; so does every lobe without an environment sampler.
+/// own rays, self-normalised; so does every lobe with no light to sample (no
+/// environment table, no emitters).
 /// A point sees the same split every pass: n, the lobe and the environment are
 /// fixed per point.
 pub fn gather_lobe_mis<R: Into<Incident>>(
