@@ -105,3 +105,46 @@ fn aovs_of_the_default_preset_are_in_range() {
     }
     assert!(stats.rays.ao > 0 && stats.plan.ao_rays_per_sample == 4);
 }
+
+/// `sunlit.toml` is the stiff case #25 asks for: a sun of angular radius ≤ 3° that
+/// carries ≥ 75% of the irradiance on an upward-facing surface. The sun's part in
+/// closed form (a cap wholly above the horizon: L_s·π sin² r·(s·Y)); the sky's by
+/// a midpoint quadrature over the upper hemisphere, the cap left out (it is 0.006
+/// sr, a few tenths of a percent of the sky's part).
+#[test]
+fn sunlit_preset_has_a_small_sun_with_most_of_the_light() {
+    let p = common::preset("sunlit.toml");
+    let e = &p.file.environment;
+    assert!(e.kind == "sky" && e.sun_angle_deg <= 3.0, "{e:?}");
+    let env = p.environment().unwrap();
+    let s = glam::Vec3::from(e.sun_direction).normalize();
+    let r = (e.sun_angle_deg as f64).to_radians();
+    assert!(
+        s.y as f64 > r.sin(),
+        "the sun's disc lies above the horizon"
+    );
+    let sun = e.sun_intensity as f64
+        * env.intensity as f64
+        * std::f64::consts::PI
+        * r.sin().powi(2)
+        * s.y as f64;
+    let lum = |c: glam::Vec3| 0.2126 * c.x as f64 + 0.7152 * c.y as f64 + 0.0722 * c.z as f64;
+    let (nt, np) = (1000, 2000);
+    let mut sky = 0.0f64;
+    for i in 0..nt {
+        let th = std::f64::consts::FRAC_PI_2 * (i as f64 + 0.5) / nt as f64;
+        for j in 0..np {
+            let ph = std::f64::consts::TAU * (j as f64 + 0.5) / np as f64;
+            let d = glam::DVec3::new(th.sin() * ph.cos(), th.cos(), th.sin() * ph.sin()).as_vec3();
+            if (d.dot(s) as f64) < r.cos() {
+                sky += lum(env.radiance(d)) * th.cos() * th.sin();
+            }
+        }
+    }
+    sky *= std::f64::consts::FRAC_PI_2 / nt as f64 * std::f64::consts::TAU / np as f64;
+    let share = sun / (sun + sky);
+    assert!(
+        share >= 0.75,
+        "the sun holds {share:.3} of the irradiance (sky {sky:.3}, sun {sun:.3})"
+    );
+}
