@@ -87,10 +87,6 @@ pub struct EnvSampler {
     rows: Vec<f32>,
     /// Per-row column CDFs (width + 1 entries each).
     columns: Vec<f32>,
-    /// Guide tables of `rows` (height entries) and of each row's CDF (width
-    /// each): where the search for ξ ∈ [k/n, (k+1)/n) starts (`pick_guided`).
-    row_guide: Vec<u32>,
-    column_guide: Vec<u32>,
     /// Density over the unit (u, v) square of each cell.
     density: Vec<f32>,
 }
@@ -175,8 +171,6 @@ impl EnvSampler {
                 height: 1,
                 rows: vec![0.0, 1.0],
                 columns: vec![0.0, 1.0],
-                row_guide: vec![0],
-                column_guide: vec![0],
                 density: vec![0.0],
             }),
             (None, None) => None,
@@ -290,10 +284,6 @@ impl EnvSampler {
         for y in 0..height {
             columns[y * (width + 1) + width] = 1.0;
         }
-        let row_guide = guide(&rows);
-        let column_guide = (0..height)
-            .flat_map(|y| guide(&columns[y * (width + 1)..(y + 1) * (width + 1)]))
-            .collect();
         Some(Self {
             sun: None,
             sun_share: 0.0,
@@ -301,18 +291,15 @@ impl EnvSampler {
             height,
             rows,
             columns,
-            row_guide,
-            column_guide,
             density,
         })
     }
 
     /// A direction and its solid-angle density from (ξ1, ξ2) in [0, 1)².
     pub fn sample(&self, xi1: f32, xi2: f32) -> (Vec3, f32) {
-        let (y, fy) = pick_guided(&self.rows, &self.row_guide, xi1);
+        let (y, fy) = pick(&self.rows, xi1);
         let cdf = &self.columns[y * (self.width + 1)..(y + 1) * (self.width + 1)];
-        let guide = &self.column_guide[y * self.width..(y + 1) * self.width];
-        let (x, fx) = pick_guided(cdf, guide, xi2);
+        let (x, fx) = pick(cdf, xi2);
         let u = (x as f32 + fx) / self.width as f32;
         let v = (y as f32 + fy) / self.height as f32;
         let dir = uv_to_direction(u.min(1.0 - f32::EPSILON), v);
@@ -430,55 +417,14 @@ pub fn find_sun(width: usize, height: usize, radiance: impl Fn(Vec3) -> Vec3) ->
 }
 
 /// The interval of `cdf` holding ξ and ξ's fraction across it (cells of zero mass
-/// are never returned), by binary search: the reference `pick_guided` must match.
-#[cfg(test)]
+/// are never returned).
 fn pick(cdf: &[f32], xi: f32) -> (usize, f32) {
     let n = cdf.len() - 1;
     // First index whose CDF exceeds ξ, less one.
     let i = cdf.partition_point(|&c| c <= xi).clamp(1, n) - 1;
-    fraction(cdf, i, xi)
-}
-
-fn fraction(cdf: &[f32], i: usize, xi: f32) -> (usize, f32) {
     let (lo, hi) = (cdf[i], cdf[i + 1]);
     let f = if hi > lo { (xi - lo) / (hi - lo) } else { 0.5 };
     (i, f.clamp(0.0, 1.0))
-}
-
-/// For a CDF of n intervals, the interval holding k/n for each k < n (Chen and
-/// Asau's guide table): a search for ξ starts there, a step or two from its
-/// interval, where a binary search took log₂ n dependent, unpredictable steps
-/// (a third of a gather pass on paper.toml went to it).
-fn guide(cdf: &[f32]) -> Vec<u32> {
-    let n = cdf.len() - 1;
-    let mut out = Vec::with_capacity(n);
-    let mut i = 0usize;
-    for k in 0..n {
-        let x = k as f32 / n as f32;
-        while i + 1 < n && cdf[i + 1] <= x {
-            i += 1;
-        }
-        out.push(i as u32);
-    }
-    out
-}
-
-/// `pick` through a guide table: the same interval, found from where the guide
-/// says it starts. Walks back while the start's CDF exceeds ξ (rounding of k/n)
-/// and forward past every interval that ends at or below ξ, so it returns the
-/// first interval with cdf[i] ≤ ξ < cdf[i + 1], as the binary search does.
-#[inline]
-fn pick_guided(cdf: &[f32], guide: &[u32], xi: f32) -> (usize, f32) {
-    let n = cdf.len() - 1;
-    let k = ((xi * n as f32) as usize).min(n - 1);
-    let mut i = guide[k] as usize;
-    while i > 0 && cdf[i] > xi {
-        i -= 1;
-    }
-    while i + 1 < n && cdf[i + 1] <= xi {
-        i += 1;
-    }
-    fraction(cdf, i, xi)
 }
 
 #[cfg(test)]
@@ -495,25 +441,6 @@ mod tests {
         } else {
             base
         }
-    }
-
-    /// ∫ f dω over the sphere by the midpoint rule on an n × n grid uniform in
-    /// (y, φ) (equal-area cells).
-    fn sphere_quadrature(n: usize, f: impl Fn(Vec3) -> f64) -> f64 {
-        let mut quad = 0.0f64;
-        for j in 0..n {
-            let y = 1.0 - 2.0 * (j as f64 + 0.5) / n as f64;
-            let r = (1.0 - y * y).sqrt();
-            for i in 0..n {
-                let phi = std::f64::consts::TAU * (i as f64 + 0.5) / n as f64;
-                quad += f(Vec3::new(
-                    (r * phi.sin()) as f32,
-                    y as f32,
-                    (-r * phi.cos()) as f32,
-                ));
-            }
-        }
-        quad * 4.0 * std::f64::consts::PI / (n * n) as f64
     }
 
     /// χ² of samples against the table they come from: bins of 4×4 cells, so each
@@ -587,7 +514,18 @@ mod tests {
         }
         let mean = sum / n as f64;
         let se = ((sum2 / n as f64 - mean * mean) / n as f64).sqrt();
-        let quad = sphere_quadrature(2000, |d| luminance(sunny(d)) as f64);
+        let (gu, gz) = (2000usize, 2000usize);
+        let mut quad = 0.0f64;
+        for j in 0..gz {
+            let y = 1.0 - 2.0 * (j as f64 + 0.5) / gz as f64;
+            let r = (1.0 - y * y).sqrt();
+            for i in 0..gu {
+                let phi = std::f64::consts::TAU * (i as f64 + 0.5) / gu as f64;
+                let d = Vec3::new((r * phi.sin()) as f32, y as f32, (-r * phi.cos()) as f32);
+                quad += luminance(sunny(d)) as f64;
+            }
+        }
+        quad *= 4.0 * std::f64::consts::PI / (gu * gz) as f64;
         assert!(
             (mean - quad).abs() < 5.0 * se + 1e-3 * quad,
             "{mean} ± {se} vs {quad}"
@@ -703,47 +641,23 @@ mod tests {
         let nf = n as f64;
         let mean = rest / nf + sun / nf;
         let var = (rest2 / nf - (rest / nf).powi(2)) / nf + (sun2 / nf - (sun / nf).powi(2)) / nf;
-        let quad = sphere_quadrature(4000, |d| luminance(sunny(d)) as f64);
+        let (gu, gz) = (4000usize, 4000usize);
+        let mut quad = 0.0f64;
+        for j in 0..gz {
+            let y = 1.0 - 2.0 * (j as f64 + 0.5) / gz as f64;
+            let r = (1.0 - y * y).sqrt();
+            for i in 0..gu {
+                let phi = std::f64::consts::TAU * (i as f64 + 0.5) / gu as f64;
+                let d = Vec3::new((r * phi.sin()) as f32, y as f32, (-r * phi.cos()) as f32);
+                quad += luminance(sunny(d)) as f64;
+            }
+        }
+        quad *= 4.0 * std::f64::consts::PI / (gu * gz) as f64;
         assert!(
             (mean - quad).abs() < 5.0 * var.sqrt() + 2e-3 * quad,
             "{mean} ± {} vs {quad}",
             var.sqrt()
         );
-    }
-
-    /// The guided search returns the binary search's interval and fraction, bit
-    /// for bit, for random ξ, for ξ on and beside every CDF entry, and over CDFs
-    /// with runs of empty intervals (a black band, a split cap).
-    #[test]
-    fn guided_pick_is_the_binary_search() {
-        let s = EnvSampler::from_fn_split(64, 32, sunny, Some(SunCap::new(Vec3::Y, 0.6).unwrap()))
-            .unwrap();
-        let mut rng = Rng::new(17);
-        let mut cdfs: Vec<(&[f32], &[u32])> = vec![(&s.rows, &s.row_guide)];
-        for y in 0..s.height {
-            cdfs.push((
-                &s.columns[y * (s.width + 1)..(y + 1) * (s.width + 1)],
-                &s.column_guide[y * s.width..(y + 1) * s.width],
-            ));
-        }
-        let sparse = [0.0f32, 0.0, 0.0, 0.25, 0.25, 0.25, 0.9, 1.0, 1.0];
-        let sparse_guide = guide(&sparse);
-        cdfs.push((&sparse, &sparse_guide));
-        for (cdf, g) in cdfs {
-            let mut xs: Vec<f32> = (0..200).map(|_| rng.next_f32()).collect();
-            for &c in cdf {
-                xs.extend([
-                    c,
-                    f32::from_bits(c.to_bits().saturating_sub(1)),
-                    c.next_up(),
-                ]);
-            }
-            for x in xs.into_iter().filter(|x| (0.0..1.0).contains(x)) {
-                let (a, fa) = pick(cdf, x);
-                let (b, fb) = pick_guided(cdf, g, x);
-                assert_eq!((a, fa.to_bits()), (b, fb.to_bits()), "ξ {x} over {cdf:?}");
-            }
-        }
     }
 
     #[test]
