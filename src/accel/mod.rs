@@ -307,25 +307,24 @@ impl HairBvh {
     }
 
     fn occluded(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
-        if self.cones.is_empty() {
-            return false;
-        }
-        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
-        !self.bvh.ray_traverse_miss(ray, |r, id| {
-            self.cones[id]
-                .intersect(origin, dir, r.tmin, r.tmax)
-                .map_or(f32::INFINITY, |h| h.t)
-        })
+        self.occluded_except(origin, dir, tmin, tmax, None)
     }
 
-    /// As `occluded`, with the segments of strand `skip` left out.
-    fn occluded_except(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32, skip: u32) -> bool {
+    /// As `occluded`, with the segments of strand `skip` (if any) left out.
+    fn occluded_except(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        tmin: f32,
+        tmax: f32,
+        skip: Option<u32>,
+    ) -> bool {
         if self.cones.is_empty() {
             return false;
         }
         let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
         !self.bvh.ray_traverse_miss(ray, |r, id| {
-            if self.segment_strand[id] == skip {
+            if Some(self.segment_strand[id]) == skip {
                 return f32::INFINITY;
             }
             self.cones[id]
@@ -507,13 +506,9 @@ impl SceneAccel {
         tmax: f32,
         skip: Option<u32>,
     ) -> bool {
-        match skip {
-            None => self.hair_occluded(origin, dir, tmin, tmax),
-            Some(strand) => self
-                .hair
-                .as_ref()
-                .is_some_and(|h| h.occluded_except(origin, dir, tmin, tmax, strand)),
-        }
+        self.hair
+            .as_ref()
+            .is_some_and(|h| h.occluded_except(origin, dir, tmin, tmax, skip))
     }
 
     /// Shading geometry of a hit along (origin, dir).

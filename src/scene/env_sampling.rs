@@ -119,7 +119,8 @@ impl EnvSampler {
         let sun = if split {
             env.sun_cap()
                 .or_else(|| find_sun(WIDTH, HEIGHT, radiance))
-                .filter(|cap| cap_share(WIDTH, HEIGHT, &radiance, cap) >= MIN_SUN_SHARE)
+                .map(|cap| (cap, cap_share(WIDTH, HEIGHT, &radiance, &cap)))
+                .filter(|(_, share)| *share >= MIN_SUN_SHARE)
         } else {
             None
         };
@@ -139,6 +140,7 @@ impl EnvSampler {
         radiance: impl Fn(Vec3) -> Vec3,
         sun: Option<SunCap>,
     ) -> Option<Self> {
+        let sun = sun.map(|cap| (cap, cap_share(width, height, &radiance, &cap)));
         Self::from_fn_with(width, height, radiance, sun, true)
     }
 
@@ -146,9 +148,11 @@ impl EnvSampler {
         width: usize,
         height: usize,
         radiance: impl Fn(Vec3) -> Vec3,
-        sun: Option<SunCap>,
+        sun_and_share: Option<(SunCap, f32)>,
         corners: bool,
     ) -> Option<Self> {
+        let sun = sun_and_share.map(|(cap, _)| cap);
+        let sun_share = sun_and_share.map_or(0.0, |(_, share)| share);
         let mut table = Self::table(width, height, corners, |d| {
             if sun.is_some_and(|s| s.contains(d)) {
                 Vec3::ZERO
@@ -156,7 +160,6 @@ impl EnvSampler {
                 radiance(d)
             }
         });
-        let sun_share = sun.map_or(0.0, |cap| cap_share(width, height, &radiance, &cap));
         match (&mut table, sun) {
             (Some(t), _) => {
                 t.sun = sun;
