@@ -18,7 +18,10 @@ fn small_preset() -> furgather::Preset {
 }
 
 fn harness(compare: bool) -> Harness<'static, ViewerApp> {
-    let preset = small_preset();
+    harness_with(small_preset(), compare)
+}
+
+fn harness_with(preset: furgather::Preset, compare: bool) -> Harness<'static, ViewerApp> {
     // The app's own repaint requests go to a context of their own: the harness
     // steps frames itself.
     let mut app = ViewerApp::new(&egui::Context::default(), preset);
@@ -111,6 +114,77 @@ fn save_as_writes_a_preset_that_loads_back_equal() {
     let loaded = furgather::Preset::load(&path).unwrap();
     assert_eq!(loaded.file, h.state().preset.file);
     assert_eq!(loaded.file.look.blur_specular_deg, 17.0);
+}
+
+/// Saves the viewer's preset through "save as" into `dir`, renders the saved file
+/// with the command-line renderer from yet another working folder, and checks the
+/// image bits against the viewer's own frame.
+fn save_as_then_render_headless(mut h: Harness<'static, ViewerApp>, dir: &std::path::Path) {
+    h.get_by_role_and_label(Role::Slider, "β_s specular blur °")
+        .set_value_accesskit(17.0);
+    h.run_steps(2);
+    let path = dir.join("look.toml");
+    h.state_mut().save_as_path = path.display().to_string();
+    h.get_by_role_and_label(Role::Button, "save as")
+        .click_accesskit();
+    h.run_steps(2);
+    assert!(!h.state().unsaved(), "{}", h.state().message);
+    settle(&mut h, 2);
+    let pane = h.state().snapshot.panes[0].clone();
+    assert_eq!(pane.passes, 2);
+
+    let cwd = tempfile::tempdir().unwrap();
+    let out = cwd.path().join("out.png");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_furgather"))
+        .current_dir(cwd.path())
+        .arg("render")
+        .arg(&path)
+        .arg("-o")
+        .arg(&out)
+        .args(["--passes", "2"])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "render of the saved preset failed: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let png = image::open(&out).unwrap().to_rgba8();
+    assert_eq!(
+        [png.width() as usize, png.height() as usize],
+        [pane.width, pane.height]
+    );
+    assert!(
+        png.as_raw() == &*pane.rgba,
+        "the saved preset renders differently from the viewer's frame"
+    );
+}
+
+#[test]
+fn saved_preset_renders_headless_from_another_folder() {
+    // A folder outside the repository, two levels from the temporary root, so that
+    // `../assets/city.exr` cannot resolve by accident.
+    let root = tempfile::tempdir().unwrap();
+    let dir = root.path().join("shots").join("sq010");
+    std::fs::create_dir_all(&dir).unwrap();
+    save_as_then_render_headless(harness(false), &dir);
+    let text = std::fs::read_to_string(dir.join("look.toml")).unwrap();
+    // The shipped preset's comments survive, and only the edited value changed.
+    assert!(
+        text.contains("# Paths are relative to this file's folder."),
+        "{text}"
+    );
+    assert!(text.contains("blur_specular_deg = 17.0"), "{text}");
+}
+
+#[test]
+fn the_embedded_default_saved_anywhere_renders_headless() {
+    let mut p = furgather::Preset::embedded_default().unwrap();
+    common::shrink(&mut p, 120, 2);
+    p.file.fur.strands = Some(8000);
+    let root = tempfile::tempdir().unwrap();
+    save_as_then_render_headless(harness_with(p, false), root.path());
+    assert!(root.path().join("city.exr").exists());
 }
 
 #[test]

@@ -173,12 +173,17 @@ impl ViewerApp {
     }
 
     pub fn save_to(&mut self, path: PathBuf) {
-        match self.preset.save(&path) {
-            Ok(()) => {
+        match self.preset.save_as(&path) {
+            Ok(saved) => {
                 self.message = format!("saved {}", path.display());
+                for asset in &saved.assets_written {
+                    self.message += &format!(" and {}", asset.display());
+                }
+                // The saved preset's paths are rebased onto its folder; the worker's
+                // copy resolves the same files from the old one, so nothing rebuilds.
+                self.preset = saved.preset;
                 self.saved = self.preset.file.clone();
                 self.save_as_path = path.display().to_string();
-                // Paths inside the preset stay relative to where it was loaded from.
                 self.path = Some(path);
             }
             Err(e) => self.message = format!("not saved: {e}"),

@@ -19,10 +19,13 @@ use crate::scene::{
 use crate::shading::sampling::Sampler;
 use crate::shading::{Look, Model, Occlusion};
 
-pub const DEFAULT_PRESET_TOML: &str = include_str!("../presets/default.toml");
+mod save;
+pub use save::Saved;
+
+pub const DEFAULT_PRESET_TOML: &str = include_str!("../../presets/default.toml");
 const DEFAULT_PRESET_NAME: &str = "<embedded default preset>";
 /// Assets the embedded default preset can use without files on disk.
-const EMBEDDED_ASSETS: &[(&str, &[u8])] = &[("city.exr", include_bytes!("../assets/city.exr"))];
+const EMBEDDED_ASSETS: &[(&str, &[u8])] = &[("city.exr", include_bytes!("../../assets/city.exr"))];
 
 #[derive(Debug, thiserror::Error)]
 pub enum PresetError {
@@ -314,6 +317,8 @@ pub struct Preset {
     pub base_dir: Option<PathBuf>,
     /// How errors name this preset.
     pub origin: String,
+    /// The text it was parsed from: saving edits it, so comments and key order survive.
+    pub source: Option<String>,
 }
 
 // Limits that keep a typo from asking for terabytes.
@@ -351,6 +356,7 @@ impl Preset {
             file,
             base_dir,
             origin: origin.to_string(),
+            source: Some(text.to_string()),
         };
         preset.validate()?;
         Ok(preset)
@@ -358,14 +364,6 @@ impl Preset {
 
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(&self.file).unwrap_or_default()
-    }
-
-    /// Writes the preset atomically (temporary file, then rename).
-    pub fn save(&self, path: &Path) -> Result<(), PresetError> {
-        crate::io::write_atomically(path, self.to_toml().as_bytes()).map_err(|e| PresetError::Io {
-            file: path.display().to_string(),
-            message: e.to_string(),
-        })
     }
 
     fn invalid(
@@ -1035,9 +1033,10 @@ mod tests {
         let path = dir.path().join("p.toml");
         let mut p = Preset::embedded_default().unwrap();
         p.file.look.specular = 0.33;
-        p.save(&path).unwrap();
+        let saved = p.save_as(&path).unwrap();
         let back = Preset::load(&path).unwrap();
-        assert_eq!(back.file, p.file);
+        assert_eq!(back.file, saved.preset.file);
+        assert_eq!(back.file.look.specular, 0.33);
     }
 
     #[test]
