@@ -254,3 +254,57 @@ fn a_colour_change_after_convergence_shows_at_once_without_new_rays() {
     );
     assert!(after.rgba != before.rgba);
 }
+
+#[test]
+fn a_density_change_regrows_the_fur_and_matches_the_headless_render() {
+    let mut h = harness(false);
+    settle(&mut h, 2);
+    let before = h.state().snapshot.panes[0].rgba.clone();
+    h.get_by_role_and_label(Role::Slider, "strands")
+        .set_value_accesskit(12000.0);
+    h.run_steps(2);
+    assert_eq!(h.state().preset.file.fur.strands, Some(12000));
+    assert!(h.state().unsaved());
+    settle(&mut h, 2);
+    let pane = h.state().snapshot.panes[0].clone();
+    let inv = pane.invalidation;
+    assert!(inv.primary && inv.diffuse && inv.specular, "{inv:?}");
+    assert!(
+        pane.rgba != before,
+        "the image did not change with the groom"
+    );
+    let mut p = h.state().preset.clone();
+    p.file.render.passes = 2;
+    let (img, _) = common::render(&p, furgather::Aov::Beauty);
+    let rgba: Vec<u8> = img
+        .to_srgb8(p.file.render.exposure_stops, true)
+        .chunks_exact(3)
+        .flat_map(|c| [c[0], c[1], c[2], 255])
+        .collect();
+    assert!(
+        rgba == *pane.rgba,
+        "the regrown pane differs from a headless render of the edited preset"
+    );
+}
+
+#[test]
+fn the_groom_panel_lists_every_groom_control() {
+    let h = harness(false);
+    for label in [
+        "strands",
+        "length",
+        "length variation",
+        "root radius",
+        "tip radius",
+        "segments",
+        "bend",
+        "curl radius",
+        "curl turns",
+        "jitter °",
+        "colour variation",
+    ] {
+        h.get_by_role_and_label(Role::Slider, label);
+    }
+    h.get_by_label("bend direction");
+    h.get_by_label("seed");
+}

@@ -12,7 +12,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use crate::preset::{Preset, PresetFile};
-use crate::shading::{Look, Occlusion};
+use crate::shading::Occlusion;
 use worker::{Params, Snapshot, Worker};
 
 /// True when a window can be opened (an X11 or Wayland display is set).
@@ -105,6 +105,9 @@ pub struct ViewerApp {
 }
 
 impl ViewerApp {
+    /// The panes the viewer opens with: skin, volumetric and combined.
+    pub const DEFAULT_COMPARE: [bool; 5] = [true, true, true, false, false];
+
     pub fn new(ctx: &egui::Context, preset: Preset) -> Self {
         let path = preset
             .base_dir
@@ -119,7 +122,7 @@ impl ViewerApp {
             path,
             saved,
             compare: true,
-            compare_modes: [true, true, true, false, false],
+            compare_modes: Self::DEFAULT_COMPARE,
             max_passes: 256,
             message: String::new(),
             worker: {
@@ -160,6 +163,7 @@ impl ViewerApp {
             camera: self.preset.camera(),
             modes: self.modes(),
             max_passes: self.max_passes,
+            groom: self.preset.file.fur.clone(),
         }
     }
 
@@ -306,6 +310,7 @@ impl ViewerApp {
         let ctx = ui.ctx().clone();
         self.upload(&ctx);
         let before = self.params();
+        let file_before = self.preset.file.clone();
         egui::Panel::left("controls")
             .resizable(false)
             .default_size(300.0)
@@ -314,6 +319,8 @@ impl ViewerApp {
                     panels::preset_ui(ui, self);
                     ui.separator();
                     panels::look_ui(ui, &mut self.preset);
+                    ui.separator();
+                    panels::groom_ui(ui, &mut self.preset);
                     ui.separator();
                     panels::cache_ui(ui, &mut self.preset);
                     ui.separator();
@@ -330,6 +337,14 @@ impl ViewerApp {
         egui::CentralPanel::default().show(ui, |ui| {
             panels::viewport_ui(ui, self);
         });
+        if self.preset.file != file_before {
+            // An edit the preset refuses (a zero bend direction, too many strands
+            // for the skin) is undone and named; the look stays as it was.
+            if let Err(e) = self.preset.validate() {
+                self.message = format!("not applied: {e}");
+                self.preset.file = file_before;
+            }
+        }
         if self.params() != before {
             self.post();
         }
@@ -353,6 +368,7 @@ impl Params {
             camera: p.camera(),
             modes: vec![p.look().occlusion],
             max_passes: 256,
+            groom: p.file.fur.clone(),
         }
     }
 }
@@ -397,6 +413,7 @@ impl eframe::App for ViewerApp {
 /// the time from a β_s change to the first updated full-resolution image, over
 /// `trials` changes (each after the pane has refined for two passes).
 pub fn bench_beta_change(preset: Preset, trials: u32) -> Result<String, String> {
+    let mut report = bench_opening(&preset)?;
     let mut params = Params::default_for(&preset);
     params.max_passes = 2;
     let worker = Worker::start(preset.clone(), params.clone(), || {});
@@ -421,18 +438,29 @@ pub fn bench_beta_change(preset: Preset, trials: u32) -> Result<String, String> 
         v.sort_by(f64::total_cmp);
         (1e3 * v[v.len() / 2], 1e3 * v[v.len() - 1])
     };
-    let mut report = String::new();
-    type SetBlur = fn(&mut Look, f32);
-    let lobes: [(&str, SetBlur); 2] = [
-        ("beta_s", |l, deg| l.blur_specular_rad = deg.to_radians()),
-        ("beta_d", |l, deg| {
-            l.blur_diffuse_rad = (60.0 + deg).to_radians()
+    let mut first_line = String::new();
+    type Change = fn(&mut Params, u32);
+    let changes: [(&str, Change); 3] = [
+        ("beta_s", |p, k| {
+            p.look.blur_specular_rad = (8.0 + 3.0 * (k % 5) as f32).to_radians()
+        }),
+        ("beta_d", |p, k| {
+            p.look.blur_diffuse_rad = (68.0 + 3.0 * (k % 5) as f32).to_radians()
+        }),
+        // The groom's density: the fur regrows, and visibility and every sum with it.
+        ("density", |p, k| {
+            let step = 1.0 + 0.02 * (1 + k % 5) as f32;
+            match (&mut p.groom.strands, &mut p.groom.density) {
+                (_, Some(d)) => *d *= step,
+                (Some(n), None) => *n = (*n as f32 * step).round() as u32,
+                (None, None) => {}
+            }
         }),
     ];
-    for (name, set) in lobes {
+    for (name, change) in changes {
         let (mut preview, mut full) = (Vec::new(), Vec::new());
         for k in 0..trials.max(1) {
-            set(&mut params.look, 8.0 + 3.0 * (k % 5) as f32);
+            change(&mut params, k);
             let t = Instant::now();
             worker.post(&params);
             wait(worker.generation(), 0)?;
@@ -443,9 +471,9 @@ pub fn bench_beta_change(preset: Preset, trials: u32) -> Result<String, String> 
         }
         let snapshot = worker.snapshot();
         let pane = snapshot.panes.first().ok_or("no pane rendered")?;
-        if report.is_empty() {
-            report = format!(
-                "viewer, {}x{} px, occlusion {}: first image after {first:.3} s (BVHs, primary, one pass)\n",
+        if first_line.is_empty() {
+            first_line = format!(
+                "viewer, {}x{} px, occlusion {}: two passes after {first:.3} s (BVHs, primary, two passes)\n",
                 pane.width,
                 pane.height,
                 pane.mode.name(),
@@ -464,5 +492,46 @@ pub fn bench_beta_change(preset: Preset, trials: u32) -> Result<String, String> 
             inv.primary,
         );
     }
-    Ok(report)
+    Ok(first_line + &report)
+}
+
+/// Opening the viewer as a user does: the three panes it starts with, from a cold
+/// worker (scene, BVHs, primary) to a first image in every pane, and to the first
+/// full pass in every pane.
+fn bench_opening(preset: &Preset) -> Result<String, String> {
+    let mut params = Params::default_for(preset);
+    params.modes = PANE_MODES
+        .iter()
+        .zip(ViewerApp::DEFAULT_COMPARE)
+        .filter(|(_, on)| *on)
+        .map(|(m, _)| *m)
+        .collect();
+    params.max_passes = 1;
+    let t = Instant::now();
+    let worker = Worker::start(preset.clone(), params.clone(), || {});
+    let (mut first, mut full) = (None, None);
+    while full.is_none() {
+        let s = worker.snapshot();
+        if let Some(e) = s.error {
+            return Err(e);
+        }
+        let all = s.panes.len() == params.modes.len();
+        if all && first.is_none() {
+            first = Some(t.elapsed().as_secs_f64());
+        }
+        if all && s.panes.iter().all(|p| p.passes >= 1) {
+            full = Some(t.elapsed().as_secs_f64());
+        }
+        if t.elapsed().as_secs_f64() > 600.0 {
+            return Err("the render worker stopped answering".into());
+        }
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    Ok(format!(
+        "viewer opened on {} panes ({}): first image in every pane after {:.0} ms, first full pass in every pane after {:.0} ms\n",
+        params.modes.len(),
+        params.modes.iter().map(|m| m.name()).collect::<Vec<_>>().join(", "),
+        1e3 * first.unwrap_or(f64::NAN),
+        1e3 * full.unwrap_or(f64::NAN),
+    ))
 }

@@ -118,6 +118,77 @@ fn colour_ui(ui: &mut egui::Ui, rgb: &mut [f32; 3], label: &str) {
     });
 }
 
+/// The groom: how many strands and how they grow. A change regrows the fur.
+pub fn groom_ui(ui: &mut egui::Ui, preset: &mut Preset) {
+    ui.strong("groom");
+    let f = &mut preset.file.fur;
+    if let Some(file) = &f.hair_file {
+        ui.label(format!("strands read from {file}: not grown here"));
+        return;
+    }
+    match (&mut f.strands, &mut f.density) {
+        (_, Some(d)) => {
+            ui.add(
+                egui::Slider::new(d, 10.0..=200_000.0)
+                    .logarithmic(true)
+                    .text("density strands / unit²"),
+            );
+        }
+        (n, None) => {
+            let mut count = n.unwrap_or(0);
+            if ui
+                .add(
+                    egui::Slider::new(&mut count, 0..=1_000_000)
+                        .logarithmic(true)
+                        .text("strands"),
+                )
+                .changed()
+            {
+                *n = Some(count);
+            }
+        }
+    }
+    ui.add(
+        egui::Slider::new(&mut f.length, 0.005..=2.0)
+            .logarithmic(true)
+            .text("length"),
+    );
+    ui.add(egui::Slider::new(&mut f.length_variation, 0.0..=1.0).text("length variation"));
+    ui.add(
+        egui::Slider::new(&mut f.root_radius, 0.0001..=0.05)
+            .logarithmic(true)
+            .text("root radius"),
+    );
+    ui.add(
+        egui::Slider::new(&mut f.tip_radius, 0.0..=0.05)
+            .logarithmic(true)
+            .text("tip radius"),
+    );
+    ui.add(egui::Slider::new(&mut f.segments, 1..=32).text("segments"));
+    ui.add(egui::Slider::new(&mut f.bend, 0.0..=1.0).text("bend"));
+    ui.horizontal(|ui| {
+        let d = &mut f.bend_direction;
+        for (v, axis) in d.iter_mut().zip(["x", "y", "z"]) {
+            ui.add(
+                egui::DragValue::new(v)
+                    .speed(0.02)
+                    .range(-1.0..=1.0)
+                    .prefix(format!("{axis} ")),
+            );
+        }
+        ui.label("bend direction");
+    });
+    ui.add(egui::Slider::new(&mut f.curl_radius, 0.0..=0.1).text("curl radius"));
+    ui.add(egui::Slider::new(&mut f.curl_turns, 0.0..=20.0).text("curl turns"));
+    ui.add(egui::Slider::new(&mut f.jitter_deg, 0.0..=90.0).text("jitter °"));
+    ui.add(egui::Slider::new(&mut f.color_variation, 0.0..=1.0).text("colour variation"));
+    ui.horizontal(|ui| {
+        let label = ui.label("seed");
+        ui.add(egui::DragValue::new(&mut f.seed).speed(1.0))
+            .labelled_by(label.id);
+    });
+}
+
 /// Cache densities, lattices, on/off.
 pub fn cache_ui(ui: &mut egui::Ui, preset: &mut Preset) {
     ui.strong("reflection cache");

@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Instant;
 
-use crate::preset::Preset;
+use crate::preset::{FurSection, Preset};
 use crate::render::metrics::PassVariance;
 use crate::render::{Invalidation, RenderSettings, Renderer};
 use crate::scene::{Camera, Scene};
@@ -75,6 +75,8 @@ pub struct Params {
     pub modes: Vec<Occlusion>,
     /// Passes after which a pane stops refining.
     pub max_passes: u32,
+    /// The groom the fur is grown from: a change regrows it.
+    pub groom: FurSection,
 }
 
 /// One pane's latest image, ready to upload.
@@ -260,6 +262,8 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
     let mut first_update: Option<f64> = None;
     let mut history: Vec<(f64, f64)> = Vec::new();
     let mut error: Option<String> = None;
+    // The preset the scene was built from, and the groom its fur was grown with.
+    let mut grower: Option<Preset> = None;
     loop {
         // Take what the UI posted; sleep while everything has converged.
         let (generation, new_scene) = {
@@ -299,6 +303,26 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                     error = Some(e.to_string());
                 }
             }
+            grower = Some(*preset);
+        }
+        let mut regrown = false;
+        if let (Some(base), Some(g)) = (scene.as_mut(), grower.as_mut()) {
+            if g.file.fur != p.groom {
+                regrown = true;
+                g.file.fur = p.groom.clone();
+                match g.fur(base.skin.as_ref()) {
+                    Ok(fur) => {
+                        error = None;
+                        for pane in &mut panes {
+                            pane.invalidation = pane.renderer.set_fur(fur.clone());
+                            pane.variance.reset();
+                            pane.coverage.clear();
+                        }
+                        base.fur = fur;
+                    }
+                    Err(e) => error = Some(e.to_string()),
+                }
+            }
         }
         let Some(base) = scene.as_ref() else {
             publish(lock, generation, &mut [], &p, 0.0, None, &[], error.clone());
@@ -310,7 +334,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
             changed_at = Instant::now();
             first_update = None;
             history.clear();
-            apply(&mut panes, base, &p);
+            apply(&mut panes, base, &p, regrown);
             // Show the change at once, pane by pane: a re-resolve when no sums were
             // reset (a colour), else a one-ray look at the new β or ρ at full
             // resolution while the full pass runs.
@@ -331,7 +355,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                     pane.renderer.resolve();
                     true
                 } else {
-                    // New visibility (camera, new pane): nothing to show before a pass.
+                    // Nothing gathers (another model or output): a pass shows it.
                     false
                 };
                 if shows {
@@ -400,7 +424,8 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
 
 /// Brings the panes to `p`: keeps a pane per mode that stays, updates it in place
 /// (invalidating only what changed), builds panes for new modes.
-fn apply(panes: &mut Vec<Pane>, scene: &Scene, p: &Params) {
+/// `regrown`: the panes' fur was just replaced, which already threw everything away.
+fn apply(panes: &mut Vec<Pane>, scene: &Scene, p: &Params, regrown: bool) {
     let mut kept: Vec<Pane> = Vec::new();
     for &mode in &p.modes {
         let look = pane_look(&p.look, mode);
@@ -411,7 +436,10 @@ fn apply(panes: &mut Vec<Pane>, scene: &Scene, p: &Params) {
                     pane.renderer.set_camera(p.camera.clone());
                     pane.coverage.clear();
                 }
-                pane.invalidation = pane.renderer.update(look, p.settings.clone());
+                let inv = pane.renderer.update(look, p.settings.clone());
+                if !regrown {
+                    pane.invalidation = inv;
+                }
                 // Pass-to-pass differences across a change are not noise.
                 if pane.invalidation.image {
                     pane.variance.reset();

@@ -512,6 +512,25 @@ impl Renderer {
         self.reset_primary();
     }
 
+    /// Replaces the fur (a regrown groom): the hair BVH is rebuilt only if the plan
+    /// traces hair, and primary visibility and everything after it are redone; the
+    /// skin and object BVHs and the environment's table stay.
+    pub fn set_fur(&mut self, fur: crate::scene::Fur) -> Invalidation {
+        self.scene.fur = fur;
+        self.accel.hair = None;
+        self.stats.plan = Plan::new(&self.scene, &self.look, &self.settings);
+        self.build_missing_bvhs();
+        self.reset_primary();
+        Invalidation {
+            primary: true,
+            layout: true,
+            diffuse: true,
+            specular: true,
+            image: true,
+            carried_nodes: 0,
+        }
+    }
+
     fn reset_primary(&mut self) {
         if let Some(frame) = self.primary.take() {
             self.spare_fragments = frame.fragments;
@@ -710,8 +729,15 @@ impl Renderer {
         self.ensure_layout();
         let gathering = self.gathers();
         self.ensure_skin_bounds();
-        if !gathering || self.behind == 0 || self.sums.is_empty() {
+        // A frame no pass has run on yet (new visibility, a regrown groom) previews
+        // too: every point is behind the first pass's goal.
+        let fresh = self.passes_done == 0 && self.pass_goal == 0;
+        let n = self.primary.as_ref().map_or(0, |f| f.fragments.len());
+        if !gathering || n == 0 || (self.behind == 0 && !fresh) {
             return None;
+        }
+        if self.sums.len() != n {
+            self.sums = vec![gather::FragmentSums::default(); n];
         }
         // A pass writes only the sums of the hits shaded at the hit and of the cache
         // nodes: those are saved, into buffers kept from the last preview (a fresh
