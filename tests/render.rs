@@ -187,3 +187,33 @@ fn skin_bounds_are_built_only_for_frames_whose_gather_rays_meet_the_skin() {
         stats.timings_secs
     );
 }
+
+/// A renderer whose environment (or fur) is replaced renders the same bits as one
+/// built on the new scene: nothing the old one gathered survives.
+#[test]
+fn replacing_the_environment_or_the_fur_renders_as_a_fresh_renderer() {
+    let mut p = common::preset("default.toml");
+    common::shrink(&mut p, 96, 2);
+    p.file.fur.strands = Some(5000);
+    p.file.render.passes = 2;
+    let mut r = Renderer::new(p.scene().unwrap(), p.look(), p.render_settings());
+    r.render();
+    let mut q = p.clone();
+    q.file.environment.map = Some("../assets/forest.exr".into());
+    q.file.environment.rotation_deg = 40.0;
+    r.set_environment(q.environment().unwrap());
+    let (fresh, _) = common::render(&q, Aov::Beauty);
+    let replaced = r.render().clone();
+    assert!(
+        fresh.pixels == replaced.pixels,
+        "a new environment renders differently from a fresh renderer"
+    );
+    q.file.fur.strands = Some(7000);
+    let skin = q.skin().unwrap();
+    r.set_fur(q.fur(skin.as_ref()).unwrap());
+    let (fresh, _) = common::render(&q, Aov::Beauty);
+    assert!(
+        fresh.pixels == r.render().pixels,
+        "a regrown fur renders differently from a fresh renderer"
+    );
+}

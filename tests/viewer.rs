@@ -274,7 +274,9 @@ fn a_density_change_regrows_the_fur_and_matches_the_headless_render() {
         "the image did not change with the groom"
     );
     let mut p = h.state().preset.clone();
-    p.file.render.passes = 2;
+    // A change that lands mid-pass leaves the goal where that pass had it: the
+    // pane may be a pass ahead of the count waited for.
+    p.file.render.passes = pane.passes;
     let (img, _) = common::render(&p, furgather::Aov::Beauty);
     let rgba: Vec<u8> = img
         .to_srgb8(p.file.render.exposure_stops, true)
@@ -307,4 +309,195 @@ fn the_groom_panel_lists_every_groom_control() {
     }
     h.get_by_label("bend direction");
     h.get_by_label("seed");
+}
+
+#[test]
+fn undo_and_redo_step_over_slider_changes_by_button_and_shortcut() {
+    let mut h = harness(false);
+    let start = h.state().preset.file.look.blur_specular_deg;
+    h.get_by_role_and_label(Role::Slider, "β_s specular blur °")
+        .set_value_accesskit(25.0);
+    h.run_steps(2);
+    h.get_by_role_and_label(Role::Slider, "ρ density exponent")
+        .set_value_accesskit(5.0);
+    h.run_steps(2);
+    h.get_by_role_and_label(Role::Button, "undo")
+        .click_accesskit();
+    h.run_steps(2);
+    assert_eq!(h.state().preset.file.look.density_rho, 2.0);
+    assert_eq!(h.state().preset.file.look.blur_specular_deg, 25.0);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run_steps(2);
+    assert_eq!(h.state().preset.file.look.blur_specular_deg, start);
+    assert!(!h.state().unsaved());
+    h.key_press_modifiers(
+        egui::Modifiers::COMMAND | egui::Modifiers::SHIFT,
+        egui::Key::Z,
+    );
+    h.run_steps(2);
+    assert_eq!(h.state().preset.file.look.blur_specular_deg, 25.0);
+    h.get_by_role_and_label(Role::Button, "redo")
+        .click_accesskit();
+    h.run_steps(2);
+    assert_eq!(h.state().preset.file.look.density_rho, 5.0);
+    // The worker follows the undone state like any other edit.
+    settle(&mut h, 1);
+    assert_eq!(h.state().params().look.density_rho, 5.0);
+}
+
+#[test]
+fn save_as_asks_before_replacing_a_file_and_ctrl_s_saves() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("taken.toml");
+    std::fs::write(&path, "someone's notes").unwrap();
+    let mut h = harness(false);
+    h.get_by_role_and_label(Role::Slider, "k_s specular")
+        .set_value_accesskit(0.3);
+    h.run_steps(2);
+    h.state_mut().save_as_path = path.display().to_string();
+    h.get_by_role_and_label(Role::Button, "save as")
+        .click_accesskit();
+    h.run_steps(2);
+    h.get_by_label_contains("Replace it?");
+    h.get_by_role_and_label(Role::Button, "cancel")
+        .click_accesskit();
+    h.run_steps(2);
+    assert_eq!(std::fs::read_to_string(&path).unwrap(), "someone's notes");
+    assert!(h.state().unsaved());
+    // Ctrl+Shift+S is save as, and asks the same.
+    h.key_press_modifiers(
+        egui::Modifiers::COMMAND | egui::Modifiers::SHIFT,
+        egui::Key::S,
+    );
+    h.run_steps(2);
+    h.get_by_role_and_label(Role::Button, "replace")
+        .click_accesskit();
+    h.run_steps(2);
+    assert!(!h.state().unsaved(), "{}", h.state().message);
+    assert_eq!(
+        furgather::Preset::load(&path).unwrap().file.look.specular,
+        0.3
+    );
+    // Ctrl+S writes to the file now open, without asking.
+    h.get_by_role_and_label(Role::Slider, "k_s specular")
+        .set_value_accesskit(0.4);
+    h.run_steps(2);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::S);
+    h.run_steps(2);
+    assert!(!h.state().unsaved(), "{}", h.state().message);
+    assert_eq!(
+        furgather::Preset::load(&path).unwrap().file.look.specular,
+        0.4
+    );
+}
+
+#[test]
+fn an_environment_rotation_keeps_visibility_and_matches_the_headless_render() {
+    let mut h = harness(false);
+    settle(&mut h, 2);
+    h.get_by_role_and_label(Role::Slider, "environment rotation °")
+        .set_value_accesskit(75.0);
+    h.run_steps(2);
+    settle(&mut h, 2);
+    let pane = h.state().snapshot.panes[0].clone();
+    let inv = pane.invalidation;
+    assert!(inv.diffuse && inv.specular && !inv.primary, "{inv:?}");
+    let mut p = h.state().preset.clone();
+    assert_eq!(p.file.environment.rotation_deg, 75.0);
+    // A change that lands mid-pass leaves the goal where that pass had it: the
+    // pane may be a pass ahead of the count waited for.
+    p.file.render.passes = pane.passes;
+    let (img, _) = common::render(&p, furgather::Aov::Beauty);
+    let rgba: Vec<u8> = img
+        .to_srgb8(p.file.render.exposure_stops, true)
+        .chunks_exact(3)
+        .flat_map(|c| [c[0], c[1], c[2], 255])
+        .collect();
+    assert!(
+        rgba == *pane.rgba,
+        "the rotated pane differs from a headless render of the edited preset"
+    );
+}
+
+#[test]
+fn field_of_view_reset_camera_exposure_and_save_image() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = harness(false);
+    settle(&mut h, 1);
+    let opened = h.state().preset.file.camera.clone();
+    h.get_by_role_and_label(Role::Slider, "field of view °")
+        .set_value_accesskit(50.0);
+    h.run_steps(2);
+    panels_orbit(&mut h);
+    assert_eq!(h.state().preset.file.camera.fov_deg, 50.0);
+    assert_ne!(h.state().preset.file.camera.position, opened.position);
+    h.get_by_role_and_label(Role::Button, "reset camera")
+        .click_accesskit();
+    h.run_steps(2);
+    assert_eq!(h.state().preset.file.camera, opened);
+    h.get_by_role_and_label(Role::Slider, "exposure stops")
+        .set_value_accesskit(1.5);
+    h.run_steps(2);
+    assert_eq!(h.state().preset.file.render.exposure_stops, 1.5);
+    settle(&mut h, 1);
+    let out = dir.path().join("shot.png");
+    h.state_mut().image_path = out.display().to_string();
+    h.get_by_role_and_label(Role::Button, "save image")
+        .click_accesskit();
+    h.run_steps(2);
+    let png = image::open(&out).unwrap().to_rgba8();
+    let pane = &h.state().snapshot.panes[0];
+    assert_eq!(
+        [png.width() as usize, png.height() as usize],
+        [pane.width, pane.height]
+    );
+    // A path that cannot be written says so and loses nothing.
+    h.state_mut().image_path = dir.path().join("no/such/dir/x.png").display().to_string();
+    h.get_by_role_and_label(Role::Button, "save image")
+        .click_accesskit();
+    h.run_steps(2);
+    assert!(
+        h.state().message.starts_with("not saved"),
+        "{}",
+        h.state().message
+    );
+    assert!(out.exists());
+}
+
+/// Orbits the camera as a drag would.
+fn panels_orbit(h: &mut Harness<'static, ViewerApp>) {
+    furgather::app::panels::orbit(&mut h.state_mut().preset, 20.0, 0.0, 1.0);
+    h.run_steps(2);
+}
+
+#[test]
+fn another_environment_map_is_read_and_matches_the_headless_render() {
+    let mut h = harness(false);
+    settle(&mut h, 1);
+    // The map list shows the maps beside the current one.
+    h.get_by_role_and_label(Role::ComboBox, "environment map")
+        .click_accesskit();
+    h.run_steps(2);
+    h.get_by_label("forest.exr").click_accesskit();
+    h.run_steps(2);
+    assert_eq!(
+        h.state().preset.file.environment.map.as_deref(),
+        Some("../assets/forest.exr")
+    );
+    settle(&mut h, 2);
+    let pane = h.state().snapshot.panes[0].clone();
+    let mut p = h.state().preset.clone();
+    // A change that lands mid-pass leaves the goal where that pass had it: the
+    // pane may be a pass ahead of the count waited for.
+    p.file.render.passes = pane.passes;
+    let (img, _) = common::render(&p, furgather::Aov::Beauty);
+    let rgba: Vec<u8> = img
+        .to_srgb8(p.file.render.exposure_stops, true)
+        .chunks_exact(3)
+        .flat_map(|c| [c[0], c[1], c[2], 255])
+        .collect();
+    assert!(
+        rgba == *pane.rgba,
+        "the pane under forest.exr differs from `render`"
+    );
 }

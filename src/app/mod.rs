@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
-use crate::preset::{Preset, PresetFile};
+use crate::preset::{CameraSection, Preset, PresetFile};
 use crate::shading::Occlusion;
 use worker::{Params, Snapshot, Worker};
 
@@ -102,6 +102,69 @@ pub struct ViewerApp {
     pub frame_secs: Vec<f64>,
     /// Whole-frame CPU seconds as eframe reports them, newest last.
     pub frame_cpu_secs: Vec<f64>,
+    /// Edits to undo and redo.
+    pub history: History,
+    /// A save-as that would replace an existing file, waiting for the user's word.
+    pub confirm_overwrite: Option<PathBuf>,
+    /// The camera as the preset was opened ("reset camera" goes back to it).
+    pub camera_opened: CameraSection,
+    /// Where "save image" writes pane 0's image.
+    pub image_path: String,
+}
+
+/// Undo and redo over preset edits. An edit is committed once no pointer button
+/// is held, so one slider drag (or one orbit) is one step.
+#[derive(Clone, Debug, Default)]
+pub struct History {
+    pub undo: Vec<PresetFile>,
+    pub redo: Vec<PresetFile>,
+    /// The state the last step ended in.
+    committed: PresetFile,
+}
+
+/// Steps of undo kept.
+const UNDO_STEPS: usize = 200;
+
+impl History {
+    fn new(file: &PresetFile) -> Self {
+        Self {
+            undo: Vec::new(),
+            redo: Vec::new(),
+            committed: file.clone(),
+        }
+    }
+
+    /// Records `file` as a step if it differs from the last one.
+    fn commit(&mut self, file: &PresetFile) {
+        if *file != self.committed {
+            let before = std::mem::replace(&mut self.committed, file.clone());
+            self.undo.push(before);
+            if self.undo.len() > UNDO_STEPS {
+                self.undo.remove(0);
+            }
+            self.redo.clear();
+        }
+    }
+
+    fn undo(&mut self, file: &mut PresetFile) -> bool {
+        self.commit(file);
+        let Some(previous) = self.undo.pop() else {
+            return false;
+        };
+        self.redo.push(std::mem::replace(file, previous));
+        self.committed = file.clone();
+        true
+    }
+
+    fn redo(&mut self, file: &mut PresetFile) -> bool {
+        self.commit(file);
+        let Some(next) = self.redo.pop() else {
+            return false;
+        };
+        self.undo.push(std::mem::replace(file, next));
+        self.committed = file.clone();
+        true
+    }
 }
 
 impl ViewerApp {
@@ -114,6 +177,8 @@ impl ViewerApp {
             .as_ref()
             .map(|_| PathBuf::from(&preset.origin));
         let saved = preset.file.clone();
+        let history = History::new(&preset.file);
+        let camera_opened = preset.file.camera.clone();
         let app = Self {
             save_as_path: path
                 .as_ref()
@@ -137,6 +202,10 @@ impl ViewerApp {
             screenshot: None,
             frame_secs: Vec::new(),
             frame_cpu_secs: Vec::new(),
+            history,
+            confirm_overwrite: None,
+            camera_opened,
+            image_path: "render.png".into(),
         };
         app.post();
         app
@@ -164,6 +233,7 @@ impl ViewerApp {
             modes: self.modes(),
             max_passes: self.max_passes,
             groom: self.preset.file.fur.clone(),
+            environment: self.preset.file.environment.clone(),
         }
     }
 
@@ -194,9 +264,61 @@ impl ViewerApp {
         }
     }
 
+    /// Save as, asking first where it would replace a file other than the preset's own.
+    pub fn request_save_as(&mut self, path: PathBuf) {
+        if path.exists() && self.path.as_ref() != Some(&path) {
+            self.confirm_overwrite = Some(path);
+        } else {
+            self.save_to(path);
+        }
+    }
+
+    pub fn undo(&mut self) {
+        if !self.history.undo(&mut self.preset.file) {
+            self.message = "nothing to undo".into();
+        }
+    }
+
+    pub fn redo(&mut self) {
+        if !self.history.redo(&mut self.preset.file) {
+            self.message = "nothing to redo".into();
+        }
+    }
+
+    /// Writes the first pane's image as shown (sRGB, exposure applied) to `path`
+    /// (PNG), atomically.
+    pub fn save_image(&mut self, path: PathBuf) {
+        let Some(pane) = self.snapshot.panes.first() else {
+            self.message = "not saved: no image yet".into();
+            return;
+        };
+        let mut png = Vec::new();
+        let encoded = image::codecs::png::PngEncoder::new(&mut png);
+        let result = image::ImageEncoder::write_image(
+            encoded,
+            &pane.rgba,
+            pane.width as u32,
+            pane.height as u32,
+            image::ExtendedColorType::Rgba8,
+        )
+        .map_err(|e| e.to_string())
+        .and_then(|()| crate::io::write_atomically(&path, &png).map_err(|e| e.to_string()));
+        self.message = match result {
+            Ok(()) => format!(
+                "saved {} ({} passes, {})",
+                path.display(),
+                pane.passes,
+                pane.mode.name()
+            ),
+            Err(e) => format!("not saved: {}: {e}", path.display()),
+        };
+    }
+
     pub fn open(&mut self, path: PathBuf) {
         match Preset::load(&path) {
             Ok(p) => {
+                self.history = History::new(&p.file);
+                self.camera_opened = p.file.camera.clone();
                 self.saved = p.file.clone();
                 self.preset = p;
                 self.path = Some(path.clone());
@@ -309,6 +431,7 @@ impl ViewerApp {
         let started = Instant::now();
         let ctx = ui.ctx().clone();
         self.upload(&ctx);
+        self.shortcuts(&ctx);
         let before = self.params();
         let file_before = self.preset.file.clone();
         egui::Panel::left("controls")
@@ -321,6 +444,8 @@ impl ViewerApp {
                     panels::look_ui(ui, &mut self.preset);
                     ui.separator();
                     panels::groom_ui(ui, &mut self.preset);
+                    ui.separator();
+                    panels::view_ui(ui, self);
                     ui.separator();
                     panels::cache_ui(ui, &mut self.preset);
                     ui.separator();
@@ -345,6 +470,10 @@ impl ViewerApp {
                 self.preset.file = file_before;
             }
         }
+        panels::confirm_overwrite_ui(&ctx, self);
+        if !ctx.input(|i| i.pointer.any_down()) {
+            self.history.commit(&self.preset.file);
+        }
         if self.params() != before {
             self.post();
         }
@@ -360,6 +489,35 @@ impl ViewerApp {
     }
 }
 
+impl ViewerApp {
+    /// Ctrl+S save, Ctrl+Shift+S save as, Ctrl+Z undo, Ctrl+Shift+Z (or Ctrl+Y)
+    /// redo. The more specific shortcut is matched first: egui ignores an extra
+    /// Shift when matching.
+    fn shortcuts(&mut self, ctx: &egui::Context) {
+        use egui::{Key, KeyboardShortcut, Modifiers};
+        let shift = Modifiers::COMMAND | Modifiers::SHIFT;
+        let pressed = |m: Modifiers, k: Key| {
+            ctx.input_mut(|i| i.consume_shortcut(&KeyboardShortcut::new(m, k)))
+        };
+        if pressed(shift, Key::S) {
+            let p = PathBuf::from(self.save_as_path.trim());
+            self.request_save_as(p);
+        } else if pressed(Modifiers::COMMAND, Key::S) {
+            match self.path.clone() {
+                Some(p) => self.save_to(p),
+                None => {
+                    self.message = "not saved: the embedded default has no file; use save as".into()
+                }
+            }
+        }
+        if pressed(shift, Key::Z) || pressed(Modifiers::COMMAND, Key::Y) {
+            self.redo();
+        } else if pressed(Modifiers::COMMAND, Key::Z) {
+            self.undo();
+        }
+    }
+}
+
 impl Params {
     fn default_for(p: &Preset) -> Self {
         Params {
@@ -369,6 +527,7 @@ impl Params {
             modes: vec![p.look().occlusion],
             max_passes: 256,
             groom: p.file.fur.clone(),
+            environment: p.file.environment.clone(),
         }
     }
 }

@@ -48,7 +48,21 @@ pub fn preset_ui(ui: &mut egui::Ui, app: &mut ViewerApp) {
         }
         if ui.button("save as").clicked() {
             let p = std::path::PathBuf::from(app.save_as_path.trim());
-            app.save_to(p);
+            app.request_save_as(p);
+        }
+        if ui
+            .add_enabled(!app.history.undo.is_empty(), egui::Button::new("undo"))
+            .on_hover_text("Ctrl+Z")
+            .clicked()
+        {
+            app.undo();
+        }
+        if ui
+            .add_enabled(!app.history.redo.is_empty(), egui::Button::new("redo"))
+            .on_hover_text("Ctrl+Shift+Z")
+            .clicked()
+        {
+            app.redo();
         }
     });
     ui.add(
@@ -116,6 +130,121 @@ fn colour_ui(ui: &mut egui::Ui, rgb: &mut [f32; 3], label: &str) {
         }
         ui.label(label);
     });
+}
+
+/// Asks before a save-as replaces a file (a window over the viewer).
+pub fn confirm_overwrite_ui(ctx: &egui::Context, app: &mut ViewerApp) {
+    let Some(path) = app.confirm_overwrite.clone() else {
+        return;
+    };
+    egui::Window::new("replace file?")
+        .collapsible(false)
+        .resizable(false)
+        .anchor(egui::Align2::CENTER_CENTER, [0.0, 0.0])
+        .show(ctx, |ui| {
+            ui.label(format!("{} exists. Replace it?", path.display()));
+            ui.horizontal(|ui| {
+                if ui.button("replace").clicked() {
+                    app.confirm_overwrite = None;
+                    app.save_to(path.clone());
+                }
+                if ui.button("cancel").clicked() {
+                    app.confirm_overwrite = None;
+                    app.message = format!("not saved: {} kept", path.display());
+                }
+            });
+        });
+}
+
+/// Exposure, the environment (map, rotation, intensity), field of view, camera
+/// reset, and saving the shown image.
+pub fn view_ui(ui: &mut egui::Ui, app: &mut ViewerApp) {
+    ui.strong("view and light");
+    let f = &mut app.preset.file;
+    ui.add(egui::Slider::new(&mut f.render.exposure_stops, -8.0..=8.0).text("exposure stops"));
+    let e = &mut f.environment;
+    if e.kind == "map" {
+        let maps = sibling_maps(&app.preset);
+        let e = &mut app.preset.file.environment;
+        let current = e.map.clone().unwrap_or_default();
+        egui::ComboBox::from_label("environment map")
+            .selected_text(
+                std::path::Path::new(&current)
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
+            )
+            .show_ui(ui, |ui| {
+                for rel in maps {
+                    let name = std::path::Path::new(&rel)
+                        .file_name()
+                        .map(|n| n.to_string_lossy().into_owned())
+                        .unwrap_or_default();
+                    ui.selectable_value(&mut e.map, Some(rel.clone()), name);
+                }
+            });
+    }
+    let f = &mut app.preset.file;
+    let e = &mut f.environment;
+    ui.add(egui::Slider::new(&mut e.rotation_deg, -180.0..=180.0).text("environment rotation °"));
+    ui.add(
+        egui::Slider::new(&mut e.intensity, 0.01..=16.0)
+            .logarithmic(true)
+            .text("environment intensity"),
+    );
+    ui.add(egui::Slider::new(&mut f.camera.fov_deg, 5.0..=120.0).text("field of view °"));
+    if ui.button("reset camera").clicked() {
+        let c = &mut app.preset.file.camera;
+        let opened = &app.camera_opened;
+        c.position = opened.position;
+        c.target = opened.target;
+        c.up = opened.up;
+        c.fov_deg = opened.fov_deg;
+    }
+    ui.horizontal(|ui| {
+        if ui.button("save image").clicked() {
+            let p = std::path::PathBuf::from(app.image_path.trim());
+            app.save_image(p);
+        }
+        let label = ui.label("image path");
+        ui.add(egui::TextEdit::singleline(&mut app.image_path).id_salt("image path"))
+            .labelled_by(label.id);
+    });
+}
+
+/// The environment maps beside the preset's current one (same folder), as paths
+/// the preset can hold.
+fn sibling_maps(preset: &Preset) -> Vec<String> {
+    let Some(rel) = preset.file.environment.map.as_deref() else {
+        return Vec::new();
+    };
+    let Some(base) = preset.base_dir.as_ref() else {
+        return vec![rel.to_string()];
+    };
+    let rel_dir = std::path::Path::new(rel)
+        .parent()
+        .map(|p| p.to_path_buf())
+        .unwrap_or_default();
+    let mut v: Vec<String> = std::fs::read_dir(base.join(&rel_dir))
+        .map(|d| {
+            d.filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| {
+                    p.extension().is_some_and(|e| {
+                        e.eq_ignore_ascii_case("exr") || e.eq_ignore_ascii_case("hdr")
+                    })
+                })
+                .filter_map(|p| {
+                    let name = p.file_name()?.to_string_lossy().into_owned();
+                    Some(rel_dir.join(name).to_string_lossy().replace('\\', "/"))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    if !v.iter().any(|m| m == rel) {
+        v.insert(0, rel.to_string());
+    }
+    v
 }
 
 /// The groom: how many strands and how they grow. A change regrows the fur.

@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Instant;
 
-use crate::preset::{FurSection, Preset};
+use crate::preset::{EnvironmentSection, FurSection, Preset};
 use crate::render::metrics::PassVariance;
 use crate::render::{Invalidation, RenderSettings, Renderer};
 use crate::scene::{Camera, Scene};
@@ -77,6 +77,8 @@ pub struct Params {
     pub max_passes: u32,
     /// The groom the fur is grown from: a change regrows it.
     pub groom: FurSection,
+    /// The environment: a change rebuilds its sampling table and restarts the sums.
+    pub environment: EnvironmentSection,
 }
 
 /// One pane's latest image, ready to upload.
@@ -323,6 +325,39 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                     Err(e) => error = Some(e.to_string()),
                 }
             }
+            if g.file.environment != p.environment {
+                // A rotation or an intensity keeps the loaded map; anything else
+                // (another map, sky colours) reads it again.
+                let only_placement = EnvironmentSection {
+                    rotation_deg: g.file.environment.rotation_deg,
+                    intensity: g.file.environment.intensity,
+                    ..p.environment.clone()
+                } == g.file.environment;
+                g.file.environment = p.environment.clone();
+                let env = if only_placement {
+                    let mut env = base.environment.clone();
+                    env.rotation_rad = p.environment.rotation_deg.to_radians();
+                    env.intensity = p.environment.intensity;
+                    Ok(env)
+                } else {
+                    g.environment()
+                };
+                match env {
+                    Ok(env) => {
+                        error = None;
+                        for pane in &mut panes {
+                            let inv = pane.renderer.set_environment(env.clone());
+                            if !regrown {
+                                pane.invalidation = inv;
+                            }
+                            pane.variance.reset();
+                        }
+                        base.environment = env;
+                        regrown = true;
+                    }
+                    Err(e) => error = Some(e.to_string()),
+                }
+            }
         }
         let Some(base) = scene.as_ref() else {
             publish(lock, generation, &mut [], &p, 0.0, None, &[], error.clone());
@@ -424,7 +459,8 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
 
 /// Brings the panes to `p`: keeps a pane per mode that stays, updates it in place
 /// (invalidating only what changed), builds panes for new modes.
-/// `regrown`: the panes' fur was just replaced, which already threw everything away.
+/// `regrown`: the panes' fur or environment was just replaced, which already threw
+/// away what the change makes stale.
 fn apply(panes: &mut Vec<Pane>, scene: &Scene, p: &Params, regrown: bool) {
     let mut kept: Vec<Pane> = Vec::new();
     for &mode in &p.modes {

@@ -531,6 +531,35 @@ impl Renderer {
         }
     }
 
+    /// Replaces the environment (another map, a rotation, an intensity): its
+    /// sampling table is rebuilt and every gathered sum restarts; visibility, the
+    /// cache layout and the BVHs stay.
+    pub fn set_environment(&mut self, environment: crate::scene::Environment) -> Invalidation {
+        self.scene.environment = environment;
+        self.accel.env = None;
+        self.stats.plan = Plan::new(&self.scene, &self.look, &self.settings);
+        self.build_missing_bvhs();
+        for lobe in CacheLobe::BOTH {
+            self.reset_lobe(lobe);
+        }
+        if let Some(layout) = &self.layout {
+            self.stats.plan.cache = Some(layout.summary());
+        }
+        self.background.clear();
+        self.behind = u64::MAX;
+        self.passes_done = 0;
+        self.stats.passes = 0;
+        self.image = None;
+        Invalidation {
+            primary: false,
+            layout: false,
+            diffuse: true,
+            specular: true,
+            image: true,
+            carried_nodes: 0,
+        }
+    }
+
     fn reset_primary(&mut self) {
         if let Some(frame) = self.primary.take() {
             self.spare_fragments = frame.fragments;
