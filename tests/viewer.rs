@@ -501,3 +501,140 @@ fn another_environment_map_is_read_and_matches_the_headless_render() {
         "the pane under forest.exr differs from `render`"
     );
 }
+
+#[test]
+fn a_target_error_stops_refining_and_every_pane_plots_its_error() {
+    let mut h = harness(true);
+    h.state_mut().max_passes = 64;
+    h.run_steps(1);
+    h.get_by_role_and_label(Role::CheckBox, "stop at est. error")
+        .click_accesskit();
+    h.run_steps(2);
+    h.get_by_role_and_label(Role::Slider, "target error")
+        .set_value_accesskit(15.0);
+    h.run_steps(2);
+    assert_eq!(h.state().target_error_pct, Some(15.0));
+    let t = std::time::Instant::now();
+    loop {
+        h.run_steps(1);
+        if h.state().snapshot.idle || t.elapsed().as_secs() > 120 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let panes = &h.state().snapshot.panes;
+    assert!(h.state().snapshot.idle, "the panes did not stop");
+    for p in panes {
+        let e = p.estimated_error.unwrap();
+        assert!(
+            p.passes >= 4 && p.passes < 64,
+            "{}: {} passes",
+            p.mode.name(),
+            p.passes
+        );
+        assert!(e <= 0.15, "{}: stopped at {e}", p.mode.name());
+        assert!(
+            !p.error_history.is_empty(),
+            "{}: nothing to plot",
+            p.mode.name()
+        );
+    }
+}
+
+/// A file dropped on the window, as the windowing layer hands it over.
+#[derive(Debug)]
+struct Dropped(std::path::PathBuf);
+
+impl egui::DroppedFile for Dropped {
+    fn path(&self) -> &std::path::Path {
+        &self.0
+    }
+    fn bytes(&self) -> Result<Vec<u8>, String> {
+        std::fs::read(&self.0).map_err(|e| e.to_string())
+    }
+}
+
+fn drop_file(h: &mut Harness<'static, ViewerApp>, path: std::path::PathBuf) {
+    h.input_mut()
+        .dropped_files
+        .push(std::sync::Arc::new(Dropped(path)));
+    h.run_steps(2);
+}
+
+#[test]
+fn dropped_files_open_a_preset_or_replace_skin_fur_and_map_and_bad_ones_change_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = harness(false);
+    settle(&mut h, 1);
+    let assets = common::root().join("assets");
+
+    // An environment map: the look takes it, relative to the preset's folder.
+    drop_file(&mut h, assets.join("park.exr"));
+    assert_eq!(
+        h.state().preset.file.environment.map.as_deref(),
+        Some("../assets/park.exr"),
+        "{}",
+        h.state().message
+    );
+    settle(&mut h, 1);
+    assert_eq!(
+        h.state().params().environment.map.as_deref(),
+        Some("../assets/park.exr")
+    );
+
+    // A corrupt map and a file of no known kind leave the look as it was.
+    let bad = dir.path().join("broken.exr");
+    std::fs::write(&bad, b"not an exr").unwrap();
+    let before = h.state().preset.file.clone();
+    drop_file(&mut h, bad);
+    assert!(
+        h.state().message.starts_with("not opened"),
+        "{}",
+        h.state().message
+    );
+    assert!(
+        h.state().message.contains("broken.exr"),
+        "{}",
+        h.state().message
+    );
+    drop_file(&mut h, dir.path().join("notes.txt"));
+    assert!(
+        h.state().message.contains("notes.txt"),
+        "{}",
+        h.state().message
+    );
+    assert_eq!(h.state().preset.file, before);
+
+    // A skin mesh: the scene is rebuilt on it.
+    drop_file(&mut h, assets.join("bunny.glb"));
+    assert_eq!(
+        h.state().preset.file.skin.shape,
+        "mesh",
+        "{}",
+        h.state().message
+    );
+    assert!(h.state_mut().wait_for_passes(1, 120.0));
+    h.run_steps(1);
+    assert!(
+        h.state().snapshot.error.is_none(),
+        "{:?}",
+        h.state().snapshot.error
+    );
+
+    // Fur from a .hair file.
+    let hair = dir.path().join("fur.hair");
+    let p = h.state().preset.clone();
+    let skin = p.skin().unwrap();
+    furgather::scene::hair_file::write(&hair, &p.fur(skin.as_ref()).unwrap()).unwrap();
+    drop_file(&mut h, hair.clone());
+    let stored = h.state().preset.file.fur.hair_file.clone().unwrap();
+    assert!(
+        std::path::Path::new(&stored).is_absolute() || stored.starts_with(".."),
+        "{stored}"
+    );
+    settle(&mut h, 1);
+
+    // A preset opens.
+    drop_file(&mut h, common::root().join("presets").join("bunny.toml"));
+    assert_eq!(h.state().preset.file.name, "bunny", "{}", h.state().message);
+}

@@ -93,6 +93,8 @@ pub struct ViewerApp {
     pub compare: bool,
     pub compare_modes: [bool; 5],
     pub max_passes: u32,
+    /// Stop refining under this estimated error, in percent (None: only the pass limit).
+    pub target_error_pct: Option<f64>,
     pub message: String,
     worker: Worker,
     textures: Vec<(Occlusion, u64, egui::TextureHandle)>,
@@ -189,6 +191,7 @@ impl ViewerApp {
             compare: true,
             compare_modes: Self::DEFAULT_COMPARE,
             max_passes: 256,
+            target_error_pct: None,
             message: String::new(),
             worker: {
                 let ctx = ctx.clone();
@@ -232,6 +235,7 @@ impl ViewerApp {
             camera: self.preset.camera(),
             modes: self.modes(),
             max_passes: self.max_passes,
+            target_error: self.target_error_pct.map(|pct| pct / 100.0),
             groom: self.preset.file.fur.clone(),
             environment: self.preset.file.environment.clone(),
         }
@@ -312,6 +316,59 @@ impl ViewerApp {
             ),
             Err(e) => format!("not saved: {}: {e}", path.display()),
         };
+    }
+
+    /// A file dropped on the window, by its extension: a preset opens; a skin
+    /// mesh, a .hair file or an environment map goes into the current look. A file
+    /// that does not load leaves the look as it was and says why.
+    pub fn open_dropped(&mut self, path: PathBuf) {
+        let ext = path
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase())
+            .unwrap_or_default();
+        if ext == "toml" {
+            self.open(path);
+            return;
+        }
+        let mut edited = self.preset.clone();
+        let rel = edited.path_for(&path);
+        let f = &mut edited.file;
+        let check = match ext.as_str() {
+            "glb" | "gltf" => {
+                f.skin.shape = "mesh".into();
+                f.skin.mesh = Some(rel);
+                edited.skin().map(|_| ())
+            }
+            "hair" => {
+                f.fur.hair_file = Some(rel);
+                edited.fur(None).map(|_| ())
+            }
+            "exr" | "hdr" => {
+                f.environment.kind = "map".into();
+                f.environment.map = Some(rel);
+                edited.environment().map(|_| ())
+            }
+            _ => {
+                self.message = format!(
+                    "not opened: {}: not a preset (.toml), skin (.glb, .gltf), fur (.hair) or environment (.exr, .hdr)",
+                    path.display()
+                );
+                return;
+            }
+        };
+        match check.and_then(|()| edited.validate()) {
+            Ok(()) => {
+                let new_skin = edited.file.skin != self.preset.file.skin;
+                self.preset = edited;
+                if new_skin {
+                    // The skin is the one thing the worker cannot swap in place.
+                    self.textures.clear();
+                    self.worker.open(self.preset.clone(), &self.params());
+                }
+                self.message = format!("dropped {}", path.display());
+            }
+            Err(e) => self.message = format!("not opened: {e}"),
+        }
     }
 
     pub fn open(&mut self, path: PathBuf) {
@@ -434,6 +491,17 @@ impl ViewerApp {
         self.shortcuts(&ctx);
         let before = self.params();
         let file_before = self.preset.file.clone();
+        // Dropped files edit the look like any control (posted below).
+        let dropped: Vec<PathBuf> = ctx.input(|i| {
+            i.raw
+                .dropped_files
+                .iter()
+                .map(|f| f.path().to_path_buf())
+                .collect()
+        });
+        for path in dropped {
+            self.open_dropped(path);
+        }
         egui::Panel::left("controls")
             .resizable(false)
             .default_size(300.0)
@@ -526,6 +594,7 @@ impl Params {
             camera: p.camera(),
             modes: vec![p.look().occlusion],
             max_passes: 256,
+            target_error: None,
             groom: p.file.fur.clone(),
             environment: p.file.environment.clone(),
         }

@@ -394,6 +394,19 @@ pub fn panes_ui(ui: &mut egui::Ui, app: &mut ViewerApp) {
         }
     });
     ui.add(egui::Slider::new(&mut app.max_passes, 1..=4096).text("stop after passes"));
+    ui.horizontal(|ui| {
+        let mut on = app.target_error_pct.is_some();
+        ui.checkbox(&mut on, "stop at est. error");
+        let mut pct = app.target_error_pct.unwrap_or(2.0);
+        ui.add_enabled(
+            on,
+            egui::Slider::new(&mut pct, 0.1..=20.0)
+                .logarithmic(true)
+                .suffix(" %")
+                .text("target error"),
+        );
+        app.target_error_pct = on.then_some(pct);
+    });
 }
 
 /// Passes, rays/s, elapsed time, estimated error, the error plot and the plan.
@@ -425,7 +438,7 @@ pub fn status_ui(ui: &mut egui::Ui, app: &ViewerApp) {
         }
     });
     ui.horizontal(|ui| {
-        error_plot_ui(ui, &s.error_history);
+        error_plot_ui(ui, &s.panes);
         egui::CollapsingHeader::new("plan")
             .default_open(false)
             .show(ui, |ui| {
@@ -434,69 +447,49 @@ pub fn status_ui(ui: &mut egui::Ui, app: &ViewerApp) {
     });
 }
 
-/// Estimated error against time since the last change, log–log.
-pub fn error_plot_ui(ui: &mut egui::Ui, history: &[(f64, f64)]) {
-    let (rect, _) = ui.allocate_exact_size(egui::vec2(260.0, 90.0), egui::Sense::hover());
-    let painter = ui.painter_at(rect);
-    painter.rect_filled(rect, 2.0, ui.visuals().extreme_bg_color);
-    let points: Vec<(f64, f64)> = history
-        .iter()
-        .filter(|(t, e)| *t > 0.0 && *e > 0.0)
-        .map(|(t, e)| (t.log10(), e.log10()))
-        .collect();
-    if points.len() < 2 {
-        painter.text(
-            rect.center(),
-            egui::Align2::CENTER_CENTER,
-            "error vs time (log–log)",
-            egui::FontId::proportional(11.0),
-            ui.visuals().weak_text_color(),
-        );
-        return;
-    }
-    let (tx0, tx1) = bounds(points.iter().map(|p| p.0));
-    let (ey0, ey1) = bounds(points.iter().map(|p| p.1));
-    let to_screen = |(x, y): (f64, f64)| {
-        egui::pos2(
-            rect.left() + 4.0 + (rect.width() - 8.0) * ((x - tx0) / (tx1 - tx0)) as f32,
-            rect.bottom() - 4.0 - (rect.height() - 8.0) * ((y - ey0) / (ey1 - ey0)) as f32,
-        )
-    };
-    let line: Vec<egui::Pos2> = points.iter().map(|p| to_screen(*p)).collect();
-    painter.add(egui::Shape::line(
-        line,
-        egui::Stroke::new(1.5, ui.visuals().hyperlink_color),
-    ));
-    painter.text(
-        rect.left_top() + egui::vec2(4.0, 2.0),
-        egui::Align2::LEFT_TOP,
-        format!("{:.2}%", 100.0 * 10f64.powf(ey1)),
-        egui::FontId::proportional(10.0),
-        ui.visuals().weak_text_color(),
-    );
-    painter.text(
-        rect.left_bottom() + egui::vec2(4.0, -2.0),
-        egui::Align2::LEFT_BOTTOM,
-        format!(
-            "{:.2}%  ·  {:.1}–{:.1} s",
-            100.0 * 10f64.powf(ey0),
-            10f64.powf(tx0),
-            10f64.powf(tx1)
-        ),
-        egui::FontId::proportional(10.0),
-        ui.visuals().weak_text_color(),
-    );
-}
-
-fn bounds(v: impl Iterator<Item = f64>) -> (f64, f64) {
-    let (lo, hi) = v.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-        (a.min(x), b.max(x))
-    });
-    if hi - lo < 1e-6 {
-        (lo - 0.5, hi + 0.5)
-    } else {
-        (lo, hi)
-    }
+/// Estimated error against time since the last change, one line per pane, on
+/// log–log axes (the values are plotted as log10 and the axes labelled in linear
+/// units); hovering a line shows its pane, time and error.
+pub fn error_plot_ui(ui: &mut egui::Ui, panes: &[super::worker::PaneFrame]) {
+    use egui_plot::{HoverPosition, Legend, Line, Plot, PlotPoints};
+    let linear = |v: f64| 10f64.powf(v);
+    Plot::new("error vs time")
+        .width(320.0)
+        .height(110.0)
+        .legend(Legend::default())
+        .x_axis_label("s since the change")
+        .y_axis_label("est. error")
+        .x_axis_formatter(move |mark, _| format!("{:.2}", linear(mark.value)))
+        .y_axis_formatter(move |mark, _| format!("{:.2}%", 100.0 * linear(mark.value)))
+        .label_formatter(move |pos| {
+            let (name, p) = match pos {
+                HoverPosition::NearDataPoint {
+                    plot_name,
+                    position,
+                    ..
+                } => (*plot_name, position),
+                HoverPosition::Elsewhere { position } => ("", position),
+            };
+            Some(format!(
+                "{name}\n{:.2} s, {:.2}%",
+                linear(p.x),
+                100.0 * linear(p.y)
+            ))
+        })
+        .allow_scroll(false)
+        .show(ui, |plot| {
+            for pane in panes {
+                let points: Vec<[f64; 2]> = pane
+                    .error_history
+                    .iter()
+                    .filter(|(t, e)| *t > 0.0 && *e > 0.0)
+                    .map(|(t, e)| [t.log10(), e.log10()])
+                    .collect();
+                if !points.is_empty() {
+                    plot.line(Line::new(pane.mode.name(), PlotPoints::from(points)));
+                }
+            }
+        });
 }
 
 /// The panes side by side; drag to orbit, scroll to zoom (one camera for all).

@@ -75,6 +75,8 @@ pub struct Params {
     pub modes: Vec<Occlusion>,
     /// Passes after which a pane stops refining.
     pub max_passes: u32,
+    /// Estimated per-pixel rRMSE under which a pane stops refining (None: never).
+    pub target_error: Option<f64>,
     /// The groom the fur is grown from: a change regrows it.
     pub groom: FurSection,
     /// The environment: a change rebuilds its sampling table and restarts the sums.
@@ -99,6 +101,8 @@ pub struct PaneFrame {
     pub invalidation: Invalidation,
     /// A one-ray preview of a change, shown until the first full pass lands.
     pub preview: bool,
+    /// (seconds since the change, estimated rRMSE) after each full pass.
+    pub error_history: Vec<(f64, f64)>,
 }
 
 /// What the UI reads back.
@@ -111,8 +115,6 @@ pub struct Snapshot {
     pub elapsed_secs: f64,
     /// From the last change to the first updated full-resolution image of pane 0.
     pub update_latency_secs: Option<f64>,
-    /// (seconds since the change, estimated rRMSE of pane 0).
-    pub error_history: Vec<(f64, f64)>,
     pub plan: String,
     pub error: Option<String>,
     /// Every pane has reached the pass limit: nothing is running.
@@ -149,6 +151,25 @@ struct Pane {
     /// image did not change is not encoded again, and a pane whose image a change
     /// has just dropped keeps showing its last one until the new one is ready.
     shown: Option<(u64, Arc<Vec<u8>>, Option<f64>)>,
+    /// (seconds since the change, estimated rRMSE) after each full pass.
+    history: Vec<(f64, f64)>,
+}
+
+impl Pane {
+    /// At the pass limit, or under the target error (estimated from at least four
+    /// passes: fewer say little about the variance).
+    fn done(&self, p: &Params) -> bool {
+        let passes = self.renderer.passes_done();
+        let under_target = p.target_error.is_some_and(|target| {
+            passes >= 4
+                && self
+                    .shown
+                    .as_ref()
+                    .and_then(|s| s.2)
+                    .is_some_and(|e| e <= target)
+        });
+        passes >= p.max_passes || under_target
+    }
 }
 
 impl Worker {
@@ -262,7 +283,6 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
     let mut params: Option<Params> = None;
     let mut changed_at = Instant::now();
     let mut first_update: Option<f64> = None;
-    let mut history: Vec<(f64, f64)> = Vec::new();
     let mut error: Option<String> = None;
     // The preset the scene was built from, and the groom its fur was grown with.
     let mut grower: Option<Preset> = None;
@@ -274,11 +294,9 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                 if s.quit {
                     return;
                 }
-                let idle = params.as_ref().is_some_and(|p| {
-                    panes
-                        .iter()
-                        .all(|pane| pane.renderer.passes_done() >= p.max_passes)
-                });
+                let idle = params
+                    .as_ref()
+                    .is_some_and(|p| panes.iter().all(|pane| pane.done(p)));
                 if s.generation != applied || !(idle || error.is_some()) {
                     break;
                 }
@@ -360,7 +378,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
             }
         }
         let Some(base) = scene.as_ref() else {
-            publish(lock, generation, &mut [], &p, 0.0, None, &[], error.clone());
+            publish(lock, generation, &mut [], &p, 0.0, None, error.clone());
             applied = generation;
             continue;
         };
@@ -368,7 +386,9 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
             applied = generation;
             changed_at = Instant::now();
             first_update = None;
-            history.clear();
+            for pane in &mut panes {
+                pane.history.clear();
+            }
             apply(&mut panes, base, &p, regrown);
             // Show the change at once, pane by pane: a re-resolve when no sums were
             // reset (a colour), else a one-ray look at the new β or ρ at full
@@ -406,8 +426,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                         &p,
                         secs,
                         first_update,
-                        &history,
-                        None,
+                        error.clone(),
                     );
                     repaint();
                 }
@@ -419,7 +438,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                 break;
             }
             let pane = &mut panes[i];
-            if pane.renderer.passes_done() >= p.max_passes {
+            if pane.done(&p) {
                 continue;
             }
             pane.renderer.run_pass_cancellable(Some(cancel));
@@ -436,11 +455,11 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
             }
             pane.variance.add(&image, passes);
             let secs = changed_at.elapsed().as_secs_f64();
+            if let Some(e) = pane.variance.relative_error(|k| pane.coverage[k]) {
+                pane.history.push((secs, e));
+            }
             if i == 0 {
                 first_update.get_or_insert(secs);
-                if let Some(e) = pane.variance.relative_error(|k| pane.coverage[k]) {
-                    history.push((secs, e));
-                }
             }
             publish(
                 lock,
@@ -449,8 +468,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                 &p,
                 secs,
                 first_update,
-                &history,
-                None,
+                error.clone(),
             );
             repaint();
         }
@@ -493,6 +511,7 @@ fn apply(panes: &mut Vec<Pane>, scene: &Scene, p: &Params, regrown: bool) {
                     coverage: Vec::new(),
                     version: 0,
                     shown: None,
+                    history: Vec::new(),
                     invalidation: Invalidation {
                         primary: true,
                         layout: true,
@@ -516,7 +535,6 @@ fn publish(
     p: &Params,
     elapsed_secs: f64,
     update_latency_secs: Option<f64>,
-    history: &[(f64, f64)],
     error: Option<String>,
 ) {
     let frames: Vec<PaneFrame> = panes
@@ -555,6 +573,7 @@ fn publish(
                 gather_secs: r.stats().secs("gather").unwrap_or(0.0),
                 invalidation: pane.invalidation,
                 preview: pane.preview.is_some(),
+                error_history: pane.history.clone(),
             }
         })
         .collect();
@@ -572,7 +591,6 @@ fn publish(
             generation,
             elapsed_secs,
             update_latency_secs,
-            error_history: history.to_vec(),
             plan,
             error,
             idle: false,

@@ -680,7 +680,7 @@ impl Preset {
     }
 
     fn embedded(&self, rel: &str) -> Option<&'static [u8]> {
-        if self.base_dir.is_some() {
+        if self.base_dir.is_some() || Path::new(rel).is_absolute() {
             return None;
         }
         let name = Path::new(rel).file_name()?.to_str()?;

@@ -159,6 +159,20 @@ fn shorten(v: &mut toml_edit::Value) {
     }
 }
 
+impl Preset {
+    /// How this preset refers to the file at `path`: relative to its folder where
+    /// it has one, else absolute.
+    pub fn path_for(&self, path: &Path) -> String {
+        let absolute = std::fs::canonicalize(path)
+            .or_else(|_| std::path::absolute(path).map(|p| normalise(&p)))
+            .unwrap_or_else(|_| path.to_path_buf());
+        match self.base_dir.as_deref().map(real_dir) {
+            Some(Ok(base)) => rebase(&absolute, &base),
+            _ => absolute.to_string_lossy().into_owned(),
+        }
+    }
+}
+
 /// Every path-valued field of a preset file.
 fn path_fields(file: &mut PresetFile) -> Vec<&mut String> {
     let mut out: Vec<&mut String> = Vec::new();
