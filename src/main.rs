@@ -1009,12 +1009,13 @@ fn view(
     screenshot: Option<PathBuf>,
     after_passes: u32,
 ) -> Result<(), Error> {
+    let restore_last = preset.is_none() && screenshot.is_none();
     let p = furgather::load_preset(preset.as_deref())?;
     let request = screenshot.map(|path| furgather::app::ScreenshotRequest {
         path,
         after_passes: after_passes.max(1),
     });
-    furgather::app::run(p, request).map_err(Error::Usage)
+    furgather::app::run(p, request, restore_last).map_err(Error::Usage)
 }
 
 #[cfg(not(feature = "gui"))]

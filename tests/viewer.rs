@@ -638,3 +638,49 @@ fn dropped_files_open_a_preset_or_replace_skin_fur_and_map_and_bad_ones_change_n
     drop_file(&mut h, common::root().join("presets").join("bunny.toml"));
     assert_eq!(h.state().preset.file.name, "bunny", "{}", h.state().message);
 }
+
+fn request_close(h: &mut Harness<'static, ViewerApp>) {
+    h.input_mut()
+        .viewports
+        .entry(egui::ViewportId::ROOT)
+        .or_default()
+        .events
+        .push(egui::ViewportEvent::Close);
+    h.run_steps(2);
+}
+
+#[test]
+fn closing_with_unsaved_changes_asks_first() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = harness(false);
+    // Nothing unsaved: the close goes through without a question.
+    request_close(&mut h);
+    assert!(!h.state().confirm_close);
+    h.get_by_role_and_label(Role::Slider, "k_s specular")
+        .set_value_accesskit(0.3);
+    h.run_steps(2);
+    request_close(&mut h);
+    assert!(h.state().confirm_close);
+    h.get_by_role_and_label(Role::Button, "keep editing")
+        .click_accesskit();
+    h.run_steps(2);
+    assert!(!h.state().confirm_close && !h.state().allow_close);
+    // Save and close writes the preset where it is open.
+    let path = dir.path().join("look.toml");
+    h.state_mut().save_as_path = path.display().to_string();
+    h.get_by_role_and_label(Role::Button, "save as")
+        .click_accesskit();
+    h.run_steps(2);
+    h.get_by_role_and_label(Role::Slider, "k_s specular")
+        .set_value_accesskit(0.4);
+    h.run_steps(2);
+    request_close(&mut h);
+    h.get_by_role_and_label(Role::Button, "save and close")
+        .click_accesskit();
+    h.run_steps(2);
+    assert!(h.state().allow_close);
+    assert_eq!(
+        furgather::Preset::load(&path).unwrap().file.look.specular,
+        0.4
+    );
+}

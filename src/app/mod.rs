@@ -28,7 +28,18 @@ pub struct ScreenshotRequest {
     pub after_passes: u32,
 }
 
-pub fn run(preset: Preset, screenshot: Option<ScreenshotRequest>) -> Result<(), String> {
+/// Keys of what the viewer remembers between sessions (eframe's storage; eframe
+/// itself keeps the window's size and place).
+const LAST_PRESET_KEY: &str = "last_preset";
+const PANES_KEY: &str = "panes";
+
+/// Opens the viewer on `preset`; with `restore_last`, on the preset open when the
+/// viewer last closed instead, where it still loads.
+pub fn run(
+    preset: Preset,
+    screenshot: Option<ScreenshotRequest>,
+    restore_last: bool,
+) -> Result<(), String> {
     if !display_available() {
         return Err(
             "no display to open the viewer on (DISPLAY and WAYLAND_DISPLAY are unset); \
@@ -40,6 +51,8 @@ pub fn run(preset: Preset, screenshot: Option<ScreenshotRequest>) -> Result<(), 
         viewport: egui::ViewportBuilder::default()
             .with_inner_size([1280.0, 760.0])
             .with_title("furgather"),
+        // A screenshot run (tests, CI) leaves the user's remembered state alone.
+        persist_window: screenshot.is_none(),
         ..Default::default()
     };
     let failed: Arc<std::sync::Mutex<Option<String>>> = Default::default();
@@ -48,7 +61,22 @@ pub fn run(preset: Preset, screenshot: Option<ScreenshotRequest>) -> Result<(), 
         "furgather",
         options,
         Box::new(move |cc| {
-            let mut app = ViewerApp::new(&cc.egui_ctx, preset);
+            let storage = cc.storage.filter(|_| screenshot.is_none());
+            let last = storage
+                .filter(|_| restore_last)
+                .and_then(|s| eframe::get_value::<PathBuf>(s, LAST_PRESET_KEY))
+                .and_then(|p| Preset::load(&p).ok());
+            let mut app = ViewerApp::new(&cc.egui_ctx, last.unwrap_or(preset));
+            if let Some((compare, modes)) =
+                storage.and_then(|s| eframe::get_value::<(bool, [bool; 5])>(s, PANES_KEY))
+            {
+                let on = modes.iter().filter(|m| **m).count();
+                if (2..=4).contains(&on) {
+                    app.compare = compare;
+                    app.compare_modes = modes;
+                    app.post();
+                }
+            }
             app.screenshot = screenshot.map(|r| ScreenshotState {
                 request: r,
                 taken: Arc::new(AtomicBool::new(false)),
@@ -112,6 +140,10 @@ pub struct ViewerApp {
     pub camera_opened: CameraSection,
     /// Where "save image" writes pane 0's image.
     pub image_path: String,
+    /// The window was asked to close with unsaved changes: waiting for the user.
+    pub confirm_close: bool,
+    /// The user chose to close (saved or discarded): the next close goes through.
+    pub allow_close: bool,
 }
 
 /// Undo and redo over preset edits. An edit is committed once no pointer button
@@ -209,6 +241,8 @@ impl ViewerApp {
             confirm_overwrite: None,
             camera_opened,
             image_path: "render.png".into(),
+            confirm_close: false,
+            allow_close: false,
         };
         app.post();
         app
@@ -275,6 +309,13 @@ impl ViewerApp {
         } else {
             self.save_to(path);
         }
+    }
+
+    /// Closes the window without asking again.
+    pub fn close_now(&mut self, ctx: &egui::Context) {
+        self.confirm_close = false;
+        self.allow_close = true;
+        ctx.send_viewport_cmd(egui::ViewportCommand::Close);
     }
 
     pub fn undo(&mut self) {
@@ -539,6 +580,11 @@ impl ViewerApp {
             }
         }
         panels::confirm_overwrite_ui(&ctx, self);
+        if ctx.input(|i| i.viewport().close_requested()) && self.unsaved() && !self.allow_close {
+            ctx.send_viewport_cmd(egui::ViewportCommand::CancelClose);
+            self.confirm_close = true;
+        }
+        panels::confirm_close_ui(&ctx, self);
         if !ctx.input(|i| i.pointer.any_down()) {
             self.history.commit(&self.preset.file);
         }
@@ -612,6 +658,17 @@ impl eframe::App for ViewerApp {
             }
         }
         self.ui_all(ui);
+    }
+
+    fn save(&mut self, storage: &mut dyn eframe::Storage) {
+        if self.screenshot.is_some() {
+            return;
+        }
+        if let Some(path) = &self.path {
+            let absolute = std::path::absolute(path).unwrap_or_else(|_| path.clone());
+            eframe::set_value(storage, LAST_PRESET_KEY, &absolute);
+        }
+        eframe::set_value(storage, PANES_KEY, &(self.compare, self.compare_modes));
     }
 
     fn on_exit(&mut self) {

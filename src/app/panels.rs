@@ -156,6 +156,40 @@ pub fn confirm_overwrite_ui(ctx: &egui::Context, app: &mut ViewerApp) {
         });
 }
 
+/// Asks what to do with unsaved changes when the window is closed.
+pub fn confirm_close_ui(ctx: &egui::Context, app: &mut ViewerApp) {
+    if !app.confirm_close {
+        return;
+    }
+    egui::Window::new("unsaved changes")
+        .collapsible(false)
+        .resizable(false)
+        .anchor(egui::Align2::CENTER_CENTER, [0.0, 0.0])
+        .show(ctx, |ui| {
+            ui.label("The look has changes that are not saved.");
+            ui.horizontal(|ui| {
+                let save = app.path.clone();
+                if ui
+                    .add_enabled(save.is_some(), egui::Button::new("save and close"))
+                    .clicked()
+                {
+                    if let Some(p) = save {
+                        app.save_to(p);
+                    }
+                    if !app.unsaved() {
+                        app.close_now(ctx);
+                    }
+                }
+                if ui.button("discard and close").clicked() {
+                    app.close_now(ctx);
+                }
+                if ui.button("keep editing").clicked() {
+                    app.confirm_close = false;
+                }
+            });
+        });
+}
+
 /// Exposure, the environment (map, rotation, intensity), field of view, camera
 /// reset, and saving the shown image.
 pub fn view_ui(ui: &mut egui::Ui, app: &mut ViewerApp) {
