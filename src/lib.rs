@@ -37,6 +37,19 @@ pub enum Error {
     Usage(String),
 }
 
+impl Error {
+    /// The process exit code: 2 for a usage error, 3 for input that cannot be read
+    /// or is invalid (a preset, a mesh, a map, a .hair file), 4 for an output that
+    /// cannot be written.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Error::Usage(_) => 2,
+            Error::Preset(_) | Error::Scene(_) => 3,
+            Error::Output(_) => 4,
+        }
+    }
+}
+
 /// Loads a preset from a path, or the embedded default when there is none.
 pub fn load_preset(path: Option<&std::path::Path>) -> Result<Preset, Error> {
     Ok(match path {

@@ -94,9 +94,18 @@ enum Command {
         /// What to render: beauty, coverage, depth, tangent or ao.
         #[arg(long, default_value = "beauty")]
         aov: String,
-        /// Also write the linear float image as OpenEXR.
+        /// Also write OpenEXR: for beauty, one multi-layer file (RGBA premultiplied,
+        /// Z, tangent, ao, diffuse, specular, skin, background); for another --aov,
+        /// that output alone.
         #[arg(long)]
         exr: Option<PathBuf>,
+        /// Optional EXR layers, comma-separated: coverage, id.
+        #[arg(long, default_value = "")]
+        layers: String,
+        /// PNG of the fur alone with straight alpha = coverage (film transparent),
+        /// instead of over the environment.
+        #[arg(long)]
+        transparent: bool,
         /// Write plan, timings and ray counts as JSON.
         #[arg(long)]
         stats: Option<PathBuf>,
@@ -269,7 +278,8 @@ fn apply_size(preset: &mut Preset, size: &SizeArgs) -> Result<(), Error> {
     {
         preset.file.render.overlap = o;
     }
-    preset.validate()?;
+    // The preset was valid as loaded: what fails now came from a flag.
+    preset.validate().map_err(|e| Error::Usage(e.to_string()))?;
     Ok(())
 }
 
@@ -296,6 +306,8 @@ fn run(cli: Cli) -> Result<(), Error> {
             output,
             aov,
             exr,
+            layers,
+            transparent,
             stats,
             ao_samples,
             cache,
@@ -337,21 +349,70 @@ fn run(cli: Cli) -> Result<(), Error> {
                     aov == Aov::Beauty,
                 );
             }
+            let extras = parse_layers(&layers)?;
             let exposure = settings.exposure_stops;
             let mut renderer = Renderer::new(scene, p.look(), settings);
             renderer
                 .stats_mut()
                 .timings_secs
                 .insert(0, ("scene".into(), scene_secs));
+            let layered =
+                aov == Aov::Beauty && p.look().model == furgather::shading::Model::ConeShell;
+            if transparent && !layered {
+                return Err(Error::Usage(
+                    "--transparent needs a cone-shell beauty render".into(),
+                ));
+            }
+            // Pass by pass, so that the spread of the passes estimates the error.
+            let mut variance = furgather::render::metrics::PassVariance::default();
+            let mut covered: Vec<bool> = Vec::new();
+            while renderer.passes_done() < renderer.plan().passes {
+                renderer.run_pass();
+                let passes = renderer.passes_done();
+                let image = renderer.resolve().clone();
+                if covered.len() != image.pixels.len() {
+                    covered = renderer
+                        .coverage()
+                        .pixels
+                        .iter()
+                        .map(|c| c.x > 0.999)
+                        .collect();
+                }
+                variance.add(&image, passes);
+            }
+            let estimated_error = variance.relative_error(|k| covered[k]);
+            renderer.stats_mut().estimated_error = estimated_error;
             let (display, srgb) = renderer.display_image();
             print!("{}", renderer.plan());
-            display.save_png(
-                &output,
-                if aov == Aov::Beauty { exposure } else { 0.0 },
-                srgb,
-            )?;
+            let layers = match (&exr, transparent) {
+                (None, false) => None,
+                _ if layered => Some(renderer.layers(extras).map_err(Error::Usage)?),
+                _ => None,
+            };
+            match (&layers, transparent) {
+                (Some(l), true) => l.save_transparent_png(&output, exposure)?,
+                _ => display.save_png(
+                    &output,
+                    if aov == Aov::Beauty { exposure } else { 0.0 },
+                    srgb,
+                )?,
+            }
             if let Some(path) = &exr {
-                renderer.render().save_exr(path)?;
+                match &layers {
+                    Some(l) => l.write_exr(
+                        path,
+                        &furgather::render::layers::Metadata {
+                            preset_hash: furgather::render::layers::content_hash(
+                                &p.content_bytes(),
+                            ),
+                            passes: renderer.passes_done(),
+                            samples_per_pixel: p.file.render.samples_per_pixel,
+                            estimated_error,
+                            camera: renderer.scene.camera.clone(),
+                        },
+                    )?,
+                    None => renderer.render().save_exr(path)?,
+                }
             }
             print!("{}", renderer.stats().summary());
             println!("wrote {}", output.display());
@@ -360,7 +421,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             }
             if let Some(path) = &stats {
                 furgather::io::write_atomically(path, renderer.stats().to_json().as_bytes())
-                    .map_err(|e| Error::Usage(format!("{}: {e}", path.display())))?;
+                    .map_err(|e| output_error(path, e))?;
                 println!("wrote {}", path.display());
             }
             Ok(())
@@ -1029,6 +1090,31 @@ fn view(
     ))
 }
 
+/// The optional EXR layers named in `--layers`.
+fn parse_layers(list: &str) -> Result<furgather::render::layers::Extras, Error> {
+    let mut extras = furgather::render::layers::Extras::default();
+    for name in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        match name {
+            "coverage" => extras.coverage = true,
+            "id" => extras.id = true,
+            _ => {
+                return Err(Error::Usage(format!(
+                    "--layers {name}: must be coverage or id (the others are always written)"
+                )))
+            }
+        }
+    }
+    Ok(extras)
+}
+
+/// An output that could not be written, as the exit code for it reports.
+fn output_error(path: &std::path::Path, e: impl std::fmt::Display) -> Error {
+    Error::Output(furgather::render::image::OutputError {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })
+}
+
 fn main() -> ExitCode {
     // A bug must still end as one line, not a backtrace.
     std::panic::set_hook(Box::new(|info| {
@@ -1059,7 +1145,7 @@ fn main() -> ExitCode {
         Ok(Ok(())) => ExitCode::SUCCESS,
         Ok(Err(e)) => {
             eprintln!("furgather: {}", e.to_string().replace('\n', " "));
-            ExitCode::from(2)
+            ExitCode::from(e.exit_code())
         }
         Err(_) => ExitCode::from(101),
     }

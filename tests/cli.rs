@@ -1,4 +1,5 @@
-//! The command line as a user meets it: outputs on disk, one-line errors, exit code 2.
+//! The command line as a user meets it: outputs on disk, one-line errors, exit codes
+//! (2 usage, 3 bad input, 4 output not writable).
 
 mod common;
 
@@ -11,9 +12,13 @@ fn furgather() -> Command {
 }
 
 fn one_line_failure(out: &std::process::Output, expect: &str) {
+    failure_with_code(out, 2, expect);
+}
+
+fn failure_with_code(out: &std::process::Output, code: i32, expect: &str) {
     assert_eq!(
         out.status.code(),
-        Some(2),
+        Some(code),
         "stderr: {}",
         String::from_utf8_lossy(&out.stderr)
     );
@@ -157,32 +162,32 @@ fn export_hair_round_trips_through_a_preset() {
 }
 
 #[test]
-fn bad_inputs_fail_in_one_line_with_exit_code_2() {
+fn bad_inputs_fail_in_one_line_with_their_exit_code() {
     let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("bad.toml");
     std::fs::write(&bad, "[look]\nspecular = 7\n[fur]\nstrands = 10\n").unwrap();
     let out = furgather().arg("render").arg(&bad).output().unwrap();
-    one_line_failure(&out, "look.specular = 7: must be within 0..=1");
+    failure_with_code(&out, 3, "look.specular = 7: must be within 0..=1");
 
     std::fs::write(&bad, "[fur]\nstrands = 10\ncolour = 3\n").unwrap();
     let out = furgather().arg("info").arg(&bad).output().unwrap();
-    one_line_failure(&out, "colour");
+    failure_with_code(&out, 3, "colour");
 
     std::fs::write(&bad, "[fur\n").unwrap();
     let out = furgather().arg("info").arg(&bad).output().unwrap();
-    one_line_failure(&out, "bad.toml");
+    failure_with_code(&out, 3, "bad.toml");
 
     let out = furgather()
         .args(["render", "does/not/exist.toml"])
         .output()
         .unwrap();
-    one_line_failure(&out, "does/not/exist.toml");
+    failure_with_code(&out, 3, "does/not/exist.toml");
 
     let hair = dir.path().join("broken.hair");
     std::fs::write(&hair, b"HAIR\x05\x00\x00\x00").unwrap();
     std::fs::write(&bad, "[fur]\nhair_file = \"broken.hair\"\n").unwrap();
     let out = furgather().arg("render").arg(&bad).output().unwrap();
-    one_line_failure(&out, "broken.hair");
+    failure_with_code(&out, 3, "broken.hair");
 
     let out = furgather()
         .args(["render", "--aov", "normals"])
@@ -195,6 +200,28 @@ fn bad_inputs_fail_in_one_line_with_exit_code_2() {
         .output()
         .unwrap();
     one_line_failure(&out, "camera.width");
+
+    // An output that cannot be written: 4, naming the path.
+    let out = furgather()
+        .args(["render", "--width", "16", "-o"])
+        .arg(dir.path().join("no/such/dir/out.png"))
+        .output()
+        .unwrap();
+    failure_with_code(&out, 4, "no/such/dir/out.png");
+    let out = furgather()
+        .args(["render", "--width", "16", "-o"])
+        .arg(dir.path().join("ok.png"))
+        .arg("--stats")
+        .arg(dir.path().join("missing/stats.json"))
+        .output()
+        .unwrap();
+    failure_with_code(&out, 4, "missing/stats.json");
+    // An unknown layer is a usage error.
+    let out = furgather()
+        .args(["render", "--width", "16", "--layers", "normals"])
+        .output()
+        .unwrap();
+    one_line_failure(&out, "--layers normals");
 }
 
 #[test]
@@ -212,7 +239,7 @@ fn a_failed_write_keeps_the_old_file() {
         .arg(&png)
         .output()
         .unwrap();
-    one_line_failure(&out, "fur.segments");
+    failure_with_code(&out, 3, "fur.segments");
     assert_eq!(std::fs::read(&png).unwrap(), b"old");
 }
 
@@ -345,4 +372,250 @@ fn the_viewer_without_a_display_says_so_in_one_line() {
         .unwrap();
     one_line_failure(&out, "no display");
     assert!(String::from_utf8_lossy(&out.stderr).contains("furgather render"));
+}
+
+type ExrImage =
+    exr::image::Image<exr::image::Layer<exr::image::AnyChannels<exr::image::FlatSamples>>>;
+
+/// Every channel of the multi-layer EXR as f32 (id as its integer value).
+fn exr_channels(
+    path: &std::path::Path,
+) -> (std::collections::BTreeMap<String, Vec<f32>>, ExrImage) {
+    use exr::prelude::*;
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(path)
+        .unwrap();
+    let channels = image
+        .layer_data
+        .channel_data
+        .list
+        .iter()
+        .map(|c| {
+            (
+                c.name.to_string(),
+                c.sample_data.values_as_f32().collect::<Vec<f32>>(),
+            )
+        })
+        .collect();
+    (channels, image)
+}
+
+#[test]
+fn render_writes_one_multilayer_exr_whose_light_paths_sum_to_the_beauty() {
+    let dir = tempfile::tempdir().unwrap();
+    let (png, exr_path, stats) = (
+        dir.path().join("r.png"),
+        dir.path().join("r.exr"),
+        dir.path().join("s.json"),
+    );
+    let out = furgather()
+        .args([
+            "render",
+            "presets/default.toml",
+            "--width",
+            "64",
+            "--strands",
+            "6000",
+            "--passes",
+            "3",
+            "--layers",
+            "coverage,id",
+            "-o",
+        ])
+        .arg(&png)
+        .arg("--exr")
+        .arg(&exr_path)
+        .arg("--stats")
+        .arg(&stats)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (ch, image) = exr_channels(&exr_path);
+    let names: Vec<&str> = ch.keys().map(|s| s.as_str()).collect();
+    for want in [
+        "R",
+        "G",
+        "B",
+        "A",
+        "Z",
+        "tangent.X",
+        "tangent.Y",
+        "tangent.Z",
+        "ao.Y",
+        "diffuse.R",
+        "diffuse.G",
+        "diffuse.B",
+        "specular.R",
+        "specular.G",
+        "specular.B",
+        "skin.R",
+        "skin.G",
+        "skin.B",
+        "background.R",
+        "background.G",
+        "background.B",
+        "coverage.Y",
+        "id",
+    ] {
+        assert!(names.contains(&want), "{want} missing from {names:?}");
+    }
+    let n = ch["R"].len();
+    assert_eq!(n, 64 * 48);
+    let (mut covered, mut empty) = (0, 0);
+    for name in ["R", "G", "B"] {
+        let layer = |l: &str| &ch[&format!("{l}.{name}")];
+        let (d, s, k) = (layer("diffuse"), layer("specular"), layer("skin"));
+        for (i, &beauty) in ch[name].iter().enumerate() {
+            let sum = d[i] + s[i] + k[i];
+            assert!(
+                (sum - beauty).abs() <= 1e-5 * beauty.abs().max(1e-3),
+                "{name} at {i}: layers sum to {sum}, beauty {beauty}"
+            );
+        }
+    }
+    for (i, &a) in ch["A"].iter().enumerate() {
+        assert_eq!(a, ch["coverage.Y"][i]);
+        assert!((0.0..=1.0 + 1e-5).contains(&a));
+        let z = ch["Z"][i];
+        if a == 0.0 {
+            empty += 1;
+            assert!(z.is_infinite() && z > 0.0, "Z {z} where nothing was hit");
+            assert_eq!(ch["id"][i], 0.0);
+            assert_eq!(ch["R"][i], 0.0);
+        } else {
+            covered += 1;
+            assert!(z.is_finite() && z > 0.0);
+        }
+    }
+    assert!(
+        covered > 200 && empty > 200,
+        "{covered} covered, {empty} empty"
+    );
+    assert!(ch["id"].iter().any(|&v| v > 0.0));
+    // The PNG is the beauty over the environment: RGB + background, 8-bit sRGB.
+    let png = image::open(&png).unwrap().to_rgb8();
+    let encode = |v: f32| {
+        let v = v.clamp(0.0, 1.0);
+        let s = if v <= 0.003_130_8 {
+            12.92 * v
+        } else {
+            1.055 * v.powf(1.0 / 2.4) - 0.055
+        };
+        s * 255.0
+    };
+    for (i, p) in png.pixels().enumerate() {
+        for (c, name) in ["R", "G", "B"].iter().enumerate() {
+            let want = encode(ch[*name][i] + ch[&format!("background.{name}")][i]);
+            assert!(
+                (p.0[c] as f32 - want).abs() <= 1.01,
+                "pixel {i} {name}: {} vs {want}",
+                p.0[c]
+            );
+        }
+    }
+    // The header: software, preset hash, passes, samples, estimated error, matrices.
+    let attrs = &image.layer_data.attributes;
+    assert!(attrs
+        .software_name
+        .as_ref()
+        .unwrap()
+        .to_string()
+        .starts_with("furgather "));
+    let other = &attrs.other;
+    let get = |k: &str| {
+        other
+            .get(&exr::meta::attribute::Text::from(k))
+            .unwrap_or_else(|| panic!("{k} missing"))
+    };
+    assert!(matches!(
+        get("furgather/passes"),
+        exr::meta::attribute::AttributeValue::I32(3)
+    ));
+    assert!(
+        matches!(get("furgather/presetHash"), exr::meta::attribute::AttributeValue::Text(t) if t.to_string().len() == 16)
+    );
+    let exr::meta::attribute::AttributeValue::F32(err) = get("furgather/estimatedError") else {
+        panic!()
+    };
+    assert!(*err > 0.0 && *err < 1.0, "{err}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    assert!((json["estimated_error"].as_f64().unwrap() - *err as f64).abs() < 1e-6);
+    // worldToCamera (row vectors) takes the camera to the origin and the target
+    // onto −Z at its distance; worldToNDC takes the target to the image centre.
+    let preset = common::preset("default.toml");
+    let c = &preset.file.camera;
+    let m = attrs.world_to_camera.unwrap();
+    let apply = |m: &[f32; 16], p: [f32; 3]| {
+        let v = [p[0], p[1], p[2], 1.0];
+        let mut out = [0.0f32; 4];
+        for (col, o) in out.iter_mut().enumerate() {
+            *o = (0..4).map(|row| v[row] * m[4 * row + col]).sum();
+        }
+        out
+    };
+    let at_eye = apply(&m, c.position);
+    assert!(at_eye[..3].iter().all(|v| v.abs() < 1e-4), "{at_eye:?}");
+    let dist = glam::Vec3::from(c.position).distance(glam::Vec3::from(c.target));
+    let at_target = apply(&m, c.target);
+    assert!(
+        at_target[0].abs() < 1e-4
+            && at_target[1].abs() < 1e-4
+            && (at_target[2] + dist).abs() < 1e-4,
+        "{at_target:?}"
+    );
+    let ndc = apply(&attrs.world_to_normalized_device.unwrap(), c.target);
+    assert!(
+        (ndc[0] / ndc[3]).abs() < 1e-4 && (ndc[1] / ndc[3]).abs() < 1e-4,
+        "{ndc:?}"
+    );
+}
+
+#[test]
+fn transparent_png_has_straight_alpha_from_coverage() {
+    let dir = tempfile::tempdir().unwrap();
+    let (png, exr_path) = (dir.path().join("t.png"), dir.path().join("t.exr"));
+    let out = furgather()
+        .args([
+            "render",
+            "presets/default.toml",
+            "--width",
+            "48",
+            "--strands",
+            "4000",
+            "--passes",
+            "1",
+            "--transparent",
+            "-o",
+        ])
+        .arg(&png)
+        .arg("--exr")
+        .arg(&exr_path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (ch, _) = exr_channels(&exr_path);
+    let img = image::open(&png).unwrap();
+    assert!(img.color().has_alpha());
+    for (i, p) in img.to_rgba8().pixels().enumerate() {
+        let a = ch["A"][i];
+        assert!(
+            (p.0[3] as f32 - a * 255.0).abs() <= 0.51,
+            "alpha at {i}: {} vs {a}",
+            p.0[3]
+        );
+    }
 }

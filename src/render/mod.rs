@@ -8,6 +8,7 @@ pub mod coverage;
 pub mod fit;
 pub mod gather;
 pub mod image;
+pub mod layers;
 pub mod metrics;
 pub mod plan;
 pub mod primary;
@@ -261,6 +262,7 @@ impl Renderer {
             plan,
             coverage: None,
             peak_memory_bytes: None,
+            estimated_error: None,
         };
         if stats.plan.object_bvh {
             let t = Instant::now();
@@ -884,6 +886,82 @@ impl Renderer {
             };
             stats.time(stage, t.elapsed().as_secs_f64());
             img
+        })
+    }
+
+    /// Every compositing layer of the passes run so far (see `layers`): the light
+    /// paths from the same sums `resolve` reads, geometry from the primary frame, and
+    /// ambient occlusion traced now (building the hair and skin BVHs if the plan had
+    /// none). Only cone-shell beauty has light paths.
+    pub fn layers(&mut self, extras: layers::Extras) -> Result<layers::Layers, String> {
+        if self.settings.aov != Aov::Beauty || self.look.model != crate::shading::Model::ConeShell {
+            return Err(
+                "the layers need a cone-shell beauty render (--aov beauty, model = \"cone-shell\")"
+                    .into(),
+            );
+        }
+        self.resolve();
+        if self.accel.hair.is_none() && !self.scene.fur.is_empty() {
+            let t = Instant::now();
+            self.accel.hair = Some(crate::accel::HairBvh::build(&self.scene.fur));
+            self.stats.time("hair bvh", t.elapsed().as_secs_f64());
+        }
+        if self.accel.skin.is_none() {
+            if let Some(mesh) = &self.scene.skin {
+                let t = Instant::now();
+                self.accel.skin = crate::accel::SkinBvh::build(mesh);
+                self.stats.time("skin bvh", t.elapsed().as_secs_f64());
+            }
+        }
+        let Some(frame) = self.primary.as_ref() else {
+            return Err("no primary frame".into());
+        };
+        let empty = CacheLayout::default();
+        let layout = self.layout.as_ref().unwrap_or(&empty);
+        let t = Instant::now();
+        let [diffuse, specular, skin] = layers::light_paths(
+            &self.scene,
+            &self.look,
+            frame,
+            layout,
+            &self.taps,
+            &self.sums,
+        );
+        let rgb = diffuse
+            .iter()
+            .zip(&specular)
+            .zip(&skin)
+            .map(|((d, s), k)| *d + *s + *k)
+            .collect();
+        let alpha = aov::coverage(frame).pixels.iter().map(|c| c.x).collect();
+        let depth = layers::depth_or_infinity(frame, self.scene.camera.position);
+        let tangent = aov::tangent(frame).pixels;
+        let id = extras.id.then(|| layers::strand_ids(frame));
+        self.stats.time("layers", t.elapsed().as_secs_f64());
+        let t = Instant::now();
+        let (ao, rays) = aov::ambient_occlusion(
+            &self.scene,
+            &self.accel,
+            frame,
+            self.settings.ao_samples,
+            self.settings.seed,
+        );
+        self.stats.rays.ao += rays;
+        self.stats.time("ao", t.elapsed().as_secs_f64());
+        Ok(layers::Layers {
+            width: frame.width,
+            height: frame.height,
+            rgb,
+            alpha,
+            depth,
+            tangent,
+            ao: ao.pixels.iter().map(|p| p.x).collect(),
+            diffuse,
+            specular,
+            skin,
+            background: self.background.clone(),
+            id,
+            extras,
         })
     }
 

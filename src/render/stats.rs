@@ -38,6 +38,9 @@ pub struct Stats {
     /// The process's peak resident memory so far (Linux; None elsewhere), filled in
     /// when the stats are written.
     pub peak_memory_bytes: Option<u64>,
+    /// Per-pixel rRMSE of the image estimated from the spread of its passes
+    /// (covered pixels), where the caller tracked it.
+    pub estimated_error: Option<f64>,
 }
 
 /// Peak resident set size of this process (VmHWM), where the OS tells it.
