@@ -35,17 +35,22 @@ pub enum Error {
     Output(#[from] render::image::OutputError),
     #[error("{0}")]
     Usage(String),
+    /// Stopped (out of time) before the goal; the outputs are written.
+    #[error("{0}")]
+    Cancelled(String),
 }
 
 impl Error {
     /// The process exit code: 2 for a usage error, 3 for input that cannot be read
     /// or is invalid (a preset, a mesh, a map, a .hair file), 4 for an output that
-    /// cannot be written.
+    /// cannot be written, 5 for a render stopped by `--max-secs` before its goal
+    /// (its outputs written).
     pub fn exit_code(&self) -> u8 {
         match self {
             Error::Usage(_) => 2,
             Error::Preset(_) | Error::Scene(_) => 3,
             Error::Output(_) => 4,
+            Error::Cancelled(_) => 5,
         }
     }
 }

@@ -91,8 +91,9 @@ enum Command {
         /// PNG output.
         #[arg(short, long, default_value = "render.png")]
         output: PathBuf,
-        /// What to render: beauty, coverage, depth, tangent or ao.
-        #[arg(long, default_value = "beauty")]
+        /// What to render.
+        #[arg(long, default_value = "beauty",
+              value_parser = ["beauty", "coverage", "depth", "tangent", "ao"])]
         aov: String,
         /// Also write OpenEXR: for beauty, one multi-layer file (RGBA premultiplied,
         /// Z, tangent, ao, diffuse, specular, skin, background); for another --aov,
@@ -106,6 +107,15 @@ enum Command {
         /// instead of over the environment.
         #[arg(long)]
         transparent: bool,
+        /// Refine until the estimated per-pixel rRMSE (from the spread of the
+        /// passes, over covered pixels) is under this many percent, instead of
+        /// running the preset's passes.
+        #[arg(long)]
+        target_error: Option<f64>,
+        /// Stop after this many seconds of passes; when that comes before the
+        /// passes or the target, the image is still written and the exit code is 5.
+        #[arg(long)]
+        max_secs: Option<f64>,
         /// Write plan, timings and ray counts as JSON.
         #[arg(long)]
         stats: Option<PathBuf>,
@@ -143,7 +153,7 @@ enum Command {
         modes: Option<String>,
         /// Instead: cache off against cache on at the preset's passes, both scored
         /// against a converged cache-off reference, with gather rays and wall time.
-        #[arg(long)]
+        #[arg(long, conflicts_with_all = ["modes", "visibility"])]
         cache: bool,
         /// Passes of the cache study's reference (two independent halves).
         #[arg(long, default_value_t = 64)]
@@ -151,7 +161,7 @@ enum Command {
         /// Instead: primary visibility, ray-traced samples at a ladder of samples
         /// per pixel against analytic coverage, all point-lit (no gather noise),
         /// scored against a many-sample ray-traced reference, with time per frame.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "modes")]
         visibility: bool,
         /// Samples per pixel of the visibility study's reference.
         #[arg(long, default_value_t = 256)]
@@ -211,10 +221,10 @@ enum Command {
         repeat: u32,
         /// Also compare the ξ1 samplers' rRMSE at equal ray count on this preset
         /// (e.g. presets/default.toml) against a many-pass reference.
-        #[arg(long)]
+        #[arg(long, conflicts_with_all = ["viewer", "scaling"])]
         samplers: bool,
         /// Instead: the viewer's β change → updated image latency (no window).
-        #[arg(long)]
+        #[arg(long, conflicts_with = "scaling")]
         viewer: bool,
         /// Instead: time and peak memory of one coverage frame (primary, layout,
         /// one pass) at each of these strand counts, each in its own process.
@@ -308,6 +318,8 @@ fn run(cli: Cli) -> Result<(), Error> {
             exr,
             layers,
             transparent,
+            target_error,
+            max_secs,
             stats,
             ao_samples,
             cache,
@@ -363,26 +375,10 @@ fn run(cli: Cli) -> Result<(), Error> {
                     "--transparent needs a cone-shell beauty render".into(),
                 ));
             }
-            // Pass by pass, so that the spread of the passes estimates the error.
-            let mut variance = furgather::render::metrics::PassVariance::default();
-            let mut covered: Vec<bool> = Vec::new();
-            while renderer.passes_done() < renderer.plan().passes {
-                renderer.run_pass();
-                let passes = renderer.passes_done();
-                let image = renderer.resolve().clone();
-                if covered.len() != image.pixels.len() {
-                    covered = renderer
-                        .coverage()
-                        .pixels
-                        .iter()
-                        .map(|c| c.x > 0.999)
-                        .collect();
-                }
-                variance.add(&image, passes);
-            }
-            let estimated_error = variance.relative_error(|k| covered[k]);
+            let stop = StopRule::new(target_error, max_secs, renderer.plan().passes)?;
+            let (estimated_error, stopped) = run_passes(&mut renderer, &stop);
             renderer.stats_mut().estimated_error = estimated_error;
-            let (display, srgb) = renderer.display_image();
+            let (display, srgb) = renderer.display_resolved();
             print!("{}", renderer.plan());
             let layers = match (&exr, transparent) {
                 (None, false) => None,
@@ -411,7 +407,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                             camera: renderer.scene.camera.clone(),
                         },
                     )?,
-                    None => renderer.render().save_exr(path)?,
+                    None => renderer.resolve().save_exr(path)?,
                 }
             }
             print!("{}", renderer.stats().summary());
@@ -420,9 +416,21 @@ fn run(cli: Cli) -> Result<(), Error> {
                 println!("wrote {}", path.display());
             }
             if let Some(path) = &stats {
-                furgather::io::write_atomically(path, renderer.stats().to_json().as_bytes())
+                let json = stats_json(&renderer, &p, &stop, stopped);
+                furgather::io::write_atomically(path, json.as_bytes())
                     .map_err(|e| output_error(path, e))?;
                 println!("wrote {}", path.display());
+            }
+            if stopped == Stopped::OutOfTime {
+                return Err(Error::Cancelled(format!(
+                    "--max-secs {}: stopped after {} passes, before {}; the image is written",
+                    stop.max_secs.unwrap_or(0.0),
+                    renderer.passes_done(),
+                    match stop.target {
+                        Some(t) => format!("the target of {:.3}%", 100.0 * t),
+                        None => format!("the preset's {} passes", stop.passes),
+                    }
+                )));
             }
             Ok(())
         }
@@ -708,13 +716,7 @@ fn bench_scaling(preset: &std::path::Path, counts: &str, size: &SizeArgs) -> Res
             .ok()
             .and_then(|s| serde_json::from_str(&s).ok())
             .unwrap_or_default();
-        let stage = |name: &str| {
-            json["timings_secs"]
-                .as_array()
-                .and_then(|a| a.iter().find(|e| e[0] == name))
-                .and_then(|e| e[1].as_f64())
-                .unwrap_or(f64::NAN)
-        };
+        let stage = |name: &str| json["timings_secs"][name].as_f64().unwrap_or(f64::NAN);
         let peak = json["peak_memory_bytes"].as_f64().unwrap_or(f64::NAN) / (1u64 << 20) as f64;
         let growth = previous.map_or(String::new(), |(m, t)| {
             format!(
@@ -1090,6 +1092,169 @@ fn view(
     ))
 }
 
+/// When a headless render stops refining.
+struct StopRule {
+    /// Fraction (not percent).
+    target: Option<f64>,
+    max_secs: Option<f64>,
+    /// Passes to run without a target; with one, the most it may take.
+    passes: u32,
+}
+
+/// Most passes a render with a target error may take.
+const MAX_TARGET_PASSES: u32 = 1 << 16;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Stopped {
+    Passes,
+    Target,
+    OutOfTime,
+}
+
+impl Stopped {
+    fn name(self) -> &'static str {
+        match self {
+            Stopped::Passes => "passes",
+            Stopped::Target => "target_error",
+            Stopped::OutOfTime => "max_secs",
+        }
+    }
+}
+
+impl StopRule {
+    fn new(target_pct: Option<f64>, max_secs: Option<f64>, passes: u32) -> Result<Self, Error> {
+        if let Some(t) = target_pct {
+            if !(t.is_finite() && t > 0.0 && t < 100.0) {
+                return Err(Error::Usage(format!(
+                    "--target-error {t}: must be a percentage in (0, 100)"
+                )));
+            }
+        }
+        if let Some(m) = max_secs {
+            if !(m.is_finite() && m > 0.0) {
+                return Err(Error::Usage(format!(
+                    "--max-secs {m}: must be a positive number of seconds"
+                )));
+            }
+        }
+        Ok(StopRule {
+            target: target_pct.map(|t| t / 100.0),
+            max_secs,
+            passes: if target_pct.is_some() {
+                MAX_TARGET_PASSES
+            } else {
+                passes
+            },
+        })
+    }
+}
+
+/// Runs passes one at a time until the rule says stop, tracking the spread of the
+/// passes (the estimated error; a target needs at least four passes to trust it)
+/// and printing progress on stderr: a bar redrawn in place on a terminal, a line a
+/// second otherwise.
+fn run_passes(renderer: &mut Renderer, stop: &StopRule) -> (Option<f64>, Stopped) {
+    use std::io::{IsTerminal, Write};
+    let terminal = std::io::stderr().is_terminal();
+    let started = Instant::now();
+    let mut last_line = 0.0f64;
+    let mut variance = furgather::render::metrics::PassVariance::default();
+    let mut covered: Vec<bool> = Vec::new();
+    let mut error = None;
+    let stopped = loop {
+        if renderer.passes_done() >= stop.passes {
+            break Stopped::Passes;
+        }
+        let reached = stop.target.zip(error).is_some_and(|(t, e)| e <= t);
+        if reached && renderer.passes_done() >= 4 {
+            break Stopped::Target;
+        }
+        if stop
+            .max_secs
+            .is_some_and(|m| started.elapsed().as_secs_f64() >= m)
+        {
+            break Stopped::OutOfTime;
+        }
+        renderer.run_pass();
+        let passes = renderer.passes_done();
+        let image = renderer.resolve().clone();
+        if covered.len() != image.pixels.len() {
+            covered = renderer
+                .coverage()
+                .pixels
+                .iter()
+                .map(|c| c.x > 0.999)
+                .collect();
+        }
+        variance.add(&image, passes);
+        error = variance.relative_error(|k| covered[k]);
+        let secs = started.elapsed().as_secs_f64();
+        let err = error.map_or("–".to_string(), |e| format!("{:.2}%", 100.0 * e));
+        let goal = match stop.target {
+            Some(t) => format!("target {:.2}%", 100.0 * t),
+            None => format!("{} passes", stop.passes),
+        };
+        let mut out = std::io::stderr();
+        if terminal {
+            let done = match stop.target {
+                Some(t) => error.map_or(0.0, |e| (t / e).powi(2).min(1.0)),
+                None => passes as f64 / stop.passes.max(1) as f64,
+            };
+            let filled = ((30.0 * done).round() as usize).min(30);
+            let _ = write!(
+                out,
+                "\r[{}{}] pass {passes}, {secs:.1} s, est. error {err} ({goal})",
+                "#".repeat(filled),
+                " ".repeat(30 - filled)
+            );
+            let _ = out.flush();
+        } else if secs - last_line >= 1.0 {
+            last_line = secs;
+            let _ = writeln!(out, "pass {passes}, {secs:.1} s, est. error {err} ({goal})");
+        }
+    };
+    if terminal {
+        let _ = writeln!(std::io::stderr());
+    }
+    (error, stopped)
+}
+
+/// The stats JSON: a schema version, the tool, what was rendered (the preset's
+/// content hash), why it stopped, the estimated error, and timings as an object.
+fn stats_json(renderer: &Renderer, preset: &Preset, stop: &StopRule, stopped: Stopped) -> String {
+    let mut v: serde_json::Value =
+        serde_json::from_str(&renderer.stats().to_json()).unwrap_or_default();
+    let timings: serde_json::Map<String, serde_json::Value> = renderer
+        .stats()
+        .timings_secs
+        .iter()
+        .map(|(k, t)| (k.clone(), serde_json::json!(t)))
+        .collect();
+    if let Some(o) = v.as_object_mut() {
+        o.insert("schema_version".into(), serde_json::json!(2));
+        o.insert(
+            "tool".into(),
+            serde_json::json!({"name": "furgather", "version": env!("CARGO_PKG_VERSION")}),
+        );
+        o.insert(
+            "preset_hash".into(),
+            serde_json::json!(furgather::render::layers::content_hash(
+                &preset.content_bytes()
+            )),
+        );
+        o.insert("timings_secs".into(), serde_json::Value::Object(timings));
+        o.insert(
+            "stop".into(),
+            serde_json::json!({
+                "target_error": stop.target,
+                "max_secs": stop.max_secs,
+                "stopped_by": stopped.name(),
+            }),
+        );
+    }
+    serde_json::to_string_pretty(&v).unwrap_or_default()
+}
+
 /// The optional EXR layers named in `--layers`.
 fn parse_layers(list: &str) -> Result<furgather::render::layers::Extras, Error> {
     let mut extras = furgather::render::layers::Extras::default();
@@ -1132,13 +1297,24 @@ fn main() -> ExitCode {
     }));
     let cli = match Cli::try_parse() {
         Ok(c) => c,
+        Err(e) if e.use_stderr() => {
+            // One line, as every other failure: clap's own message spans several
+            // (the value, the values allowed, a pointer to --help).
+            let text = e.render().to_string();
+            let line: Vec<&str> = text
+                .lines()
+                .map(str::trim)
+                .filter(|l| !l.is_empty() && !l.starts_with("For more information"))
+                .collect();
+            eprintln!(
+                "furgather: {}",
+                line.join("; ").trim_start_matches("error: ")
+            );
+            return ExitCode::from(2);
+        }
         Err(e) => {
             let _ = e.print();
-            return if e.use_stderr() {
-                ExitCode::from(2)
-            } else {
-                ExitCode::SUCCESS
-            };
+            return ExitCode::SUCCESS;
         }
     };
     match std::panic::catch_unwind(|| run(cli)) {

@@ -27,6 +27,114 @@ fn failure_with_code(out: &std::process::Output, code: i32, expect: &str) {
     assert!(err.contains(expect), "{err}");
 }
 
+/// A failure after the passes ran: the exit code, and the last line of stderr names
+/// what is wrong (progress lines may come before it).
+fn last_line_failure(out: &std::process::Output, code: i32, expect: &str) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(code), "stderr: {err}");
+    let last = err.trim_end().lines().last().unwrap_or_default();
+    assert!(
+        last.starts_with("furgather: ") && last.contains(expect),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_target_error_or_a_time_limit_stops_the_passes_and_says_why() {
+    let dir = tempfile::tempdir().unwrap();
+    let (png, stats) = (dir.path().join("t.png"), dir.path().join("t.json"));
+    let out = furgather()
+        .args([
+            "render",
+            "presets/default.toml",
+            "--width",
+            "48",
+            "--strands",
+            "4000",
+            "--target-error",
+            "12",
+            "-o",
+        ])
+        .arg(&png)
+        .arg("--stats")
+        .arg(&stats)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    assert_eq!(json["schema_version"], 2);
+    assert_eq!(json["tool"]["name"], "furgather");
+    assert_eq!(json["preset_hash"].as_str().unwrap().len(), 16);
+    assert_eq!(json["stop"]["stopped_by"], "target_error", "{json}");
+    let e = json["estimated_error"].as_f64().unwrap();
+    assert!(e <= 0.12 && e > 0.0, "{e}");
+    assert!(json["passes"].as_u64().unwrap() >= 4);
+    assert!(
+        json["timings_secs"]["gather"].as_f64().unwrap() > 0.0,
+        "{json}"
+    );
+
+    // Out of time before the preset's passes: the image is written, exit code 5.
+    std::fs::remove_file(&png).unwrap();
+    let out = furgather()
+        .args([
+            "render",
+            "presets/default.toml",
+            "--width",
+            "48",
+            "--strands",
+            "4000",
+            "--passes",
+            "100000",
+            "--max-secs",
+            "0.05",
+            "-o",
+        ])
+        .arg(&png)
+        .arg("--stats")
+        .arg(&stats)
+        .output()
+        .unwrap();
+    last_line_failure(&out, 5, "--max-secs 0.05");
+    assert!(image::open(&png).is_ok());
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    assert_eq!(json["stop"]["stopped_by"], "max_secs");
+    assert!(json["passes"].as_u64().unwrap() < 100000);
+
+    let out = furgather()
+        .args(["render", "--target-error", "0"])
+        .output()
+        .unwrap();
+    one_line_failure(&out, "--target-error 0");
+}
+
+#[test]
+fn a_study_flag_of_another_study_is_refused_not_ignored() {
+    for args in [
+        &["compare", "--cache", "--visibility"][..],
+        &["compare", "--cache", "--modes", "none,skin"],
+        &["bench", "--viewer", "--samplers"],
+        &["bench", "--noise", "--viewer"],
+    ] {
+        let out = furgather().args(args).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("cannot be used with"), "{args:?}: {err}");
+    }
+    let out = furgather().args(["render", "--help"]).output().unwrap();
+    let help = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        help.contains("beauty, coverage, depth, tangent, ao"),
+        "{help}"
+    );
+}
+
 #[test]
 fn render_writes_png_exr_and_stats() {
     let dir = tempfile::tempdir().unwrap();
@@ -193,7 +301,7 @@ fn bad_inputs_fail_in_one_line_with_their_exit_code() {
         .args(["render", "--aov", "normals"])
         .output()
         .unwrap();
-    one_line_failure(&out, "--aov normals");
+    one_line_failure(&out, "'normals' for '--aov");
 
     let out = furgather()
         .args(["render", "--width", "100000"])
@@ -201,13 +309,14 @@ fn bad_inputs_fail_in_one_line_with_their_exit_code() {
         .unwrap();
     one_line_failure(&out, "camera.width");
 
-    // An output that cannot be written: 4, naming the path.
+    // An output that cannot be written: 4, naming the path (after any progress
+    // lines of the passes).
     let out = furgather()
         .args(["render", "--width", "16", "-o"])
         .arg(dir.path().join("no/such/dir/out.png"))
         .output()
         .unwrap();
-    failure_with_code(&out, 4, "no/such/dir/out.png");
+    last_line_failure(&out, 4, "no/such/dir/out.png");
     let out = furgather()
         .args(["render", "--width", "16", "-o"])
         .arg(dir.path().join("ok.png"))
@@ -215,7 +324,7 @@ fn bad_inputs_fail_in_one_line_with_their_exit_code() {
         .arg(dir.path().join("missing/stats.json"))
         .output()
         .unwrap();
-    failure_with_code(&out, 4, "missing/stats.json");
+    last_line_failure(&out, 4, "missing/stats.json");
     // An unknown layer is a usage error.
     let out = furgather()
         .args(["render", "--width", "16", "--layers", "normals"])

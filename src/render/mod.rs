@@ -990,8 +990,14 @@ impl Renderer {
     /// The output as it should look in a PNG: tone-mapped beauty, or the AOV mapped
     /// to [0, 1] for display. Returns the image and whether it is sRGB-encoded.
     pub fn display_image(&mut self) -> (Image, bool) {
+        self.render();
+        self.display_resolved()
+    }
+
+    /// As `display_image`, from the passes run so far (a render stopped early).
+    pub fn display_resolved(&mut self) -> (Image, bool) {
         let aov = self.settings.aov;
-        let img = self.render().clone();
+        let img = self.resolve().clone();
         match aov {
             Aov::Beauty => (img, true),
             Aov::Depth => (aov::depth_for_display(&img), false),
