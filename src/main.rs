@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
+mod render_cli;
 mod report_cli;
 
 use clap::{Parser, Subcommand};
@@ -124,10 +125,19 @@ enum Command {
         ao_samples: Option<u32>,
         #[command(flatten)]
         cache: CacheArgs,
-        /// Render an animation of this many frames: OUTPUT becomes a numbered
-        /// sequence (render_0000.png, …) and a flicker figure is printed.
+        /// Frames of the camera move (orbit, dolly): each frame renders on its own,
+        /// as a farm would, into numbered outputs (render.0000.png, out.0000.exr,
+        /// stats.0000.json).
         #[arg(long, default_value_t = 1)]
         frames: u32,
+        /// Only these frames of the move, e.g. 10-19 (or 7): the same bits as the
+        /// whole sequence's, in any order, on any machine.
+        #[arg(long)]
+        frame_range: Option<String>,
+        /// Instead: render the frames in one process, one after the other, and print
+        /// the flicker figure of each consecutive pair and their mean.
+        #[arg(long)]
+        flicker: bool,
         /// Orbit the camera about the target's vertical axis by this many degrees
         /// over the animation.
         #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
@@ -324,6 +334,8 @@ fn run(cli: Cli) -> Result<(), Error> {
             ao_samples,
             cache,
             frames,
+            frame_range,
+            flicker,
             orbit,
             dolly,
             size,
@@ -348,7 +360,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             let (scene, scene_secs) = load_scene(&p)?;
             let mut settings = p.render_settings();
             settings.aov = aov;
-            if frames > 1 {
+            if flicker {
                 let renderer = Renderer::new(scene, p.look(), settings);
                 return render_animation(
                     renderer,
@@ -361,78 +373,33 @@ fn run(cli: Cli) -> Result<(), Error> {
                     aov == Aov::Beauty,
                 );
             }
-            let extras = parse_layers(&layers)?;
-            let exposure = settings.exposure_stops;
-            let mut renderer = Renderer::new(scene, p.look(), settings);
-            renderer
-                .stats_mut()
-                .timings_secs
-                .insert(0, ("scene".into(), scene_secs));
-            let layered =
-                aov == Aov::Beauty && p.look().model == furgather::shading::Model::ConeShell;
-            if transparent && !layered {
-                return Err(Error::Usage(
-                    "--transparent needs a cone-shell beauty render".into(),
-                ));
-            }
-            let stop = StopRule::new(target_error, max_secs, renderer.plan().passes)?;
-            let (estimated_error, stopped) = run_passes(&mut renderer, &stop);
-            renderer.stats_mut().estimated_error = estimated_error;
-            let (display, srgb) = renderer.display_resolved();
-            print!("{}", renderer.plan());
-            let layers = match (&exr, transparent) {
-                (None, false) => None,
-                _ if layered => Some(renderer.layers(extras).map_err(Error::Usage)?),
-                _ => None,
+            let job = render_cli::Job {
+                aov,
+                output,
+                exr,
+                stats,
+                extras: render_cli::parse_layers(&layers)?,
+                transparent,
+                target_error,
+                max_secs,
             };
-            match (&layers, transparent) {
-                (Some(l), true) => l.save_transparent_png(&output, exposure)?,
-                _ => display.save_png(
-                    &output,
-                    if aov == Aov::Beauty { exposure } else { 0.0 },
-                    srgb,
-                )?,
-            }
-            if let Some(path) = &exr {
-                match &layers {
-                    Some(l) => l.write_exr(
-                        path,
-                        &furgather::render::layers::Metadata {
-                            preset_hash: furgather::render::layers::content_hash(
-                                &p.content_bytes(),
-                            ),
-                            passes: renderer.passes_done(),
-                            samples_per_pixel: p.file.render.samples_per_pixel,
-                            estimated_error,
-                            camera: renderer.scene.camera.clone(),
-                        },
-                    )?,
-                    None => renderer.resolve().save_exr(path)?,
+            match frame_range {
+                None if frames == 1 => {
+                    render_cli::render_frame(&p, scene, scene_secs, settings, &job)
                 }
+                range => render_cli::render_frames(
+                    &p,
+                    &scene,
+                    settings,
+                    &job,
+                    furgather::render::animation::CameraMove {
+                        frames,
+                        orbit_deg: orbit,
+                        dolly,
+                    },
+                    range.as_deref(),
+                ),
             }
-            print!("{}", renderer.stats().summary());
-            println!("wrote {}", output.display());
-            if let Some(path) = &exr {
-                println!("wrote {}", path.display());
-            }
-            if let Some(path) = &stats {
-                let json = stats_json(&renderer, &p, &stop, stopped);
-                furgather::io::write_atomically(path, json.as_bytes())
-                    .map_err(|e| output_error(path, e))?;
-                println!("wrote {}", path.display());
-            }
-            if stopped == Stopped::OutOfTime {
-                return Err(Error::Cancelled(format!(
-                    "--max-secs {}: stopped after {} passes, before {}; the image is written",
-                    stop.max_secs.unwrap_or(0.0),
-                    renderer.passes_done(),
-                    match stop.target {
-                        Some(t) => format!("the target of {:.3}%", 100.0 * t),
-                        None => format!("the preset's {} passes", stop.passes),
-                    }
-                )));
-            }
-            Ok(())
         }
         Command::Compare {
             preset,
@@ -756,7 +723,6 @@ fn render_animation(
     } else {
         0.0
     };
-    let stem = output.with_extension("");
     let t = Instant::now();
     println!(
         "{:>6} {:>9} {:>12} {:>14} {:>12} {:>10}",
@@ -765,7 +731,7 @@ fn render_animation(
     let mut last = (Instant::now(), 0u64);
     let figures =
         furgather::render::animation::animate(&mut renderer, mv, |k, image, flicker, stats| {
-            let path = std::path::PathBuf::from(format!("{}_{k:04}.png", stem.display()));
+            let path = render_cli::numbered(output, k);
             image.save_png(&path, exposure, beauty)?;
             let secs = last.0.elapsed().as_secs_f64();
             let rays = stats.rays.gather() - last.1;
@@ -791,10 +757,9 @@ fn render_animation(
         mean.raw_abs
     );
     println!(
-        "wrote {}_0000.png … {}_{:04}.png in {:.1} s",
-        stem.display(),
-        stem.display(),
-        mv.frames - 1,
+        "wrote {} … {} in {:.1} s",
+        render_cli::numbered(output, 0).display(),
+        render_cli::numbered(output, mv.frames - 1).display(),
         t.elapsed().as_secs_f64()
     );
     Ok(())
@@ -1090,194 +1055,6 @@ fn view(
     Err(Error::Usage(
         "this build has no viewer (built without the `gui` feature); use `furgather render PRESET -o out.png`".into(),
     ))
-}
-
-/// When a headless render stops refining.
-struct StopRule {
-    /// Fraction (not percent).
-    target: Option<f64>,
-    max_secs: Option<f64>,
-    /// Passes to run without a target; with one, the most it may take.
-    passes: u32,
-}
-
-/// Most passes a render with a target error may take.
-const MAX_TARGET_PASSES: u32 = 1 << 16;
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Stopped {
-    Passes,
-    Target,
-    OutOfTime,
-}
-
-impl Stopped {
-    fn name(self) -> &'static str {
-        match self {
-            Stopped::Passes => "passes",
-            Stopped::Target => "target_error",
-            Stopped::OutOfTime => "max_secs",
-        }
-    }
-}
-
-impl StopRule {
-    fn new(target_pct: Option<f64>, max_secs: Option<f64>, passes: u32) -> Result<Self, Error> {
-        if let Some(t) = target_pct {
-            if !(t.is_finite() && t > 0.0 && t < 100.0) {
-                return Err(Error::Usage(format!(
-                    "--target-error {t}: must be a percentage in (0, 100)"
-                )));
-            }
-        }
-        if let Some(m) = max_secs {
-            if !(m.is_finite() && m > 0.0) {
-                return Err(Error::Usage(format!(
-                    "--max-secs {m}: must be a positive number of seconds"
-                )));
-            }
-        }
-        Ok(StopRule {
-            target: target_pct.map(|t| t / 100.0),
-            max_secs,
-            passes: if target_pct.is_some() {
-                MAX_TARGET_PASSES
-            } else {
-                passes
-            },
-        })
-    }
-}
-
-/// Runs passes one at a time until the rule says stop, tracking the spread of the
-/// passes (the estimated error; a target needs at least four passes to trust it)
-/// and printing progress on stderr: a bar redrawn in place on a terminal, a line a
-/// second otherwise.
-fn run_passes(renderer: &mut Renderer, stop: &StopRule) -> (Option<f64>, Stopped) {
-    use std::io::{IsTerminal, Write};
-    let terminal = std::io::stderr().is_terminal();
-    let started = Instant::now();
-    let mut last_line = 0.0f64;
-    let mut variance = furgather::render::metrics::PassVariance::default();
-    let mut covered: Vec<bool> = Vec::new();
-    let mut error = None;
-    let stopped = loop {
-        if renderer.passes_done() >= stop.passes {
-            break Stopped::Passes;
-        }
-        let reached = stop.target.zip(error).is_some_and(|(t, e)| e <= t);
-        if reached && renderer.passes_done() >= 4 {
-            break Stopped::Target;
-        }
-        if stop
-            .max_secs
-            .is_some_and(|m| started.elapsed().as_secs_f64() >= m)
-        {
-            break Stopped::OutOfTime;
-        }
-        renderer.run_pass();
-        let passes = renderer.passes_done();
-        let image = renderer.resolve().clone();
-        if covered.len() != image.pixels.len() {
-            covered = renderer
-                .coverage()
-                .pixels
-                .iter()
-                .map(|c| c.x > 0.999)
-                .collect();
-        }
-        variance.add(&image, passes);
-        error = variance.relative_error(|k| covered[k]);
-        let secs = started.elapsed().as_secs_f64();
-        let err = error.map_or("–".to_string(), |e| format!("{:.2}%", 100.0 * e));
-        let goal = match stop.target {
-            Some(t) => format!("target {:.2}%", 100.0 * t),
-            None => format!("{} passes", stop.passes),
-        };
-        let mut out = std::io::stderr();
-        if terminal {
-            let done = match stop.target {
-                Some(t) => error.map_or(0.0, |e| (t / e).powi(2).min(1.0)),
-                None => passes as f64 / stop.passes.max(1) as f64,
-            };
-            let filled = ((30.0 * done).round() as usize).min(30);
-            let _ = write!(
-                out,
-                "\r[{}{}] pass {passes}, {secs:.1} s, est. error {err} ({goal})",
-                "#".repeat(filled),
-                " ".repeat(30 - filled)
-            );
-            let _ = out.flush();
-        } else if secs - last_line >= 1.0 {
-            last_line = secs;
-            let _ = writeln!(out, "pass {passes}, {secs:.1} s, est. error {err} ({goal})");
-        }
-    };
-    if terminal {
-        let _ = writeln!(std::io::stderr());
-    }
-    (error, stopped)
-}
-
-/// The stats JSON: a schema version, the tool, what was rendered (the preset's
-/// content hash), why it stopped, the estimated error, and timings as an object.
-fn stats_json(renderer: &Renderer, preset: &Preset, stop: &StopRule, stopped: Stopped) -> String {
-    let mut v: serde_json::Value =
-        serde_json::from_str(&renderer.stats().to_json()).unwrap_or_default();
-    let timings: serde_json::Map<String, serde_json::Value> = renderer
-        .stats()
-        .timings_secs
-        .iter()
-        .map(|(k, t)| (k.clone(), serde_json::json!(t)))
-        .collect();
-    if let Some(o) = v.as_object_mut() {
-        o.insert("schema_version".into(), serde_json::json!(2));
-        o.insert(
-            "tool".into(),
-            serde_json::json!({"name": "furgather", "version": env!("CARGO_PKG_VERSION")}),
-        );
-        o.insert(
-            "preset_hash".into(),
-            serde_json::json!(furgather::render::layers::content_hash(
-                &preset.content_bytes()
-            )),
-        );
-        o.insert("timings_secs".into(), serde_json::Value::Object(timings));
-        o.insert(
-            "stop".into(),
-            serde_json::json!({
-                "target_error": stop.target,
-                "max_secs": stop.max_secs,
-                "stopped_by": stopped.name(),
-            }),
-        );
-    }
-    serde_json::to_string_pretty(&v).unwrap_or_default()
-}
-
-/// The optional EXR layers named in `--layers`.
-fn parse_layers(list: &str) -> Result<furgather::render::layers::Extras, Error> {
-    let mut extras = furgather::render::layers::Extras::default();
-    for name in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-        match name {
-            "coverage" => extras.coverage = true,
-            "id" => extras.id = true,
-            _ => {
-                return Err(Error::Usage(format!(
-                    "--layers {name}: must be coverage or id (the others are always written)"
-                )))
-            }
-        }
-    }
-    Ok(extras)
-}
-
-/// An output that could not be written, as the exit code for it reports.
-fn output_error(path: &std::path::Path, e: impl std::fmt::Display) -> Error {
-    Error::Output(furgather::render::image::OutputError {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    })
 }
 
 fn main() -> ExitCode {

@@ -442,7 +442,16 @@ fn animation_writes_a_numbered_sequence_and_a_flicker_figure() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("anim.png");
     let o = furgather()
-        .args(["render", "--frames", "3", "--orbit", "2", "--dolly", "0.95"])
+        .args([
+            "render",
+            "--frames",
+            "3",
+            "--flicker",
+            "--orbit",
+            "2",
+            "--dolly",
+            "0.95",
+        ])
         .args(["--width", "64", "--passes", "1", "-o"])
         .arg(&out)
         .output()
@@ -451,7 +460,7 @@ fn animation_writes_a_numbered_sequence_and_a_flicker_figure() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("flicker over 2 frame pairs"), "{stdout}");
     for k in 0..3 {
-        assert!(dir.path().join(format!("anim_{k:04}.png")).exists());
+        assert!(dir.path().join(format!("anim.{k:04}.png")).exists());
     }
     for (flag, value, expect) in [
         ("--frames", "0", "--frames 0"),
@@ -639,26 +648,28 @@ fn render_writes_one_multilayer_exr_whose_light_paths_sum_to_the_beauty() {
         .unwrap()
         .to_string()
         .starts_with("furgather "));
-    let other = &attrs.other;
-    let get = |k: &str| {
-        other
-            .get(&exr::meta::attribute::Text::from(k))
-            .unwrap_or_else(|| panic!("{k} missing"))
+    let Some(exr::meta::attribute::AttributeValue::Text(ours)) = attrs
+        .other
+        .get(&exr::meta::attribute::Text::from("furgather"))
+    else {
+        panic!("no furgather attribute: {:?}", attrs.other.keys())
     };
-    assert!(matches!(
-        get("furgather/passes"),
-        exr::meta::attribute::AttributeValue::I32(3)
-    ));
-    assert!(
-        matches!(get("furgather/presetHash"), exr::meta::attribute::AttributeValue::Text(t) if t.to_string().len() == 16)
-    );
-    let exr::meta::attribute::AttributeValue::F32(err) = get("furgather/estimatedError") else {
-        panic!()
+    let ours = ours.to_string();
+    let field = |k: &str| {
+        ours.split("; ")
+            .find_map(|f| f.strip_prefix(&format!("{k}=")))
+            .unwrap_or_else(|| panic!("{k} missing from {ours}"))
+            .to_string()
     };
-    assert!(*err > 0.0 && *err < 1.0, "{err}");
+    assert_eq!(field("passes"), "3");
+    assert_eq!(field("samplesPerPixel"), "4");
+    assert_eq!(field("presetHash").len(), 16);
+    let err: f64 = field("estimatedError").parse().unwrap();
+    assert!(err > 0.0 && err < 1.0, "{err}");
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
-    assert!((json["estimated_error"].as_f64().unwrap() - *err as f64).abs() < 1e-6);
+    assert!((json["estimated_error"].as_f64().unwrap() - err).abs() < 1e-6);
+    assert_eq!(json["preset_hash"].as_str().unwrap(), field("presetHash"));
     // worldToCamera (row vectors) takes the camera to the origin and the target
     // onto −Z at its distance; worldToNDC takes the target to the image centre.
     let preset = common::preset("default.toml");
@@ -727,4 +738,79 @@ fn transparent_png_has_straight_alpha_from_coverage() {
             p.0[3]
         );
     }
+}
+
+#[test]
+fn a_frame_range_renders_each_frame_on_its_own_with_numbered_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |sub: &str, range: &str| {
+        let d = dir.path().join(sub);
+        std::fs::create_dir_all(&d).unwrap();
+        let o = furgather()
+            .args([
+                "render",
+                "presets/default.toml",
+                "--frames",
+                "4",
+                "--orbit",
+                "30",
+            ])
+            .args([
+                "--frame-range",
+                range,
+                "--width",
+                "40",
+                "--strands",
+                "3000",
+                "--passes",
+                "2",
+                "-o",
+            ])
+            .arg(d.join("shot.png"))
+            .arg("--exr")
+            .arg(d.join("shot.exr"))
+            .arg("--stats")
+            .arg(d.join("shot.json"))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        d
+    };
+    let all = run("all", "0-3");
+    let one = run("one", "2");
+    for k in 0..4 {
+        for ext in ["png", "exr", "json"] {
+            assert!(
+                all.join(format!("shot.{k:04}.{ext}")).exists(),
+                "frame {k} .{ext}"
+            );
+        }
+    }
+    assert!(!one.join("shot.0001.png").exists());
+    // Frame 2 alone, in another process, is frame 2 of the whole range, bit for bit.
+    for ext in ["png", "exr"] {
+        let name = format!("shot.0002.{ext}");
+        assert!(
+            std::fs::read(all.join(&name)).unwrap() == std::fs::read(one.join(&name)).unwrap(),
+            "{name} differs"
+        );
+    }
+    // The camera moves between frames.
+    assert!(
+        std::fs::read(all.join("shot.0001.png")).unwrap()
+            != std::fs::read(all.join("shot.0002.png")).unwrap()
+    );
+    let o = furgather()
+        .args([
+            "render",
+            "--frames",
+            "4",
+            "--frame-range",
+            "3-9",
+            "--width",
+            "16",
+        ])
+        .output()
+        .unwrap();
+    one_line_failure(&o, "--frame-range 3-9");
 }

@@ -13,10 +13,11 @@
 //! | `background.RGB` | the environment seen past the fur: `RGB + background` is the PNG |
 //! | `coverage.Y`, `id` | on request: coverage, and the strand covering most of the pixel (u32, strand + 1; 0 for none) |
 //!
-//! Header: software name and version, the preset's content hash, passes, samples
-//! per pixel, the estimated per-pixel error, and the standard `worldToCamera` and
-//! `worldToNDC` matrices (Imath row-vector layout, camera looking down −Z; NDC is
-//! OpenGL's clip space before the divide by w).
+//! Header: software name and version; a `furgather` text attribute with the
+//! preset's content hash, passes, samples per pixel and the estimated per-pixel
+//! error (`presetHash=…; passes=…; samplesPerPixel=…; estimatedError=…`); and the
+//! standard `worldToCamera` and `worldToNDC` matrices (Imath row-vector layout,
+//! camera looking down −Z; NDC is OpenGL's clip space before the divide by w).
 
 use std::path::Path;
 
@@ -213,27 +214,23 @@ impl Layers {
         }
         let size = (self.width as usize, self.height as usize);
         let (world_to_camera, world_to_ndc) = camera_matrices(&meta.camera);
-        // Attributes of our own go with the layer: that is where readers put the
-        // ones they do not know.
+        // What we add goes in one text attribute, `furgather`: the exr crate writes
+        // extra attributes in hash-map order, which changes from run to run, and a
+        // render must be the same bytes every time. It sits with the layer, where
+        // readers put the attributes they do not know.
+        let mut fields = vec![
+            format!("presetHash={}", meta.preset_hash),
+            format!("passes={}", meta.passes),
+            format!("samplesPerPixel={}", meta.samples_per_pixel),
+        ];
+        if let Some(e) = meta.estimated_error {
+            fields.push(format!("estimatedError={e:.6}"));
+        }
         let mut other = std::collections::HashMap::new();
         other.insert(
-            Text::from("furgather/presetHash"),
-            AttributeValue::Text(Text::from(meta.preset_hash.as_str())),
+            Text::from("furgather"),
+            AttributeValue::Text(Text::from(fields.join("; ").as_str())),
         );
-        other.insert(
-            Text::from("furgather/passes"),
-            AttributeValue::I32(meta.passes as i32),
-        );
-        other.insert(
-            Text::from("furgather/samplesPerPixel"),
-            AttributeValue::I32(meta.samples_per_pixel as i32),
-        );
-        if let Some(e) = meta.estimated_error {
-            other.insert(
-                Text::from("furgather/estimatedError"),
-                AttributeValue::F32(e as f32),
-            );
-        }
         let attributes = LayerAttributes {
             software_name: Some(Text::from(
                 format!("furgather {}", env!("CARGO_PKG_VERSION")).as_str(),
