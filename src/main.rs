@@ -373,6 +373,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                     aov == Aov::Beauty,
                 );
             }
+            render_cli::catch_interrupts();
             let job = render_cli::Job {
                 aov,
                 output,

@@ -87,6 +87,12 @@ pub fn render_frame(
             .map_err(|e| output_error(path, e))?;
         println!("wrote {}", path.display());
     }
+    if stopped == Stopped::Interrupted {
+        return Err(Error::Cancelled(format!(
+            "interrupted after {} passes; the image is written",
+            renderer.passes_done()
+        )));
+    }
     if stopped == Stopped::OutOfTime {
         return Err(Error::Cancelled(format!(
             "--max-secs {}: stopped after {} passes, before {}; the image is written",
@@ -169,6 +175,9 @@ pub fn render_frames(
             Err(Error::Cancelled(m)) => cancelled = Some(format!("frame {k}: {m}")),
             other => other?,
         }
+        if INTERRUPTED.load(std::sync::atomic::Ordering::Relaxed) {
+            break;
+        }
     }
     match cancelled {
         Some(m) => Err(Error::Cancelled(m)),
@@ -193,6 +202,22 @@ enum Stopped {
     Passes,
     Target,
     OutOfTime,
+    /// Ctrl+C (SIGINT) or SIGTERM: the pass in flight stops, the outputs are written.
+    Interrupted,
+}
+
+/// Set by Ctrl+C or SIGTERM: the passes stop, the outputs are still written and the
+/// exit code is 5. A second interrupt while writing ends the process at once.
+static INTERRUPTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Installs the interrupt handler (once; later calls keep the first).
+pub fn catch_interrupts() {
+    use std::sync::atomic::Ordering;
+    let _ = ctrlc::set_handler(|| {
+        if INTERRUPTED.swap(true, Ordering::Relaxed) {
+            std::process::exit(130);
+        }
+    });
 }
 
 impl Stopped {
@@ -201,6 +226,7 @@ impl Stopped {
             Stopped::Passes => "passes",
             Stopped::Target => "target_error",
             Stopped::OutOfTime => "max_secs",
+            Stopped::Interrupted => "interrupted",
         }
     }
 }
@@ -259,7 +285,10 @@ fn run_passes(renderer: &mut Renderer, stop: &StopRule) -> (Option<f64>, Stopped
         {
             break Stopped::OutOfTime;
         }
-        renderer.run_pass();
+        renderer.run_pass_cancellable(Some(&INTERRUPTED));
+        if INTERRUPTED.load(std::sync::atomic::Ordering::Relaxed) {
+            break Stopped::Interrupted;
+        }
         let passes = renderer.passes_done();
         let image = renderer.resolve().clone();
         if covered.len() != image.pixels.len() {

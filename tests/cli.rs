@@ -814,3 +814,40 @@ fn a_frame_range_renders_each_frame_on_its_own_with_numbered_outputs() {
         .unwrap();
     one_line_failure(&o, "--frame-range 3-9");
 }
+
+#[cfg(unix)]
+#[test]
+fn an_interrupted_render_writes_its_image_and_exits_5() {
+    let dir = tempfile::tempdir().unwrap();
+    let (png, stats) = (dir.path().join("i.png"), dir.path().join("i.json"));
+    let mut child = furgather()
+        .args([
+            "render",
+            "presets/default.toml",
+            "--width",
+            "64",
+            "--passes",
+            "100000",
+            "-o",
+        ])
+        .arg(&png)
+        .arg("--stats")
+        .arg(&stats)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Let it load the scene and run a few passes, then interrupt it as Ctrl+C does.
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let killed = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let out = child.wait_with_output().unwrap();
+    last_line_failure(&out, 5, "interrupted");
+    assert!(image::open(&png).is_ok());
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    assert_eq!(json["stop"]["stopped_by"], "interrupted");
+}
