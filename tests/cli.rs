@@ -820,7 +820,7 @@ fn a_frame_range_renders_each_frame_on_its_own_with_numbered_outputs() {
 fn an_interrupted_render_writes_its_image_and_exits_5() {
     let dir = tempfile::tempdir().unwrap();
     let (png, stats) = (dir.path().join("i.png"), dir.path().join("i.json"));
-    let mut child = furgather()
+    let child = furgather()
         .args([
             "render",
             "presets/default.toml",
