@@ -684,3 +684,58 @@ fn closing_with_unsaved_changes_asks_first() {
         0.4
     );
 }
+
+#[test]
+fn the_file_dialog_opens_and_saves_presets_and_remembers_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = harness(false);
+    // Ctrl+O opens the dialog on the preset's folder, which lists the presets.
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::O);
+    h.run_steps(2);
+    assert!(h.state().dialog.is_some());
+    h.get_by_label("bunny.toml").click_accesskit();
+    h.run_steps(2);
+    h.get_by_role_and_label(Role::Button, "open file")
+        .click_accesskit();
+    h.run_steps(2);
+    assert!(h.state().dialog.is_none());
+    assert_eq!(h.state().preset.file.name, "bunny", "{}", h.state().message);
+    assert!(h.state().recent[0].ends_with("presets/bunny.toml"));
+
+    // Save as through the dialog, into another folder, under a typed name.
+    h.get_by_role_and_label(Role::Button, "save as…")
+        .click_accesskit();
+    h.run_steps(2);
+    h.state_mut()
+        .dialog
+        .as_mut()
+        .unwrap()
+        .enter(dir.path().to_path_buf());
+    h.run_steps(1);
+    h.get_by_role_and_label(Role::TextInput, "file name")
+        .focus();
+    h.run_steps(1);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
+    h.run_steps(1);
+    h.get_by_role_and_label(Role::TextInput, "file name")
+        .type_text("mine");
+    h.run_steps(2);
+    h.get_by_role_and_label(Role::Button, "save file")
+        .click_accesskit();
+    h.run_steps(2);
+    let saved = dir.path().join("mine.toml");
+    assert!(saved.exists(), "{}", h.state().message);
+    assert_eq!(furgather::Preset::load(&saved).unwrap().file.name, "bunny");
+    assert_eq!(
+        h.state().recent[0],
+        std::fs::canonicalize(dir.path()).unwrap().join("mine.toml")
+    );
+    // Cancel closes without doing anything.
+    h.get_by_role_and_label(Role::Button, "open…")
+        .click_accesskit();
+    h.run_steps(2);
+    h.get_by_role_and_label(Role::Button, "cancel")
+        .click_accesskit();
+    h.run_steps(2);
+    assert!(h.state().dialog.is_none());
+}

@@ -3,6 +3,7 @@
 //! posted to the render worker, which drives the same `Renderer` as the CLI. So what
 //! is saved renders headless to the same image.
 
+pub mod file_dialog;
 pub mod panels;
 pub mod worker;
 
@@ -32,6 +33,7 @@ pub struct ScreenshotRequest {
 /// itself keeps the window's size and place).
 const LAST_PRESET_KEY: &str = "last_preset";
 const PANES_KEY: &str = "panes";
+const RECENT_KEY: &str = "recent";
 
 /// Opens the viewer on `preset`; with `restore_last`, on the preset open when the
 /// viewer last closed instead, where it still loads.
@@ -67,6 +69,11 @@ pub fn run(
                 .and_then(|s| eframe::get_value::<PathBuf>(s, LAST_PRESET_KEY))
                 .and_then(|p| Preset::load(&p).ok());
             let mut app = ViewerApp::new(&cc.egui_ctx, last.unwrap_or(preset));
+            if let Some(recent) =
+                storage.and_then(|s| eframe::get_value::<Vec<PathBuf>>(s, RECENT_KEY))
+            {
+                app.recent = recent;
+            }
             if let Some((compare, modes)) =
                 storage.and_then(|s| eframe::get_value::<(bool, [bool; 5])>(s, PANES_KEY))
             {
@@ -144,7 +151,14 @@ pub struct ViewerApp {
     pub confirm_close: bool,
     /// The user chose to close (saved or discarded): the next close goes through.
     pub allow_close: bool,
+    /// The open or save-as dialog, while it is up.
+    pub dialog: Option<file_dialog::FileDialog>,
+    /// Presets opened or saved, most recent first.
+    pub recent: Vec<PathBuf>,
 }
+
+/// Recent presets kept.
+const RECENT: usize = 8;
 
 /// Undo and redo over preset edits. An edit is committed once no pointer button
 /// is held, so one slider drag (or one orbit) is one step.
@@ -243,6 +257,8 @@ impl ViewerApp {
             image_path: "render.png".into(),
             confirm_close: false,
             allow_close: false,
+            dialog: None,
+            recent: Vec::new(),
         };
         app.post();
         app
@@ -296,6 +312,7 @@ impl ViewerApp {
                 self.preset = saved.preset;
                 self.saved = self.preset.file.clone();
                 self.save_as_path = path.display().to_string();
+                self.remember(&path);
                 self.path = Some(path);
             }
             Err(e) => self.message = format!("not saved: {e}"),
@@ -308,6 +325,62 @@ impl ViewerApp {
             self.confirm_overwrite = Some(path);
         } else {
             self.save_to(path);
+        }
+    }
+
+    /// Puts `path` first among the recent presets.
+    pub fn remember(&mut self, path: &std::path::Path) {
+        let path = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+        self.recent.retain(|p| *p != path);
+        self.recent.insert(0, path);
+        self.recent.truncate(RECENT);
+    }
+
+    /// Opens the file dialog: to open a preset from the current preset's folder, or
+    /// to save as the typed save-as path.
+    pub fn show_dialog(&mut self, purpose: file_dialog::Purpose) {
+        let typed = PathBuf::from(self.save_as_path.trim());
+        let (dir, name) = match purpose {
+            file_dialog::Purpose::Open => (
+                self.preset
+                    .base_dir
+                    .clone()
+                    .unwrap_or_else(|| PathBuf::from("presets")),
+                String::new(),
+            ),
+            file_dialog::Purpose::SaveAs => (
+                typed
+                    .parent()
+                    .filter(|p| !p.as_os_str().is_empty())
+                    .map(|p| p.to_path_buf())
+                    .unwrap_or_else(|| PathBuf::from(".")),
+                typed
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
+            ),
+        };
+        self.dialog = Some(file_dialog::FileDialog::new(purpose, &dir, &name));
+    }
+
+    fn dialog_step(&mut self, ctx: &egui::Context) {
+        let Some(dialog) = self.dialog.as_mut() else {
+            return;
+        };
+        let purpose = dialog.purpose;
+        match dialog.ui(ctx) {
+            Some(file_dialog::Choice::Picked(path)) => {
+                self.dialog = None;
+                match purpose {
+                    file_dialog::Purpose::Open => self.open(path),
+                    file_dialog::Purpose::SaveAs => {
+                        self.save_as_path = path.display().to_string();
+                        self.request_save_as(path);
+                    }
+                }
+            }
+            Some(file_dialog::Choice::Cancelled) => self.dialog = None,
+            None => {}
         }
     }
 
@@ -424,6 +497,7 @@ impl ViewerApp {
                 self.textures.clear();
                 self.worker.open(self.preset.clone(), &self.params());
                 self.message = format!("opened {}", path.display());
+                self.remember(&path);
             }
             Err(e) => self.message = format!("not opened: {e}"),
         }
@@ -579,6 +653,7 @@ impl ViewerApp {
                 self.preset.file = file_before;
             }
         }
+        self.dialog_step(&ctx);
         panels::confirm_overwrite_ui(&ctx, self);
         if ctx.input(|i| i.viewport().close_requested()) && self.unsaved() && !self.allow_close {
             ctx.send_viewport_cmd(egui::ViewportCommand::CancelClose);
@@ -604,7 +679,7 @@ impl ViewerApp {
 }
 
 impl ViewerApp {
-    /// Ctrl+S save, Ctrl+Shift+S save as, Ctrl+Z undo, Ctrl+Shift+Z (or Ctrl+Y)
+    /// Ctrl+O open, Ctrl+S save, Ctrl+Shift+S save as, Ctrl+Z undo, Ctrl+Shift+Z (or Ctrl+Y)
     /// redo. The more specific shortcut is matched first: egui ignores an extra
     /// Shift when matching.
     fn shortcuts(&mut self, ctx: &egui::Context) {
@@ -623,6 +698,9 @@ impl ViewerApp {
                     self.message = "not saved: the embedded default has no file; use save as".into()
                 }
             }
+        }
+        if pressed(Modifiers::COMMAND, Key::O) {
+            self.show_dialog(file_dialog::Purpose::Open);
         }
         if pressed(shift, Key::Z) || pressed(Modifiers::COMMAND, Key::Y) {
             self.redo();
@@ -669,6 +747,7 @@ impl eframe::App for ViewerApp {
             eframe::set_value(storage, LAST_PRESET_KEY, &absolute);
         }
         eframe::set_value(storage, PANES_KEY, &(self.compare, self.compare_modes));
+        eframe::set_value(storage, RECENT_KEY, &self.recent);
     }
 
     fn on_exit(&mut self) {

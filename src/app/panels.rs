@@ -24,6 +24,22 @@ pub fn preset_ui(ui: &mut egui::Ui, app: &mut ViewerApp) {
     egui::ComboBox::from_label("open")
         .selected_text("presets/…")
         .show_ui(ui, |ui| {
+            for path in app.recent.iter() {
+                let name = path
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                if ui
+                    .selectable_label(false, format!("recent: {name}"))
+                    .on_hover_text(path.display().to_string())
+                    .clicked()
+                {
+                    open = Some(path.clone());
+                }
+            }
+            if !app.recent.is_empty() {
+                ui.separator();
+            }
             for path in preset_files() {
                 if ui
                     .selectable_label(false, path.display().to_string())
@@ -36,7 +52,7 @@ pub fn preset_ui(ui: &mut egui::Ui, app: &mut ViewerApp) {
     if let Some(path) = open {
         app.open(path);
     }
-    ui.horizontal(|ui| {
+    ui.horizontal_wrapped(|ui| {
         let can_save = app.path.is_some();
         if ui
             .add_enabled(can_save, egui::Button::new("save"))
@@ -49,6 +65,12 @@ pub fn preset_ui(ui: &mut egui::Ui, app: &mut ViewerApp) {
         if ui.button("save as").clicked() {
             let p = std::path::PathBuf::from(app.save_as_path.trim());
             app.request_save_as(p);
+        }
+        if ui.button("open…").on_hover_text("Ctrl+O").clicked() {
+            app.show_dialog(super::file_dialog::Purpose::Open);
+        }
+        if ui.button("save as…").clicked() {
+            app.show_dialog(super::file_dialog::Purpose::SaveAs);
         }
         if ui
             .add_enabled(!app.history.undo.is_empty(), egui::Button::new("undo"))
