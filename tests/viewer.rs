@@ -76,17 +76,17 @@ fn panes_toggle_and_share_one_camera() {
         modes,
         vec![Occlusion::Skin, Occlusion::Volumetric, Occlusion::Combined]
     );
-    h.get_by_role_and_label(Role::CheckBox, "none")
+    h.get_by_role_and_label(Role::CheckBox, "none pane")
         .click_accesskit();
     h.run_steps(2);
     settle(&mut h, 1);
     assert_eq!(h.state().snapshot.panes.len(), 4);
     // A fifth pane cannot be added.
-    h.get_by_role_and_label(Role::CheckBox, "true-hair")
+    h.get_by_role_and_label(Role::CheckBox, "true-hair pane")
         .click_accesskit();
     h.run_steps(2);
     assert_eq!(h.state().modes().len(), 4);
-    h.get_by_role_and_label(Role::CheckBox, "skin")
+    h.get_by_role_and_label(Role::CheckBox, "skin pane")
         .click_accesskit();
     h.run_steps(2);
     settle(&mut h, 1);
@@ -114,6 +114,25 @@ fn save_as_writes_a_preset_that_loads_back_equal() {
     let loaded = furgather::Preset::load(&path).unwrap();
     assert_eq!(loaded.file, h.state().preset.file);
     assert_eq!(loaded.file.look.blur_specular_deg, 17.0);
+}
+
+/// The pane renders as a headless render of the viewer's preset at the pane's pass
+/// count (a change landing mid-pass can leave the pane a pass ahead of the count
+/// waited for), bit for bit.
+fn assert_pane_matches_headless(
+    h: &Harness<'static, ViewerApp>,
+    pane: &furgather::app::worker::PaneFrame,
+    what: &str,
+) {
+    let mut p = h.state().preset.clone();
+    p.file.render.passes = pane.passes;
+    let (img, _) = common::render(&p, furgather::Aov::Beauty);
+    let rgba: Vec<u8> = img
+        .to_srgb8(p.file.render.exposure_stops, true)
+        .chunks_exact(3)
+        .flat_map(|c| [c[0], c[1], c[2], 255])
+        .collect();
+    assert!(rgba == *pane.rgba, "{what}");
 }
 
 /// Saves the viewer's preset through "save as" into `dir`, renders the saved file
@@ -273,19 +292,10 @@ fn a_density_change_regrows_the_fur_and_matches_the_headless_render() {
         pane.rgba != before,
         "the image did not change with the groom"
     );
-    let mut p = h.state().preset.clone();
-    // A change that lands mid-pass leaves the goal where that pass had it: the
-    // pane may be a pass ahead of the count waited for.
-    p.file.render.passes = pane.passes;
-    let (img, _) = common::render(&p, furgather::Aov::Beauty);
-    let rgba: Vec<u8> = img
-        .to_srgb8(p.file.render.exposure_stops, true)
-        .chunks_exact(3)
-        .flat_map(|c| [c[0], c[1], c[2], 255])
-        .collect();
-    assert!(
-        rgba == *pane.rgba,
-        "the regrown pane differs from a headless render of the edited preset"
+    assert_pane_matches_headless(
+        &h,
+        &pane,
+        "the regrown pane differs from a headless render of the edited preset",
     );
 }
 
@@ -402,20 +412,11 @@ fn an_environment_rotation_keeps_visibility_and_matches_the_headless_render() {
     let pane = h.state().snapshot.panes[0].clone();
     let inv = pane.invalidation;
     assert!(inv.diffuse && inv.specular && !inv.primary, "{inv:?}");
-    let mut p = h.state().preset.clone();
-    assert_eq!(p.file.environment.rotation_deg, 75.0);
-    // A change that lands mid-pass leaves the goal where that pass had it: the
-    // pane may be a pass ahead of the count waited for.
-    p.file.render.passes = pane.passes;
-    let (img, _) = common::render(&p, furgather::Aov::Beauty);
-    let rgba: Vec<u8> = img
-        .to_srgb8(p.file.render.exposure_stops, true)
-        .chunks_exact(3)
-        .flat_map(|c| [c[0], c[1], c[2], 255])
-        .collect();
-    assert!(
-        rgba == *pane.rgba,
-        "the rotated pane differs from a headless render of the edited preset"
+    assert_eq!(h.state().preset.file.environment.rotation_deg, 75.0);
+    assert_pane_matches_headless(
+        &h,
+        &pane,
+        "the rotated pane differs from a headless render of the edited preset",
     );
 }
 
@@ -486,20 +487,7 @@ fn another_environment_map_is_read_and_matches_the_headless_render() {
     );
     settle(&mut h, 2);
     let pane = h.state().snapshot.panes[0].clone();
-    let mut p = h.state().preset.clone();
-    // A change that lands mid-pass leaves the goal where that pass had it: the
-    // pane may be a pass ahead of the count waited for.
-    p.file.render.passes = pane.passes;
-    let (img, _) = common::render(&p, furgather::Aov::Beauty);
-    let rgba: Vec<u8> = img
-        .to_srgb8(p.file.render.exposure_stops, true)
-        .chunks_exact(3)
-        .flat_map(|c| [c[0], c[1], c[2], 255])
-        .collect();
-    assert!(
-        rgba == *pane.rgba,
-        "the pane under forest.exr differs from `render`"
-    );
+    assert_pane_matches_headless(&h, &pane, "the pane under forest.exr differs from `render`");
 }
 
 #[test]

@@ -442,7 +442,10 @@ pub fn panes_ui(ui: &mut egui::Ui, app: &mut ViewerApp) {
             // Two to four panes: a fifth cannot be added, the last two not removed.
             let locked = (v && on <= 2) || (!v && on >= 4);
             if ui
-                .add_enabled(!locked, egui::Checkbox::new(&mut v, mode.name()))
+                .add_enabled(
+                    !locked,
+                    egui::Checkbox::new(&mut v, format!("{} pane", mode.name())),
+                )
                 .changed()
             {
                 app.compare_modes[i] = v;

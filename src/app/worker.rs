@@ -512,14 +512,7 @@ fn apply(panes: &mut Vec<Pane>, scene: &Scene, p: &Params, regrown: bool) {
                     version: 0,
                     shown: None,
                     history: Vec::new(),
-                    invalidation: Invalidation {
-                        primary: true,
-                        layout: true,
-                        diffuse: true,
-                        specular: true,
-                        image: true,
-                        carried_nodes: 0,
-                    },
+                    invalidation: Invalidation::ALL,
                 });
             }
         }

@@ -228,6 +228,18 @@ pub struct Invalidation {
     pub carried_nodes: usize,
 }
 
+impl Invalidation {
+    /// Everything thrown away: new visibility (a new pane, a regrown groom).
+    pub const ALL: Invalidation = Invalidation {
+        primary: true,
+        layout: true,
+        diffuse: true,
+        specular: true,
+        image: true,
+        carried_nodes: 0,
+    };
+}
+
 /// The cache settings a frame actually lays out: no specular nodes when k_s = 0,
 /// none at all outside cone-shell beauty.
 pub(crate) fn effective_cache(look: &Look, settings: &RenderSettings) -> Option<CacheSettings> {
@@ -523,14 +535,7 @@ impl Renderer {
         self.stats.plan = Plan::new(&self.scene, &self.look, &self.settings);
         self.build_missing_bvhs();
         self.reset_primary();
-        Invalidation {
-            primary: true,
-            layout: true,
-            diffuse: true,
-            specular: true,
-            image: true,
-            carried_nodes: 0,
-        }
+        Invalidation::ALL
     }
 
     /// Replaces the environment (another map, a rotation, an intensity): its
