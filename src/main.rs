@@ -154,7 +154,8 @@ enum Command {
     Compare {
         preset: Option<PathBuf>,
         /// Comma-separated models, in pane order: kajiya-kay, cone-shell.
-        #[arg(long, default_value = "kajiya-kay,cone-shell")]
+        #[arg(long, default_value = "kajiya-kay,cone-shell",
+              conflicts_with_all = ["modes", "cache", "visibility"])]
         models: String,
         /// Comma-separated occlusion modes instead (none, skin, volumetric, combined,
         /// true-hair), cone-shell gathering over one shared primary pass; rRMSE is
@@ -166,7 +167,7 @@ enum Command {
         #[arg(long, conflicts_with_all = ["modes", "visibility"])]
         cache: bool,
         /// Passes of the cache study's reference (two independent halves).
-        #[arg(long, default_value_t = 64)]
+        #[arg(long, default_value_t = 64, requires = "cache")]
         reference_passes: u32,
         /// Instead: primary visibility, ray-traced samples at a ladder of samples
         /// per pixel against analytic coverage, all point-lit (no gather noise),
@@ -174,10 +175,10 @@ enum Command {
         #[arg(long, conflicts_with = "modes")]
         visibility: bool,
         /// Samples per pixel of the visibility study's reference.
-        #[arg(long, default_value_t = 256)]
+        #[arg(long, default_value_t = 256, requires = "visibility")]
         reference_spp: u32,
         /// Samples per pixel the visibility study tries for rays.
-        #[arg(long, default_value = "1,2,4,8,16,32")]
+        #[arg(long, default_value = "1,2,4,8,16,32", requires = "visibility")]
         ladder: String,
         #[arg(short, long, default_value = "compare.png")]
         output: PathBuf,

@@ -121,11 +121,22 @@ fn a_study_flag_of_another_study_is_refused_not_ignored() {
         &["compare", "--cache", "--modes", "none,skin"],
         &["bench", "--viewer", "--samplers"],
         &["bench", "--noise", "--viewer"],
+        &["compare", "--models", "cone-shell", "--cache"],
     ] {
         let out = furgather().args(args).output().unwrap();
         assert_eq!(out.status.code(), Some(2), "{args:?}");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains("cannot be used with"), "{args:?}: {err}");
+    }
+    // A study's own flag without its study.
+    for args in [
+        &["compare", "--ladder", "1,2"][..],
+        &["compare", "--reference-passes", "8"],
+    ] {
+        let out = furgather().args(args).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("required"), "{args:?}: {err}");
     }
     let out = furgather().args(["render", "--help"]).output().unwrap();
     let help = String::from_utf8_lossy(&out.stdout);

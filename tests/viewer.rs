@@ -138,7 +138,10 @@ fn assert_pane_matches_headless(
 /// Saves the viewer's preset through "save as" into `dir`, renders the saved file
 /// with the command-line renderer from yet another working folder, and checks the
 /// image bits against the viewer's own frame.
-fn save_as_then_render_headless(mut h: Harness<'static, ViewerApp>, dir: &std::path::Path) {
+fn save_as_then_render_headless(
+    mut h: Harness<'static, ViewerApp>,
+    dir: &std::path::Path,
+) -> Harness<'static, ViewerApp> {
     h.get_by_role_and_label(Role::Slider, "β_s specular blur °")
         .set_value_accesskit(17.0);
     h.run_steps(2);
@@ -177,6 +180,7 @@ fn save_as_then_render_headless(mut h: Harness<'static, ViewerApp>, dir: &std::p
         png.as_raw() == &*pane.rgba,
         "the saved preset renders differently from the viewer's frame"
     );
+    h
 }
 
 #[test]
@@ -186,7 +190,17 @@ fn saved_preset_renders_headless_from_another_folder() {
     let root = tempfile::tempdir().unwrap();
     let dir = root.path().join("shots").join("sq010");
     std::fs::create_dir_all(&dir).unwrap();
-    save_as_then_render_headless(harness(false), &dir);
+    let h = save_as_then_render_headless(harness(false), &dir);
+    // The save moved the preset's folder and rebased its paths: the same files, so
+    // the worker neither fails to find them nor reloads the map (which would reset
+    // the diffuse sums; the β_s edit resets only specular).
+    assert!(
+        h.state().snapshot.error.is_none(),
+        "{:?}",
+        h.state().snapshot.error
+    );
+    let inv = h.state().snapshot.panes[0].invalidation;
+    assert!(!inv.primary && !inv.diffuse, "{inv:?}");
     let text = std::fs::read_to_string(dir.join("look.toml")).unwrap();
     // The shipped preset's comments survive, and only the edited value changed.
     assert!(

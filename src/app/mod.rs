@@ -288,6 +288,7 @@ impl ViewerApp {
             target_error: self.target_error_pct.map(|pct| pct / 100.0),
             groom: self.preset.file.fur.clone(),
             environment: self.preset.file.environment.clone(),
+            base_dir: self.preset.base_dir.clone(),
         }
     }
 
@@ -721,6 +722,7 @@ impl Params {
             target_error: None,
             groom: p.file.fur.clone(),
             environment: p.file.environment.clone(),
+            base_dir: p.base_dir.clone(),
         }
     }
 }

@@ -81,6 +81,8 @@ pub struct Params {
     pub groom: FurSection,
     /// The environment: a change rebuilds its sampling table and restarts the sums.
     pub environment: EnvironmentSection,
+    /// The folder the preset's paths resolve against (a save moves it).
+    pub base_dir: Option<std::path::PathBuf>,
 }
 
 /// One pane's latest image, ready to upload.
@@ -327,9 +329,23 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
         }
         let mut regrown = false;
         if let (Some(base), Some(g)) = (scene.as_mut(), grower.as_mut()) {
-            if g.file.fur != p.groom {
+            // The preset as the UI now has it. A save moves its folder and rebases
+            // its paths: the same files under new names are no change.
+            let mut next = g.clone();
+            next.base_dir = p.base_dir.clone();
+            next.file.fur = p.groom.clone();
+            next.file.environment = p.environment.clone();
+            let fur_changed = fur_differs(g, &next);
+            let env_changed = environment_differs(g, &next);
+            // A rotation or an intensity keeps the loaded map; anything else
+            // (another map, sky colours) reads it again.
+            let mut placed = next.clone();
+            placed.file.environment.rotation_deg = g.file.environment.rotation_deg;
+            placed.file.environment.intensity = g.file.environment.intensity;
+            let only_placement = !environment_differs(g, &placed);
+            *g = next;
+            if fur_changed {
                 regrown = true;
-                g.file.fur = p.groom.clone();
                 match g.fur(base.skin.as_ref()) {
                     Ok(fur) => {
                         error = None;
@@ -343,15 +359,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                     Err(e) => error = Some(e.to_string()),
                 }
             }
-            if g.file.environment != p.environment {
-                // A rotation or an intensity keeps the loaded map; anything else
-                // (another map, sky colours) reads it again.
-                let only_placement = EnvironmentSection {
-                    rotation_deg: g.file.environment.rotation_deg,
-                    intensity: g.file.environment.intensity,
-                    ..p.environment.clone()
-                } == g.file.environment;
-                g.file.environment = p.environment.clone();
+            if env_changed {
                 let env = if only_placement {
                     let mut env = base.environment.clone();
                     env.rotation_rad = p.environment.rotation_deg.to_radians();
@@ -473,6 +481,47 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
             repaint();
         }
     }
+}
+
+/// Where a path of a preset points: canonical where the file exists, so that a
+/// rebased path to the same file compares equal.
+fn locate(p: &Preset, rel: &str) -> std::path::PathBuf {
+    let path = match &p.base_dir {
+        Some(base) => base.join(rel),
+        None => std::path::PathBuf::from(rel),
+    };
+    std::fs::canonicalize(&path).unwrap_or(path)
+}
+
+/// Do two presets grow different fur (a different groom, or another .hair file)?
+fn fur_differs(a: &Preset, b: &Preset) -> bool {
+    let (fa, fb) = (&a.file.fur, &b.file.fur);
+    let without_file = |f: &FurSection| FurSection {
+        hair_file: None,
+        ..f.clone()
+    };
+    without_file(fa) != without_file(fb)
+        || match (&fa.hair_file, &fb.hair_file) {
+            (Some(x), Some(y)) => locate(a, x) != locate(b, y),
+            (None, None) => false,
+            _ => true,
+        }
+}
+
+/// Do two presets light with different environments (another map file counts,
+/// the same file under a rebased path does not)?
+fn environment_differs(a: &Preset, b: &Preset) -> bool {
+    let (ea, eb) = (&a.file.environment, &b.file.environment);
+    let without_map = |e: &EnvironmentSection| EnvironmentSection {
+        map: None,
+        ..e.clone()
+    };
+    without_map(ea) != without_map(eb)
+        || match (&ea.map, &eb.map) {
+            (Some(x), Some(y)) => locate(a, x) != locate(b, y),
+            (None, None) => false,
+            _ => true,
+        }
 }
 
 /// Brings the panes to `p`: keeps a pane per mode that stays, updates it in place
