@@ -78,13 +78,25 @@ impl TriBvh {
         tmin: f32,
         tmax: f32,
     ) -> Option<(triangle::TriHit, u32)> {
+        self.closest_slot(origin, dir, tmin, tmax)
+            .map(|(h, slot)| (h, self.ids[slot]))
+    }
+
+    /// Nearest hit and where its triangle sits in `tris` (and `ids`).
+    fn closest_slot(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        tmin: f32,
+        tmax: f32,
+    ) -> Option<(triangle::TriHit, usize)> {
         let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
         let mut best = None;
         let mut hit = obvhs::ray::RayHit::none();
         self.bvh.ray_traverse(ray, &mut hit, |r, id| {
             match triangle::intersect(&self.tris[id], origin, dir, r.tmin, r.tmax) {
                 Some(h) => {
-                    best = Some((h, self.ids[id]));
+                    best = Some((h, id));
                     h.t
                 }
                 None => f32::INFINITY,
@@ -120,24 +132,12 @@ impl ObjectBvh {
 
     /// Nearest emitter hit: its distance, emitter and the triangle's unit normal.
     pub fn closest(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<ObjectHit> {
-        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
         let tris = &self.0;
-        let mut best = None;
-        let mut hit = obvhs::ray::RayHit::none();
-        tris.bvh.ray_traverse(ray, &mut hit, |r, id| {
-            match triangle::intersect(&tris.tris[id], origin, dir, r.tmin, r.tmax) {
-                Some(h) => {
-                    best = Some((h.t, id));
-                    h.t
-                }
-                None => f32::INFINITY,
-            }
-        });
-        best.map(|(t, id)| {
-            let [a, b, c] = tris.tris[id];
+        tris.closest_slot(origin, dir, tmin, tmax).map(|(h, slot)| {
+            let [a, b, c] = tris.tris[slot];
             ObjectHit {
-                t,
-                emitter: tris.ids[id],
+                t: h.t,
+                emitter: tris.ids[slot],
                 normal: (b - a).cross(c - a).normalize_or_zero(),
             }
         })

@@ -734,7 +734,29 @@ fn radiance(
         FragmentKind::Background => scene
             .environment
             .radiance(f.view_dir(scene.camera.position)),
-        FragmentKind::Skin => look.skin_color * s.diffuse.mean(),
+        FragmentKind::Skin => fragment_paths(scene, look, f, s, read)[2],
+        FragmentKind::Strand => {
+            let [diffuse, specular, _] = fragment_paths(scene, look, f, s, read);
+            diffuse + specular
+        }
+    }
+}
+
+/// A surface fragment's light towards the camera by path: hair diffuse (k_d times
+/// the strand's tint times the diffuse lobe), hair specular (k_s times the specular
+/// lobe), skin (albedo times its Lambert gather); zero for the background. The
+/// cache is read where `read` has a value, the hit's own sums otherwise.
+#[inline]
+pub fn fragment_paths(
+    scene: &Scene,
+    look: &Look,
+    f: &Fragment,
+    s: &FragmentSums,
+    read: impl Fn(CacheLobe) -> Option<Vec3>,
+) -> [Vec3; 3] {
+    match f.kind {
+        FragmentKind::Background => [Vec3::ZERO; 3],
+        FragmentKind::Skin => [Vec3::ZERO, Vec3::ZERO, look.skin_color * s.diffuse.mean()],
         FragmentKind::Strand => {
             let tint = scene.fur.colors[f.surface.strand as usize];
             let specular = if look.specular > 0.0 {
@@ -742,8 +764,8 @@ fn radiance(
             } else {
                 Vec3::ZERO
             };
-            look.hair_color * tint * read(CacheLobe::Diffuse).unwrap_or_else(|| s.diffuse.mean())
-                + specular
+            let diffuse = read(CacheLobe::Diffuse).unwrap_or_else(|| s.diffuse.mean());
+            [look.hair_color * tint * diffuse, specular, Vec3::ZERO]
         }
     }
 }
