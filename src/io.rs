@@ -4,6 +4,35 @@
 use std::io::Write;
 use std::path::Path;
 
+/// Encodes 8-bit pixels (`channels` 3 for RGB, 4 for RGBA, row by row) as PNG and
+/// writes the file atomically. The message of an error is one line.
+pub fn write_png(
+    path: &Path,
+    width: u32,
+    height: u32,
+    channels: usize,
+    pixels: &[u8],
+) -> Result<(), String> {
+    let color = match channels {
+        3 => image::ExtendedColorType::Rgb8,
+        4 => image::ExtendedColorType::Rgba8,
+        _ => return Err(format!("{channels} channels: PNG takes 3 or 4 here")),
+    };
+    if pixels.len() != channels * width as usize * height as usize {
+        return Err("image size does not match its pixels".into());
+    }
+    let mut png = Vec::new();
+    image::ImageEncoder::write_image(
+        image::codecs::png::PngEncoder::new(&mut png),
+        pixels,
+        width,
+        height,
+        color,
+    )
+    .map_err(|e| e.to_string())?;
+    write_atomically(path, &png).map_err(|e| e.to_string())
+}
+
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),

@@ -411,17 +411,8 @@ impl ViewerApp {
             self.message = "not saved: no image yet".into();
             return;
         };
-        let mut png = Vec::new();
-        let encoded = image::codecs::png::PngEncoder::new(&mut png);
-        let result = image::ImageEncoder::write_image(
-            encoded,
-            &pane.rgba,
-            pane.width as u32,
-            pane.height as u32,
-            image::ExtendedColorType::Rgba8,
-        )
-        .map_err(|e| e.to_string())
-        .and_then(|()| crate::io::write_atomically(&path, &png).map_err(|e| e.to_string()));
+        let result =
+            crate::io::write_png(&path, pane.width as u32, pane.height as u32, 4, &pane.rgba);
         self.message = match result {
             Ok(()) => format!(
                 "saved {} ({} passes, {})",

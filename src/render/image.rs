@@ -114,16 +114,8 @@ impl Image {
         exposure_stops: f32,
         encode_srgb: bool,
     ) -> Result<(), OutputError> {
-        let buf = image::RgbImage::from_raw(
-            self.width,
-            self.height,
-            self.to_srgb8(exposure_stops, encode_srgb),
-        )
-        .ok_or_else(|| err(path, "image size does not match its pixels".into()))?;
-        let mut bytes = std::io::Cursor::new(Vec::new());
-        buf.write_to(&mut bytes, image::ImageFormat::Png)
-            .map_err(|e| err(path, e.to_string()))?;
-        crate::io::write_atomically(path, bytes.get_ref()).map_err(|e| err(path, e.to_string()))
+        let rgb = self.to_srgb8(exposure_stops, encode_srgb);
+        crate::io::write_png(path, self.width, self.height, 3, &rgb).map_err(|e| err(path, e))
     }
 
     pub fn save_exr(&self, path: &Path) -> Result<(), OutputError> {

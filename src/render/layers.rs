@@ -24,7 +24,7 @@ use std::path::Path;
 use glam::{Mat4, Vec3};
 use rayon::prelude::*;
 
-use super::gather::FragmentSums;
+use super::gather::{self, FragmentSums};
 use super::image::{Image, OutputError};
 use super::primary::{FragmentKind, PrimaryFrame};
 use crate::cache::{CacheLayout, CacheLobe, Taps};
@@ -85,21 +85,11 @@ pub fn light_paths(
             let start = frame.first[i] as usize;
             let mut out = [Vec3::ZERO; 3];
             for (k, f) in frame.pixel(i).iter().enumerate() {
-                let (s, t) = (&sums[start + k], &taps[start + k]);
+                let t = &taps[start + k];
                 let read = |lobe: CacheLobe| layout.read_taps(lobe, &t[lobe as usize]);
-                match f.kind {
-                    FragmentKind::Background => {}
-                    FragmentKind::Skin => out[2] += look.skin_color * s.diffuse.mean() * f.weight,
-                    FragmentKind::Strand => {
-                        let tint = scene.fur.colors[f.surface.strand as usize];
-                        let diffuse = read(CacheLobe::Diffuse).unwrap_or_else(|| s.diffuse.mean());
-                        out[0] += look.hair_color * tint * diffuse * f.weight;
-                        if look.specular > 0.0 {
-                            let spec =
-                                read(CacheLobe::Specular).unwrap_or_else(|| s.specular.mean());
-                            out[1] += look.specular * spec * f.weight;
-                        }
-                    }
+                let paths = gather::fragment_paths(scene, look, f, &sums[start + k], read);
+                for (o, p) in out.iter_mut().zip(paths) {
+                    *o += p * f.weight;
                 }
             }
             out
@@ -275,12 +265,7 @@ impl Layers {
             }
             rgba.push((a.clamp(0.0, 1.0) * 255.0 + 0.5) as u8);
         }
-        let buf = image::RgbaImage::from_raw(self.width, self.height, rgba)
-            .ok_or_else(|| err("image size does not match its pixels".into()))?;
-        let mut bytes = std::io::Cursor::new(Vec::new());
-        buf.write_to(&mut bytes, image::ImageFormat::Png)
-            .map_err(|e| err(e.to_string()))?;
-        crate::io::write_atomically(path, bytes.get_ref()).map_err(|e| err(e.to_string()))
+        crate::io::write_png(path, self.width, self.height, 4, &rgba).map_err(err)
     }
 
     /// The composite over the environment, as the PNG and the viewer show it.
