@@ -483,42 +483,34 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
     }
 }
 
-/// Where a path of a preset points: canonical where the file exists, so that a
-/// rebased path to the same file compares equal.
-fn locate(p: &Preset, rel: &str) -> std::path::PathBuf {
-    let path = match &p.base_dir {
-        Some(base) => base.join(rel),
-        None => std::path::PathBuf::from(rel),
-    };
-    std::fs::canonicalize(&path).unwrap_or(path)
-}
-
 /// Do two presets grow different fur (a different groom, or another .hair file)?
 fn fur_differs(a: &Preset, b: &Preset) -> bool {
-    let (fa, fb) = (&a.file.fur, &b.file.fur);
-    let without_file = |f: &FurSection| FurSection {
-        hair_file: None,
-        ..f.clone()
-    };
-    without_file(fa) != without_file(fb)
-        || match (&fa.hair_file, &fb.hair_file) {
-            (Some(x), Some(y)) => locate(a, x) != locate(b, y),
-            (None, None) => false,
-            _ => true,
-        }
+    section_differs(a, b, |f| &f.fur, |f| &mut f.hair_file)
 }
 
 /// Do two presets light with different environments (another map file counts,
 /// the same file under a rebased path does not)?
 fn environment_differs(a: &Preset, b: &Preset) -> bool {
-    let (ea, eb) = (&a.file.environment, &b.file.environment);
-    let without_map = |e: &EnvironmentSection| EnvironmentSection {
-        map: None,
-        ..e.clone()
-    };
-    without_map(ea) != without_map(eb)
-        || match (&ea.map, &eb.map) {
-            (Some(x), Some(y)) => locate(a, x) != locate(b, y),
+    section_differs(a, b, |f| &f.environment, |e| &mut e.map)
+}
+
+/// Whether a section of two presets differs, its file path compared by the file it
+/// points to. Equal sections under one folder need no look at the disk.
+fn section_differs<T: Clone + PartialEq>(
+    a: &Preset,
+    b: &Preset,
+    section: impl Fn(&crate::preset::PresetFile) -> &T,
+    file: impl Fn(&mut T) -> &mut Option<String>,
+) -> bool {
+    let (sa, sb) = (section(&a.file), section(&b.file));
+    if sa == sb && a.base_dir == b.base_dir {
+        return false;
+    }
+    let (mut ra, mut rb) = (sa.clone(), sb.clone());
+    let (fa, fb) = (file(&mut ra).take(), file(&mut rb).take());
+    ra != rb
+        || match (fa, fb) {
+            (Some(x), Some(y)) => a.locate(&x) != b.locate(&y),
             (None, None) => false,
             _ => true,
         }

@@ -51,7 +51,7 @@ impl Preset {
                     }
                     written
                 }
-                None => rebase(&self.resolve(rel), &new_base_abs),
+                None => rebase(&absolute(&self.resolve(rel)), Some(&new_base_abs)),
             };
             *rel = rebased;
         }
@@ -163,13 +163,14 @@ impl Preset {
     /// How this preset refers to the file at `path`: relative to its folder where
     /// it has one, else absolute.
     pub fn path_for(&self, path: &Path) -> String {
-        let absolute = std::fs::canonicalize(path)
-            .or_else(|_| std::path::absolute(path).map(|p| normalise(&p)))
-            .unwrap_or_else(|_| path.to_path_buf());
-        match self.base_dir.as_deref().map(real_dir) {
-            Some(Ok(base)) => rebase(&absolute, &base),
-            _ => absolute.to_string_lossy().into_owned(),
-        }
+        let base = self.base_dir.as_deref().and_then(|b| real_dir(b).ok());
+        rebase(&absolute(path), base.as_deref())
+    }
+
+    /// The file a path of this preset points to, absolute (links resolved where it
+    /// exists): two spellings of one file compare equal.
+    pub fn locate(&self, rel: &str) -> PathBuf {
+        absolute(&self.resolve(rel))
     }
 }
 
@@ -253,14 +254,20 @@ fn real_dir(dir: &Path) -> std::io::Result<PathBuf> {
     std::fs::canonicalize(dir)
 }
 
-/// `target` as a path relative to the absolute folder `base_abs`, or absolute where
-/// the two share no root.
-fn rebase(target: &Path, base_abs: &Path) -> String {
-    let target_abs = std::fs::canonicalize(target)
-        .or_else(|_| std::path::absolute(target).map(|p| normalise(&p)))
-        .unwrap_or_else(|_| target.to_path_buf());
-    relative_to(&target_abs, base_abs)
-        .unwrap_or(target_abs)
+/// `path` made absolute: links resolved where it exists, `.` and `..` removed
+/// lexically where it does not.
+fn absolute(path: &Path) -> PathBuf {
+    std::fs::canonicalize(path)
+        .or_else(|_| std::path::absolute(path).map(|p| normalise(&p)))
+        .unwrap_or_else(|_| path.to_path_buf())
+}
+
+/// The absolute `target` as a path relative to the absolute folder `base_abs`, or
+/// absolute where there is no folder or the two share no root.
+fn rebase(target: &Path, base_abs: Option<&Path>) -> String {
+    base_abs
+        .and_then(|base| relative_to(target, base))
+        .unwrap_or_else(|| target.to_path_buf())
         .to_string_lossy()
         .replace('\\', "/")
 }
