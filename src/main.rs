@@ -211,7 +211,8 @@ enum Command {
         #[command(flatten)]
         size: SizeArgs,
     },
-    /// Write a preset's strands in Cem Yuksel's .hair format.
+    /// Write a preset's strands to a file: Cem Yuksel's .hair, or USD BasisCurves
+    /// (.usda text, .usdc or .usd binary, .usdz package), by the output's extension.
     ExportHair {
         preset: Option<PathBuf>,
         #[arg(short, long, default_value = "fur.hair")]
@@ -524,7 +525,19 @@ fn run(cli: Cli) -> Result<(), Error> {
         Command::ExportHair { preset, output } => {
             let p = furgather::load_preset(preset.as_deref())?;
             let (scene, secs) = load_scene(&p)?;
-            furgather::scene::hair_file::write(&output, &scene.fur)?;
+            let hair = output
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("hair"));
+            if furgather::scene::usd::is_usd_path(&output) {
+                furgather::scene::usd::write_fur(&output, &scene.fur)?;
+            } else if hair {
+                furgather::scene::hair_file::write(&output, &scene.fur)?;
+            } else {
+                return Err(Error::Usage(format!(
+                    "{}: unknown fur format: name the output .hair, .usda, .usdc, .usd or .usdz",
+                    output.display()
+                )));
+            }
             println!(
                 "wrote {} ({} strands, {} points; scene built in {secs:.3} s)",
                 output.display(),

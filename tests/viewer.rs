@@ -636,6 +636,38 @@ fn dropped_files_open_a_preset_or_replace_skin_fur_and_map_and_bad_ones_change_n
     );
     settle(&mut h, 1);
 
+    // A USD groom replaces the .hair fur; a USD file without curves is a skin.
+    let groom = dir.path().join("groom.usdc");
+    let p = h.state().preset.clone();
+    let skin = p.skin().unwrap();
+    furgather::scene::usd::write_fur(&groom, &p.fur(skin.as_ref()).unwrap()).unwrap();
+    drop_file(&mut h, groom);
+    let f = &h.state().preset.file.fur;
+    assert!(
+        f.usd.is_some() && f.hair_file.is_none(),
+        "{}",
+        h.state().message
+    );
+    settle(&mut h, 1);
+    assert!(
+        h.state().snapshot.error.is_none(),
+        "{:?}",
+        h.state().snapshot.error
+    );
+    let skin_usd = dir.path().join("skin.usda");
+    std::fs::write(
+        &skin_usd,
+        "#usda 1.0\ndef Mesh \"Skin\"\n{\n    int[] faceVertexCounts = [4]\n    int[] faceVertexIndices = [0, 3, 2, 1]\n    point3f[] points = [(-1,0,-1), (1,0,-1), (1,0,1), (-1,0,1)]\n}\n",
+    )
+    .unwrap();
+    drop_file(&mut h, skin_usd);
+    let s = &h.state().preset.file.skin;
+    assert!(
+        s.shape == "mesh" && s.mesh.as_deref().is_some_and(|m| m.ends_with("skin.usda")),
+        "{}",
+        h.state().message
+    );
+
     // A preset opens.
     drop_file(&mut h, common::root().join("presets").join("bunny.toml"));
     assert_eq!(h.state().preset.file.name, "bunny", "{}", h.state().message);

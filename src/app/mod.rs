@@ -447,7 +447,27 @@ impl ViewerApp {
             }
             "hair" => {
                 f.fur.hair_file = Some(rel);
+                f.fur.usd = None;
+                f.fur.usd_prim = None;
                 edited.fur(None).map(|_| ())
+            }
+            "usd" | "usda" | "usdc" | "usdz" => {
+                // A USD file brings a groom if it has curves, else a skin.
+                let groom = crate::scene::usd::has_curves(&path);
+                if groom {
+                    f.fur.usd = Some(rel);
+                    f.fur.usd_prim = None;
+                    f.fur.hair_file = None;
+                    edited
+                        .skin()
+                        .and_then(|skin| edited.fur(skin.as_ref()))
+                        .map(|_| ())
+                } else {
+                    f.skin.shape = "mesh".into();
+                    f.skin.mesh = Some(rel);
+                    f.skin.mesh_prim = None;
+                    edited.skin().map(|_| ())
+                }
             }
             "exr" | "hdr" => {
                 f.environment.kind = "map".into();
@@ -456,7 +476,7 @@ impl ViewerApp {
             }
             _ => {
                 self.message = format!(
-                    "not opened: {}: not a preset (.toml), skin (.glb, .gltf), fur (.hair) or environment (.exr, .hdr)",
+                    "not opened: {}: not a preset (.toml), skin (.glb, .gltf, .usd*), fur (.hair, .usd*) or environment (.exr, .hdr)",
                     path.display()
                 );
                 return;

@@ -307,7 +307,7 @@ fn sibling_maps(preset: &Preset) -> Vec<String> {
 pub fn groom_ui(ui: &mut egui::Ui, preset: &mut Preset) {
     ui.strong("groom");
     let f = &mut preset.file.fur;
-    if let Some(file) = &f.hair_file {
+    if let Some(file) = f.strand_file() {
         ui.label(format!("strands read from {file}: not grown here"));
         return;
     }

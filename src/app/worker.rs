@@ -485,13 +485,13 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
 
 /// Do two presets grow different fur (a different groom, or another .hair file)?
 fn fur_differs(a: &Preset, b: &Preset) -> bool {
-    section_differs(a, b, |f| &f.fur, |f| &mut f.hair_file)
+    section_differs(a, b, |f| &f.fur, |f| vec![&mut f.hair_file, &mut f.usd])
 }
 
 /// Do two presets light with different environments (another map file counts,
 /// the same file under a rebased path does not)?
 fn environment_differs(a: &Preset, b: &Preset) -> bool {
-    section_differs(a, b, |f| &f.environment, |e| &mut e.map)
+    section_differs(a, b, |f| &f.environment, |e| vec![&mut e.map])
 }
 
 /// Whether a section of two presets differs, its file path compared by the file it
@@ -500,20 +500,21 @@ fn section_differs<T: Clone + PartialEq>(
     a: &Preset,
     b: &Preset,
     section: impl Fn(&crate::preset::PresetFile) -> &T,
-    file: impl Fn(&mut T) -> &mut Option<String>,
+    files: impl Fn(&mut T) -> Vec<&mut Option<String>>,
 ) -> bool {
     let (sa, sb) = (section(&a.file), section(&b.file));
     if sa == sb && a.base_dir == b.base_dir {
         return false;
     }
     let (mut ra, mut rb) = (sa.clone(), sb.clone());
-    let (fa, fb) = (file(&mut ra).take(), file(&mut rb).take());
+    let fa: Vec<Option<String>> = files(&mut ra).into_iter().map(Option::take).collect();
+    let fb: Vec<Option<String>> = files(&mut rb).into_iter().map(Option::take).collect();
     ra != rb
-        || match (fa, fb) {
+        || fa.into_iter().zip(fb).any(|pair| match pair {
             (Some(x), Some(y)) => a.locate(&x) != b.locate(&y),
             (None, None) => false,
             _ => true,
-        }
+        })
 }
 
 /// Brings the panes to `p`: keeps a pane per mode that stays, updates it in place

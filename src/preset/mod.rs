@@ -24,6 +24,19 @@ pub use save::Saved;
 
 pub const DEFAULT_PRESET_TOML: &str = include_str!("../../presets/default.toml");
 const DEFAULT_PRESET_NAME: &str = "<embedded default preset>";
+/// A skin or emitter mesh file, by its extension: USD or glTF.
+fn load_mesh(
+    path: &Path,
+    prim: Option<&str>,
+    world_from_file: glam::Affine3A,
+) -> Result<TriMesh, SceneError> {
+    if crate::scene::usd::is_usd_path(path) {
+        crate::scene::usd::read_mesh(path, prim, world_from_file)
+    } else {
+        TriMesh::load_gltf(path, world_from_file)
+    }
+}
+
 /// Assets the embedded default preset can use without files on disk.
 const EMBEDDED_ASSETS: &[(&str, &[u8])] = &[("city.exr", include_bytes!("../../assets/city.exr"))];
 
@@ -53,8 +66,11 @@ pub struct SkinSection {
     pub radius: f32,
     pub rings: u32,
     pub size: f32,
-    /// glTF/GLB file, for shape = "mesh".
+    /// glTF (.glb, or .gltf with its .bin buffers) or USD (.usda, .usdc, .usd,
+    /// .usdz) file, for shape = "mesh".
     pub mesh: Option<String>,
+    /// The USD Mesh prim to read (e.g. "/World/Body"); every Mesh when absent.
+    pub mesh_prim: Option<String>,
     /// Uniform scale, then rotation about +Y, then translation by `center`.
     pub scale: f32,
     pub rotate_y_deg: f32,
@@ -69,6 +85,7 @@ impl Default for SkinSection {
             rings: 64,
             size: 2.0,
             mesh: None,
+            mesh_prim: None,
             scale: 1.0,
             rotate_y_deg: 0.0,
         }
@@ -95,6 +112,20 @@ pub struct FurSection {
     pub seed: u64,
     /// Load strands from a Cem Yuksel .hair file instead of growing them.
     pub hair_file: Option<String>,
+    /// Load strands from a USD file's BasisCurves (.usda, .usdc, .usd, .usdz).
+    pub usd: Option<String>,
+    /// The BasisCurves prim to read (e.g. "/Groom/Fur"); every one when absent.
+    pub usd_prim: Option<String>,
+    /// Largest distance of a tessellated cubic curve from the curve, scene units;
+    /// a quarter of each curve's thinnest width when absent.
+    pub curve_tolerance: Option<f32>,
+}
+
+impl FurSection {
+    /// The file strands are read from instead of grown, if any.
+    pub fn strand_file(&self) -> Option<&str> {
+        self.hair_file.as_deref().or(self.usd.as_deref())
+    }
 }
 
 impl Default for FurSection {
@@ -115,6 +146,9 @@ impl Default for FurSection {
             color_variation: 0.15,
             seed: 1,
             hair_file: None,
+            usd: None,
+            usd_prim: None,
+            curve_tolerance: None,
         }
     }
 }
@@ -440,6 +474,20 @@ impl Preset {
                 ))
             }
         }
+        if let Some(prim) = &f.skin.mesh_prim {
+            let usd = f.skin.shape == "mesh"
+                && f.skin
+                    .mesh
+                    .as_deref()
+                    .is_some_and(|m| crate::scene::usd::is_usd_path(Path::new(m)));
+            if !usd {
+                return Err(self.invalid(
+                    "skin.mesh_prim",
+                    prim,
+                    "names a prim of a USD skin.mesh (shape = \"mesh\", mesh = \"….usda\")",
+                ));
+            }
+        }
         self.check_vec("skin.center", f.skin.center, -BIG, BIG)?;
         self.check_range("skin.radius", f.skin.radius, 1e-6, BIG)?;
         self.check_int("skin.rings", f.skin.rings as u64, 3, 4096)?;
@@ -448,7 +496,24 @@ impl Preset {
         self.check_range("skin.rotate_y_deg", f.skin.rotate_y_deg, -360.0, 360.0)?;
 
         let fur = &f.fur;
-        match (fur.strands, fur.density, &fur.hair_file) {
+        if fur.hair_file.is_some() && fur.usd.is_some() {
+            return Err(self.invalid(
+                "fur.usd",
+                fur.usd.as_deref().unwrap_or_default(),
+                "give fur.hair_file or fur.usd, not both",
+            ));
+        }
+        if fur.usd_prim.is_some() && fur.usd.is_none() {
+            return Err(self.invalid(
+                "fur.usd_prim",
+                fur.usd_prim.as_deref().unwrap_or_default(),
+                "names a prim of fur.usd, which is not given",
+            ));
+        }
+        if let Some(t) = fur.curve_tolerance {
+            self.check_range("fur.curve_tolerance", t, 1e-9, BIG)?;
+        }
+        match (fur.strands, fur.density, fur.strand_file()) {
             (Some(_), Some(_), _) => {
                 return Err(self.invalid(
                     "fur.density",
@@ -462,7 +527,7 @@ impl Preset {
                 return Err(self.invalid(
                     "fur.strands",
                     "(missing)",
-                    "give fur.strands, fur.density or fur.hair_file",
+                    "give fur.strands, fur.density, fur.hair_file or fur.usd",
                 ))
             }
             _ => {}
@@ -652,7 +717,7 @@ impl Preset {
         if f.skin.shape == "mesh" {
             paths.extend(f.skin.mesh.as_deref());
         }
-        paths.extend(f.fur.hair_file.as_deref());
+        paths.extend(f.fur.strand_file());
         for e in &f.emissive {
             if e.shape == "mesh" {
                 paths.extend(e.mesh.as_deref());
@@ -743,7 +808,11 @@ impl Preset {
                     glam::Quat::from_rotation_y(s.rotate_y_deg.to_radians()),
                     center,
                 );
-                Some(TriMesh::load_gltf(&self.resolve(rel), world_from_file)?)
+                Some(load_mesh(
+                    &self.resolve(rel),
+                    s.mesh_prim.as_deref(),
+                    world_from_file,
+                )?)
             }
             _ => None,
         })
@@ -753,6 +822,19 @@ impl Preset {
         let f = &self.file.fur;
         if let Some(rel) = &f.hair_file {
             return Ok(crate::scene::hair_file::read(&self.resolve(rel))?);
+        }
+        if let Some(rel) = &f.usd {
+            let options = crate::scene::usd::CurveOptions {
+                prim: f.usd_prim.clone(),
+                tolerance: f.curve_tolerance,
+                root_radius: f.root_radius,
+                tip_radius: f.tip_radius,
+            };
+            return Ok(crate::scene::usd::read_fur(
+                &self.resolve(rel),
+                &options,
+                skin,
+            )?);
         }
         let Some(skin) = skin else {
             return Ok(Fur::from_polylines(Vec::new()));
@@ -857,7 +939,7 @@ impl Preset {
                         center,
                     );
                     Emitter {
-                        mesh: TriMesh::load_gltf(&self.resolve(rel), world_from_file)?,
+                        mesh: load_mesh(&self.resolve(rel), None, world_from_file)?,
                         radiance,
                     }
                 }

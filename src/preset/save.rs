@@ -179,6 +179,7 @@ fn path_fields(file: &mut PresetFile) -> Vec<&mut String> {
     let mut out: Vec<&mut String> = Vec::new();
     out.extend(file.skin.mesh.as_mut());
     out.extend(file.fur.hair_file.as_mut());
+    out.extend(file.fur.usd.as_mut());
     out.extend(file.environment.map.as_mut());
     for e in &mut file.emissive {
         out.extend(e.mesh.as_mut());

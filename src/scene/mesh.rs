@@ -121,6 +121,7 @@ impl TriMesh {
 
     /// Loads every triangle primitive of every mesh in a glTF/GLB file, with node
     /// transforms applied, then `world_from_file` (scale, rotation, translation).
+    /// A `.gltf` file's external buffers (`.bin`) are read beside it.
     pub fn load_gltf(path: &Path, world_from_file: glam::Affine3A) -> Result<Self, SceneError> {
         let shown = path.display().to_string();
         let err = |message: String| SceneError::Asset {
@@ -128,10 +129,21 @@ impl TriMesh {
             message,
         };
         let bytes = std::fs::read(path).map_err(|e| err(e.to_string()))?;
-        Self::from_gltf_bytes(&bytes, world_from_file).map_err(err)
+        let folder = path.parent().unwrap_or(Path::new("."));
+        Self::from_gltf(&bytes, Some(folder), world_from_file).map_err(err)
     }
 
+    /// A self-contained glTF (GLB, or .gltf with data: URIs) from memory.
     pub fn from_gltf_bytes(bytes: &[u8], world_from_file: glam::Affine3A) -> Result<Self, String> {
+        Self::from_gltf(bytes, None, world_from_file)
+    }
+
+    /// `folder` is where external buffers are looked for; None refuses them.
+    fn from_gltf(
+        bytes: &[u8],
+        folder: Option<&Path>,
+        world_from_file: glam::Affine3A,
+    ) -> Result<Self, String> {
         const DRACO: &str = "KHR_draco_mesh_compression";
         let draco = || {
             format!("uses Draco mesh compression ({DRACO}), which is not supported: export it uncompressed")
@@ -151,7 +163,7 @@ impl TriMesh {
                 format!("requires the unsupported extension {ext}")
             });
         }
-        let buffers = load_buffers(&gltf)?;
+        let buffers = load_buffers(&gltf, folder)?;
         let mut mesh = TriMesh::default();
         let scene = gltf
             .default_scene()
@@ -174,25 +186,36 @@ impl TriMesh {
     }
 }
 
-fn load_buffers(gltf: &gltf::Gltf) -> Result<Vec<Vec<u8>>, String> {
-    let mut buffers = Vec::new();
+fn load_buffers(gltf: &gltf::Gltf, folder: Option<&Path>) -> Result<Vec<Vec<u8>>, String> {
     for buffer in gltf.buffers() {
         match buffer.source() {
-            gltf::buffer::Source::Bin => {
-                let blob = gltf
-                    .blob
-                    .as_ref()
-                    .ok_or("refers to a binary chunk it does not have")?;
-                buffers.push(blob.clone());
+            gltf::buffer::Source::Bin if gltf.blob.is_none() => {
+                return Err("refers to a binary chunk it does not have".into());
             }
-            gltf::buffer::Source::Uri(uri) => {
+            gltf::buffer::Source::Uri(uri) if folder.is_none() && !uri.starts_with("data:") => {
                 return Err(format!(
-                    "refers to the external buffer '{uri}': only self-contained .glb files are supported"
+                    "refers to the external buffer '{uri}', which cannot be read from memory: load the file from disk"
                 ));
             }
+            _ => {}
         }
     }
-    Ok(buffers)
+    let data = gltf::import_buffers(&gltf.document, folder, gltf.blob.clone()).map_err(|e| {
+        // gltf reports a missing .bin as a bare I/O error; name the buffers.
+        let uris: Vec<String> = gltf
+            .buffers()
+            .filter_map(|b| match b.source() {
+                gltf::buffer::Source::Uri(u) if !u.starts_with("data:") => Some(format!("'{u}'")),
+                _ => None,
+            })
+            .collect();
+        if uris.is_empty() {
+            format!("cannot read its buffers: {e}")
+        } else {
+            format!("cannot read its external buffer {}: {e}", uris.join(", "))
+        }
+    })?;
+    Ok(data.into_iter().map(|d| d.0).collect())
 }
 
 fn append_node(

@@ -2,12 +2,14 @@
 //! generation live here; nothing here traces rays.
 
 pub mod camera;
+pub mod closest;
 pub mod emitter_sampling;
 pub mod env;
 pub mod env_sampling;
 pub mod fur;
 pub mod hair_file;
 pub mod mesh;
+pub mod usd;
 
 use glam::Vec3;
 

@@ -1,0 +1,294 @@
+//! Grooms and skins from USD: `UsdGeomBasisCurves` in as fur, `UsdGeomMesh` in as
+//! skin, and fur out as BasisCurves, in text (`.usda`), binary (`.usdc`, `.usd`)
+//! or packaged (`.usdz`) layers, through the pure-Rust `openusd` reader.
+//!
+//! What is read, and how:
+//! - the composed stage (references, payloads, variants resolved by openusd) at
+//!   its earliest time sample, or the default value where none is sampled;
+//! - every prim of the type asked for under the default traversal (active,
+//!   defined, loaded), or only the prim path a preset names;
+//! - each prim's local-to-world transform (its `xformOp`s and its ancestors',
+//!   honouring `!resetXformStack!`), then a Z-up stage is turned Y-up as
+//!   furgather's scenes are (−90° about X); `metersPerUnit` is not applied: scene
+//!   units are the file's units.
+//!
+//! Every failure is one line naming the file and what is wrong. The reader is a
+//! young dependency: a panic inside it on a malformed file is caught and
+//! reported as such rather than reaching the user.
+
+mod basis;
+mod curves;
+mod mesh;
+mod write;
+
+#[cfg(test)]
+mod tests;
+
+use std::panic::AssertUnwindSafe;
+use std::path::Path;
+
+use glam::{DMat4, DVec3, Vec3};
+use openusd::schemas::geom::{Imageable, Xformable};
+use openusd::usd::{Prim, SchemaBase, SchemaKind, Stage};
+use openusd::{sdf, usd};
+
+use super::SceneError;
+
+pub use basis::MAX_PIECES_PER_SPAN;
+pub use curves::{read_fur, CurveOptions};
+pub use mesh::read_mesh;
+pub use write::{encode_fur, write_fur, UsdFormat};
+
+/// Whether a path names a USD layer by its extension (case-insensitive).
+pub fn is_usd_path(path: &Path) -> bool {
+    UsdFormat::from_path(path).is_some()
+}
+
+fn asset_error(path: &Path, message: impl Into<String>) -> SceneError {
+    SceneError::Asset {
+        path: path.display().to_string(),
+        message: message.into(),
+    }
+}
+
+/// An openusd error chain on one line.
+fn one_line(e: &anyhow::Error) -> String {
+    format!("{e:#}").replace(['\n', '\r'], " ")
+}
+
+/// Runs a read against the reader, turning its errors and panics into one line.
+fn guarded<T>(path: &Path, read: impl FnOnce() -> Result<T, String>) -> Result<T, SceneError> {
+    match std::panic::catch_unwind(AssertUnwindSafe(read)) {
+        Ok(result) => result.map_err(|m| asset_error(path, m)),
+        Err(_) => Err(asset_error(
+            path,
+            "the USD reader failed on this file (it is malformed or uses a feature the reader does not handle)",
+        )),
+    }
+}
+
+fn open_stage(path: &Path) -> Result<Stage, String> {
+    if !path.is_file() {
+        return Err(if path.exists() {
+            "is not a file".into()
+        } else {
+            "No such file or directory".into()
+        });
+    }
+    let shown = path
+        .to_str()
+        .ok_or("its path is not valid UTF-8, which the USD reader needs")?;
+    let stage =
+        Stage::open(shown).map_err(|e| format!("not a readable USD layer: {}", one_line(&e)))?;
+    Ok(stage)
+}
+
+/// The prims of `type_name` to read: the one at `prim` (which must have that
+/// type), or every such prim in traversal order.
+fn prims_of_type(stage: &Stage, type_name: &str, prim: Option<&str>) -> Result<Vec<Prim>, String> {
+    if let Some(at) = prim {
+        let path =
+            sdf::path(at).map_err(|e| format!("'{at}' is not a prim path: {}", one_line(&e)))?;
+        let p = stage.prim(path);
+        if !p.is_valid().unwrap_or(false) {
+            return Err(format!("has no prim at {at}"));
+        }
+        let t = p.type_name().map_err(|e| one_line(&e))?;
+        let t = t.as_ref().map(|t| t.as_str()).unwrap_or("(untyped)");
+        if t != type_name {
+            return Err(format!("the prim at {at} is a {t}, not a {type_name}"));
+        }
+        return Ok(vec![p]);
+    }
+    let mut paths = Vec::new();
+    stage
+        .traverse(usd::PrimPredicate::DEFAULT, |p| paths.push(p.clone()))
+        .map_err(|e| one_line(&e))?;
+    let mut out = Vec::new();
+    for path in paths {
+        let p = stage.prim(path);
+        let t = p.type_name().map_err(|e| one_line(&e))?;
+        if t.as_ref().is_some_and(|t| t.as_str() == type_name) {
+            out.push(p);
+        }
+    }
+    Ok(out)
+}
+
+/// Any prim read as `Xformable`: one without `xformOpOrder` is the identity,
+/// which is what USD composes for Scopes and untyped prims too.
+struct AnyXformable(Prim);
+
+impl SchemaBase for AnyXformable {
+    const KIND: SchemaKind = SchemaKind::AbstractTyped;
+    fn prim(&self) -> &Prim {
+        &self.0
+    }
+}
+impl Imageable for AnyXformable {}
+impl Xformable for AnyXformable {}
+
+/// World from the prim's object space, in furgather's column-vector convention,
+/// with a Z-up stage turned Y-up.
+fn world_from_prim(stage: &Stage, prim: &Prim) -> Result<DMat4, String> {
+    let mut world = DMat4::IDENTITY;
+    let mut at = Some(prim.clone());
+    while let Some(p) = at {
+        if p.path().is_abs_root() {
+            break;
+        }
+        let x = AnyXformable(p.clone());
+        let local = x
+            .local_to_parent_transform(usd::TimeCode::EARLIEST)
+            .map_err(|e| format!("{}: {}", p.path().as_str(), one_line(&e)))?;
+        // USD's matrices are row-major for row vectors (p' = p·M): the same 16
+        // numbers read column-major are the column-vector matrix.
+        world = DMat4::from_cols_array(&local.0) * world;
+        if x.resets_xform_stack().unwrap_or(false) {
+            break;
+        }
+        at = p.path().parent().map(|parent| stage.prim(parent));
+    }
+    let up = stage
+        .stage_metadata("upAxis")
+        .ok()
+        .flatten()
+        .and_then(|v| v.as_str().map(str::to_owned));
+    if up.as_deref() == Some("Z") {
+        world = DMat4::from_rotation_x(-std::f64::consts::FRAC_PI_2) * world;
+    }
+    if !world.is_finite() {
+        return Err(format!(
+            "{} has a non-finite transform",
+            prim.path().as_str()
+        ));
+    }
+    Ok(world)
+}
+
+/// Applies a transform to points, leaving them bit for bit when it is the
+/// identity (an exported groom read back must be the same fur).
+fn transform_points(world: &DMat4, points: &mut [Vec3]) {
+    if *world == DMat4::IDENTITY {
+        return;
+    }
+    for p in points {
+        *p = world.transform_point3(p.as_dvec3()).as_vec3();
+    }
+}
+
+/// The normal matrix of a transform: inverse transpose of its linear part.
+fn transform_normals(world: &DMat4, normals: &mut [Vec3]) {
+    if *world == DMat4::IDENTITY {
+        return;
+    }
+    let m = glam::DMat3::from_mat4(*world).inverse().transpose();
+    for n in normals {
+        *n = (m * n.as_dvec3()).normalize_or(DVec3::Y).as_vec3();
+    }
+}
+
+/// The mean scale of a transform's linear part, for widths (diameters).
+fn width_scale(world: &DMat4) -> f64 {
+    let m = glam::DMat3::from_mat4(*world);
+    m.determinant().abs().cbrt()
+}
+
+/// Decodes the value kinds a point or colour array may be authored in.
+fn vec3_array(v: &sdf::Value, what: &str) -> Result<Vec<Vec3>, String> {
+    Ok(match v {
+        sdf::Value::Vec3fVec(a) => a.iter().map(|p| Vec3::new(p.x, p.y, p.z)).collect(),
+        sdf::Value::Vec3dVec(a) => a
+            .iter()
+            .map(|p| Vec3::new(p.x as f32, p.y as f32, p.z as f32))
+            .collect(),
+        sdf::Value::Vec3hVec(a) => a
+            .iter()
+            .map(|p| Vec3::new(p.x.to_f32(), p.y.to_f32(), p.z.to_f32()))
+            .collect(),
+        other => {
+            return Err(format!(
+                "{what} is a {}, not a 3-vector array",
+                value_kind(other)
+            ))
+        }
+    })
+}
+
+fn float_array(v: &sdf::Value, what: &str) -> Result<Vec<f32>, String> {
+    Ok(match v {
+        sdf::Value::FloatVec(a) => a.clone(),
+        sdf::Value::DoubleVec(a) => a.iter().map(|&x| x as f32).collect(),
+        sdf::Value::HalfVec(a) => a.iter().map(|x| x.to_f32()).collect(),
+        sdf::Value::Float(x) => vec![*x],
+        sdf::Value::Double(x) => vec![*x as f32],
+        other => {
+            return Err(format!(
+                "{what} is a {}, not a float array",
+                value_kind(other)
+            ))
+        }
+    })
+}
+
+fn int_array(v: &sdf::Value, what: &str) -> Result<Vec<i64>, String> {
+    Ok(match v {
+        sdf::Value::IntVec(a) => a.iter().map(|&x| x as i64).collect(),
+        sdf::Value::Int64Vec(a) => a.clone(),
+        sdf::Value::UintVec(a) => a.iter().map(|&x| x as i64).collect(),
+        other => {
+            return Err(format!(
+                "{what} is a {}, not an int array",
+                value_kind(other)
+            ))
+        }
+    })
+}
+
+fn value_kind(v: &sdf::Value) -> String {
+    let debug = format!("{v:?}");
+    debug
+        .split(['(', ' ', '{'])
+        .next()
+        .unwrap_or("value")
+        .to_owned()
+}
+
+/// An attribute's value at the earliest sample (or its default), if authored.
+fn attr_value(prim: &Prim, name: &str) -> Result<Option<sdf::Value>, String> {
+    let attr = prim.attribute(name);
+    let value = attr
+        .get_at::<sdf::Value>(usd::TimeCode::EARLIEST)
+        .map_err(|e| format!("{}.{name}: {}", prim.path().as_str(), one_line(&e)))?;
+    Ok(match value {
+        Some(v) => Some(v),
+        None => attr
+            .get::<sdf::Value>()
+            .map_err(|e| format!("{}.{name}: {}", prim.path().as_str(), one_line(&e)))?,
+    })
+}
+
+/// An attribute's token value (`type`, `basis`, `interpolation`, …).
+fn token_of(v: Option<&sdf::Value>) -> Option<String> {
+    v.and_then(|v| v.as_str().map(str::to_owned))
+}
+
+/// A primvar's `interpolation` metadata, or `default` where it is not authored.
+fn interpolation(prim: &Prim, name: &str, default: &str) -> String {
+    prim.attribute(name)
+        .get_metadata::<sdf::Value>("interpolation")
+        .ok()
+        .flatten()
+        .and_then(|v| v.as_str().map(str::to_owned))
+        .unwrap_or_else(|| default.to_owned())
+}
+
+/// Whether a USD file holds any BasisCurves (a groom) rather than only meshes;
+/// false for a file that does not open.
+pub fn has_curves(path: &Path) -> bool {
+    guarded(path, || {
+        let stage = open_stage(path)?;
+        Ok(!prims_of_type(&stage, "BasisCurves", None)?.is_empty())
+    })
+    .unwrap_or(false)
+}

@@ -1,0 +1,216 @@
+//! Grooms and skins through USD and glTF files, as a user brings them: exported
+//! fur renders as the grown fur did, a USD skin grows the same fur as its glTF,
+//! and broken files fail in one line with exit code 3.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+use furgather::scene::{Fur, TriMesh};
+use furgather::Aov;
+use glam::Affine3A;
+
+fn furgather() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_furgather"));
+    c.current_dir(common::root());
+    c
+}
+
+fn ok(out: &std::process::Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn bits(p: &furgather::Preset) -> Vec<u32> {
+    let (img, _) = common::render(p, Aov::Beauty);
+    img.pixels
+        .iter()
+        .flat_map(|c| c.to_array())
+        .map(f32::to_bits)
+        .collect()
+}
+
+#[test]
+fn a_grown_preset_exported_to_usd_renders_the_same_image_bits() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut p = common::preset("default.toml");
+    common::shrink(&mut p, 96, 2);
+    p.file.fur.strands = Some(6000);
+    let saved = p.save_as(&dir.path().join("grown.toml")).unwrap().preset;
+    let grown = bits(&saved);
+    for name in ["fur.usda", "fur.usdc", "fur.usdz"] {
+        let out = furgather()
+            .arg("export-hair")
+            .arg(dir.path().join("grown.toml"))
+            .arg("-o")
+            .arg(dir.path().join(name))
+            .output()
+            .unwrap();
+        ok(&out);
+        let mut read = saved.clone();
+        read.file.fur.usd = Some(name.into());
+        read.validate().unwrap();
+        let fur = read.scene().unwrap().fur;
+        assert_eq!(fur, saved.scene().unwrap().fur, "{name}: the fur read back");
+        assert!(
+            bits(&read) == grown,
+            "{name}: the image differs from the grown fur's"
+        );
+    }
+    // The saved preset that names the groom renders headless from its own folder.
+    let mut read = saved.clone();
+    read.file.fur.usd = Some("fur.usdz".into());
+    read.save_as(&dir.path().join("read.toml")).unwrap();
+    let out = furgather()
+        .arg("render")
+        .arg(dir.path().join("read.toml"))
+        .arg("-o")
+        .arg(dir.path().join("read.png"))
+        .output()
+        .unwrap();
+    ok(&out);
+}
+
+/// A mesh as a USD text layer, with its normals per vertex.
+fn mesh_usda(m: &TriMesh) -> String {
+    let v3 = |v: &[glam::Vec3]| {
+        v.iter()
+            .map(|p| format!("({}, {}, {})", p.x, p.y, p.z))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let indices: Vec<String> = m.indices.iter().flatten().map(|i| i.to_string()).collect();
+    format!(
+        "#usda 1.0\n(\n    upAxis = \"Y\"\n)\n\ndef Mesh \"Bunny\"\n{{\n    int[] faceVertexCounts = [{}]\n    int[] faceVertexIndices = [{}]\n    point3f[] points = [{}]\n    normal3f[] normals = [{}] (\n        interpolation = \"vertex\"\n    )\n}}\n",
+        vec!["3"; m.triangle_count()].join(", "),
+        indices.join(", "),
+        v3(&m.positions),
+        v3(&m.normals)
+    )
+}
+
+#[test]
+fn a_usd_skin_grows_the_fur_its_gltf_grows() {
+    let dir = tempfile::tempdir().unwrap();
+    let glb = common::root().join("assets/bunny.glb");
+    let gltf = TriMesh::load_gltf(&glb, Affine3A::IDENTITY).unwrap();
+    let usda = dir.path().join("bunny.usda");
+    std::fs::write(&usda, mesh_usda(&gltf)).unwrap();
+    let mut p = common::preset("bunny.toml");
+    common::shrink(&mut p, 64, 1);
+    let a = p.scene().unwrap();
+    p.file.skin.mesh = Some(usda.display().to_string());
+    p.file.skin.mesh_prim = Some("/Bunny".into());
+    p.validate().unwrap();
+    let b = p.scene().unwrap();
+    let (sa, sb) = (a.skin.unwrap(), b.skin.unwrap());
+    assert_eq!(sa.triangle_count(), sb.triangle_count());
+    for t in 0..sa.triangle_count() {
+        assert_eq!(sa.triangle(t), sb.triangle(t), "triangle {t}");
+    }
+    let same = |x: &Fur, y: &Fur| x.points == y.points && x.root_normals == y.root_normals;
+    assert!(
+        same(&a.fur, &b.fur),
+        "the fur grown on the USD skin differs"
+    );
+}
+
+#[test]
+fn a_gltf_with_an_external_buffer_loads_from_beside_it() {
+    let dir = tempfile::tempdir().unwrap();
+    // One triangle: positions, normals (3 × VEC3 f32 each) and u16 indices.
+    let mut bin = Vec::new();
+    for v in [[0.0f32, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]] {
+        bin.extend(v.iter().flat_map(|c| c.to_le_bytes()));
+    }
+    for _ in 0..3 {
+        bin.extend([0.0f32, 1.0, 0.0].iter().flat_map(|c| c.to_le_bytes()));
+    }
+    bin.extend([0u16, 1, 2, 0].iter().flat_map(|i| i.to_le_bytes()));
+    std::fs::write(dir.path().join("tri.bin"), &bin).unwrap();
+    let json = r#"{"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],
+        "meshes":[{"primitives":[{"attributes":{"POSITION":0,"NORMAL":1},"indices":2}]}],
+        "accessors":[
+          {"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,-1],"max":[1,0,0]},
+          {"bufferView":1,"componentType":5126,"count":3,"type":"VEC3"},
+          {"bufferView":2,"componentType":5123,"count":3,"type":"SCALAR"}],
+        "bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},{"buffer":0,"byteOffset":36,"byteLength":36},
+          {"buffer":0,"byteOffset":72,"byteLength":6}],
+        "buffers":[{"byteLength":80,"uri":"tri.bin"}]}"#;
+    let path = dir.path().join("tri.gltf");
+    std::fs::write(&path, json).unwrap();
+    let m = TriMesh::load_gltf(&path, Affine3A::IDENTITY).unwrap();
+    assert_eq!(m.triangle_count(), 1);
+    assert!((m.area(0) - 0.5).abs() < 1e-6);
+    std::fs::remove_file(dir.path().join("tri.bin")).unwrap();
+    let e = TriMesh::load_gltf(&path, Affine3A::IDENTITY)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("tri.gltf") && e.contains("'tri.bin'") && !e.contains('\n'),
+        "{e}"
+    );
+}
+
+fn one_line_exit(out: &std::process::Output, code: i32, expect: &str) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(code), "stderr: {err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    assert!(err.contains(expect), "{err}");
+}
+
+#[test]
+fn broken_usd_inputs_fail_in_one_line_with_exit_code_3() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, text: &str| std::fs::write(dir.path().join(name), text).unwrap();
+    write(
+        "groom.usda",
+        "#usda 1.0\ndef BasisCurves \"Fur\"\n{\n    uniform token type = \"linear\"\n    int[] curveVertexCounts = [3]\n    point3f[] points = [(0, 1, 0), (0, 1.1, 0)]\n}\n",
+    );
+    write("fur.toml", "[fur]\nusd = \"groom.usda\"\n");
+    let out = furgather()
+        .arg("info")
+        .arg(dir.path().join("fur.toml"))
+        .output()
+        .unwrap();
+    one_line_exit(
+        &out,
+        3,
+        "groom.usda: /Fur: curveVertexCounts add up to 3 vertices but points has 2",
+    );
+
+    write("skin.usda", "#usda 1.0\ndef Xform \"Nothing\"\n{\n}\n");
+    write(
+        "skin.toml",
+        "[skin]\nshape = \"mesh\"\nmesh = \"skin.usda\"\n[fur]\nstrands = 10\n",
+    );
+    let out = furgather()
+        .arg("info")
+        .arg(dir.path().join("skin.toml"))
+        .output()
+        .unwrap();
+    one_line_exit(&out, 3, "skin.usda: has no Mesh prim");
+
+    write(
+        "both.toml",
+        "[fur]\nusd = \"groom.usda\"\nhair_file = \"fur.hair\"\n",
+    );
+    let out = furgather()
+        .arg("info")
+        .arg(dir.path().join("both.toml"))
+        .output()
+        .unwrap();
+    one_line_exit(&out, 3, "give fur.hair_file or fur.usd, not both");
+
+    let out = furgather()
+        .args(["export-hair", "-o"])
+        .arg(dir.path().join("fur.obj"))
+        .output()
+        .unwrap();
+    one_line_exit(&out, 2, "unknown fur format");
+    assert!(!Path::new(&dir.path().join("fur.obj")).exists());
+}
