@@ -101,19 +101,14 @@ pub fn ambient_occlusion(
                     value += f.weight;
                     continue;
                 }
-                let n = f.surface.normal;
-                let origin = offset_origin(f.surface.position, n, f.surface.radius, extent);
-                let mut open = 0u32;
-                for _ in 0..rays_per_sample {
-                    let d = crate::shading::sampling::cosine_hemisphere(
-                        n,
-                        rng.next_f32(),
-                        rng.next_f32(),
-                    );
-                    if !accel.occluded(origin, d, 0.0, f32::INFINITY) {
-                        open += 1;
-                    }
-                }
+                let origin = offset_origin(
+                    f.surface.position,
+                    f.surface.normal,
+                    f.surface.radius,
+                    extent,
+                );
+                let samples = (0..rays_per_sample).map(|_| (rng.next_f32(), rng.next_f32()));
+                let open = open_directions(accel, origin, f.surface.normal, samples);
                 rays += rays_per_sample as u64;
                 value += f.weight * open as f32 / rays_per_sample as f32;
             }
@@ -126,6 +121,23 @@ pub fn ambient_occlusion(
         *p = r.0;
     }
     (img, rays)
+}
+
+/// How many of the cosine-weighted directions about `normal` drawn from the unit
+/// square samples reach infinity from `origin` past hair and skin: the ambient
+/// occlusion estimator at one surface point (the tests feed it stratified samples).
+pub fn open_directions(
+    accel: &SceneAccel,
+    origin: Vec3,
+    normal: Vec3,
+    samples: impl Iterator<Item = (f32, f32)>,
+) -> u32 {
+    samples
+        .filter(|&(u1, u2)| {
+            let d = crate::shading::sampling::cosine_hemisphere(normal, u1, u2);
+            !accel.occluded(origin, d, 0.0, f32::INFINITY)
+        })
+        .count() as u32
 }
 
 /// Moves a ray origin off the surface along its normal: by 1% of the strand radius
