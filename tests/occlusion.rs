@@ -128,3 +128,84 @@ fn an_isolated_strand_reads_one_in_a_white_furnace_in_every_mode() {
         }
     }
 }
+
+/// Two long parallel strands side by side under a white furnace, white hair, no
+/// specular, true-hair occlusion: the gather from strand A is blocked by strand B
+/// alone (A's own shadowing is in the cone-shell weight). For an infinite cylinder
+/// of radius r whose axis is D′ from the ray origin (in the cross-section), a
+/// direction is blocked iff its azimuth about the axis lies within ±α of B's,
+/// α = asin(r / D′). The diffuse weight sin(T, L) integrates over the polar angle
+/// to π/2 for every azimuth, so the blocked share of the lobe is exactly α/π, and
+/// a pixel on A reads 1 − α/π: the quadrature of the blocked solid angle in closed
+/// form. D′ is taken from each pixel's own fragments (their gather origins, 0.01·r
+/// off the camera-facing point). The pixels' spread gives the standard error.
+#[test]
+fn two_parallel_strands_shadow_each_other_by_the_angle_they_subtend() {
+    let mut p = Preset::from_toml(
+        "[skin]\nshape = \"sphere\"\n[fur]\nstrands = 10\n[camera]\nposition = [0, 0, 1.2]\nfov_deg = 20\nwidth = 64\nheight = 48\n\
+         [environment]\nkind = \"constant\"\ncolor = [1, 1, 1]\n\
+         [look]\nhair_color = [1, 1, 1]\nspecular = 0.0\nocclusion = \"true-hair\"\n\
+         [cache]\nenabled = false\n\
+         [render]\nprimary = \"coverage\"\nsamples_per_pixel = 1\npasses = 24\ndiffuse_rays = 8\n",
+        "two.toml",
+        None,
+    )
+    .unwrap();
+    p.file.fur.color_variation = 0.0;
+    let (r, d, half) = (0.01f32, 0.05f32, 20.0f32);
+    let mut scene = p.scene().unwrap();
+    scene.skin = None;
+    let strand = |y: f32| {
+        (
+            vec![
+                glam::Vec3::new(-half, y, 0.0),
+                glam::Vec3::new(half, y, 0.0),
+            ],
+            vec![r; 2],
+            glam::Vec3::Z,
+            glam::Vec3::ONE,
+        )
+    };
+    scene.fur = furgather::scene::fur::Fur::from_polylines(vec![strand(-0.5 * d), strand(0.5 * d)]);
+    let mut renderer = Renderer::new(scene, p.look(), p.render_settings());
+    let img = renderer.render().clone();
+    let frame = renderer.primary().clone();
+    let (mut got, mut want) = (Vec::new(), Vec::new());
+    for i in 0..frame.pixel_count() {
+        let frags = frame.pixel(i);
+        let covered: f32 = frags
+            .iter()
+            .filter(|f| f.kind == furgather::render::primary::FragmentKind::Strand)
+            .map(|f| f.weight)
+            .sum();
+        if covered < 0.999 {
+            continue;
+        }
+        let mut reference = 0.0f64;
+        for f in frags {
+            let s = &f.surface;
+            let origin = furgather::render::aov::offset_origin(s.position, s.normal, s.radius, 1.0);
+            let other_y = if s.strand == 0 { 0.5 * d } else { -0.5 * d };
+            let to_axis = glam::DVec2::new((other_y - origin.y) as f64, -origin.z as f64);
+            let alpha = (r as f64 / to_axis.length()).asin();
+            reference += f.weight as f64 * (1.0 - alpha / std::f64::consts::PI);
+        }
+        got.push(img.pixels[i].x as f64);
+        want.push(reference);
+    }
+    assert!(got.len() > 60, "{} fully covered pixels", got.len());
+    let n = got.len() as f64;
+    let diff: Vec<f64> = got.iter().zip(&want).map(|(g, w)| g - w).collect();
+    let mean = diff.iter().sum::<f64>() / n;
+    let se = (diff.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt();
+    let reference = want.iter().sum::<f64>() / n;
+    // The test resolves a shadow far smaller than B's own (α/π ≈ 0.06).
+    assert!(4.0 * se < 0.01, "4σ = {:.4}", 4.0 * se);
+    // 1e-3 on top of the noise for the self-normalised estimator's O(1/N) bias
+    // (192 rays a pixel).
+    assert!(
+        mean.abs() < 4.0 * se + 1e-3,
+        "pixels on the strands read {:.4} on average, the quadrature {reference:.4} (σ {se:.4})",
+        reference + mean
+    );
+}
