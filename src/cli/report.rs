@@ -1,5 +1,10 @@
 //! `furgather report`: argument parsing and the progress bar around
 //! `furgather::report`.
+//!
+//! Error against run time: every configuration (samplers x cache x occlusion
+//! modes x primary method) along a ladder of budgets, against a ray-traced
+//! true-hair reference kept on disk; writes report.md, error_vs_time.csv and
+//! .png and the images into OUTPUT.
 
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -9,6 +14,25 @@ use furgather::render::PrimaryMethod;
 use furgather::report::{self, Event, Options};
 use furgather::shading::Occlusion;
 use furgather::{Error, Preset};
+
+use super::common::{apply_size, SizeArgs};
+
+#[derive(clap::Args)]
+pub struct Args {
+    pub preset: Option<PathBuf>,
+    #[arg(short, long, default_value = "report")]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub report: ReportArgs,
+    #[command(flatten)]
+    pub size: SizeArgs,
+}
+
+pub fn run(args: Args) -> Result<(), Error> {
+    let mut p = furgather::load_preset(args.preset.as_deref())?;
+    apply_size(&mut p, &args.size)?;
+    report(&p, &args.report, &args.output)
+}
 
 #[derive(clap::Args, Clone)]
 pub struct ReportArgs {
@@ -213,7 +237,7 @@ fn duration(s: f64) -> String {
     }
 }
 
-pub fn run(preset: &Preset, args: &ReportArgs, output: &Path) -> Result<(), Error> {
+fn report(preset: &Preset, args: &ReportArgs, output: &Path) -> Result<(), Error> {
     let options = options(args, preset, output)?;
     let count = options.configurations().len();
     println!(
