@@ -1,9 +1,12 @@
 //! furgather: fur look development after Neulander's "Fast Furry Ray Gathering".
 //!
 //! Pipeline (DESIGN.md): `scene` (what is rendered) → `accel` (BVHs, ray–strand
-//! intersection) → `shading` (models) → `render` (plan, primary pass, outputs, stats).
-//! `app` (the egui viewer, feature `gui`) sits on top and drives the same `Renderer`
-//! as the CLI. Dependencies point one way, down this list.
+//! intersection) → `shading` (models) → `cache` (the reflection cache) → `render`
+//! (plan, primary pass, gather passes, resolve, outputs) → `preset` (files to
+//! scenes) → `study`, `report`, `bench` (measurements on the renderer) → `app`
+//! (the egui viewer, feature `gui`), which drives the same `Renderer` as the
+//! command line (`src/cli/`). Each module uses only those before it
+//! (`tests/layering.rs`); `rng` and `io` are open to all.
 
 pub mod accel;
 pub mod bench;
@@ -15,6 +18,10 @@ pub mod report;
 pub mod rng;
 pub mod scene;
 pub mod shading;
+pub mod study;
+
+#[cfg(test)]
+pub(crate) mod testing;
 
 #[cfg(feature = "gui")]
 pub mod app;

@@ -5,9 +5,11 @@
 //! with stratified samples in independent replicas: the replicas' spread gives the
 //! standard error, and each test first checks that 4 standard errors fit in 1e-3
 //! (so noise cannot fail it, and a bias of 1e-3 cannot pass it).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
+use furgather::accel::offset_origin;
 use furgather::accel::SceneAccel;
-use furgather::render::aov::{offset_origin, open_directions};
+use furgather::render::aov::open_directions;
 use furgather::rng::Rng;
 use furgather::scene::{Fur, TriMesh};
 use furgather::shading::sampling::cosine_hemisphere;

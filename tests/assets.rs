@@ -1,4 +1,5 @@
 //! Shipped assets load; broken ones give one-line errors, never panics.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 

@@ -1,6 +1,7 @@
 //! The reflection cache through the renderer: invalidation by stage shown by ray
 //! counts, cancellation, the white furnace through cached nodes, and the layout the
 //! plan reports.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 
@@ -174,7 +175,8 @@ fn cache_off_gathers_at_every_hit_and_lays_out_nothing() {
 /// visibility changes far less from frame to frame with the lattices.
 #[test]
 fn lattices_flicker_less_than_per_frame_nodes() {
-    use furgather::render::animation::{animate, mean_flicker, CameraMove};
+    use furgather::scene::CameraMove;
+    use furgather::study::flicker::{animate, mean_flicker};
     let mut p = common::preset("default.toml");
     common::shrink(&mut p, 200, 2);
     p.file.render.passes = 1;

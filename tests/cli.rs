@@ -1,5 +1,6 @@
 //! The command line as a user meets it: outputs on disk, one-line errors, exit codes
 //! (2 usage, 3 bad input, 4 output not writable).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 

@@ -1,6 +1,7 @@
 //! Primary visibility by analytic coverage through the renderer: deterministic for
 //! any thread count, weights that partition every pixel, opaque pixels that read 1,
 //! the overlap rules against ray-traced coverage, and the plan it needs.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 

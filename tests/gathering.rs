@@ -1,4 +1,5 @@
 //! Cone-shell gathering through the whole renderer: furnace, plan, progression.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 

@@ -1,4 +1,5 @@
 //! Occlusion modes through the renderer: limits, ordering, the plan, true-hair rays.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 
@@ -184,7 +185,7 @@ fn two_parallel_strands_shadow_each_other_by_the_angle_they_subtend() {
         let mut reference = 0.0f64;
         for f in frags {
             let s = &f.surface;
-            let origin = furgather::render::aov::offset_origin(s.position, s.normal, s.radius, 1.0);
+            let origin = furgather::accel::offset_origin(s.position, s.normal, s.radius, 1.0);
             let other_y = if s.strand == 0 { 0.5 * d } else { -0.5 * d };
             let to_axis = glam::DVec2::new((other_y - origin.y) as f64, -origin.z as f64);
             let alpha = (r as f64 / to_axis.length()).asin();

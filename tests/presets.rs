@@ -1,4 +1,5 @@
 //! Every shipped preset renders at reduced size, with assertions on the image.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 

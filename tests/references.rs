@@ -22,6 +22,7 @@
 //! commit):
 //!
 //!     cargo test --release --test references -- --ignored regenerate
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 

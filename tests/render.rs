@@ -1,4 +1,5 @@
 //! Whole-render properties: analytic coverage, determinism, the plan.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 

@@ -1,5 +1,6 @@
 //! `furgather report` on the default preset at a reduced size and ladder (what CI
 //! runs): the files it writes, and what its CSV must show.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 use std::collections::BTreeMap;
 use std::process::Command;

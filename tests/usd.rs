@@ -1,6 +1,7 @@
 //! Grooms and skins through USD and glTF files, as a user brings them: exported
 //! fur renders as the grown fur did, a USD skin grows the same fur as its glTF,
 //! and broken files fail in one line with exit code 3.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 

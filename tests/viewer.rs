@@ -1,5 +1,6 @@
 //! The viewer driven headless through egui_kittest: the real app, its panels and
 //! its render worker, with wgpu on Mesa's lavapipe where there is no GPU.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 #![cfg(feature = "gui")]
 
 mod common;

@@ -1,5 +1,6 @@
 //! The viewer in a real window (run the suite under `xvfb-run -a`, as the README and
 //! `.ci/run` do): it renders, takes a screenshot after a few passes, and quits.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 #![cfg(feature = "gui")]
 
 mod common;

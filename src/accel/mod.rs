@@ -561,6 +561,19 @@ impl SceneAccel {
     }
 }
 
+/// Moves a ray origin off the surface along its normal: by 1% of the strand radius
+/// on hair (a neighbour strand closer than that is touching), by 1e-5 of the scene on
+/// skin, and always by more than the position's own rounding error.
+pub fn offset_origin(p: Vec3, n: Vec3, radius: f32, extent: f32) -> Vec3 {
+    let scale = if radius > 0.0 {
+        0.01 * radius
+    } else {
+        1e-5 * extent
+    };
+    let rounding = 16.0 * f32::EPSILON * p.abs().max_element();
+    p + n * (scale + rounding)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -657,7 +670,7 @@ mod tests {
                 };
                 let normal = mesh.face_normal(tri);
                 let origin = a + (b - a) * u + (c - a) * v + normal * (0.3 * rng.next_f32());
-                let dir = crate::shading::sampling::tests::random_unit(&mut rng);
+                let dir = crate::testing::random_unit(&mut rng);
                 let tmax = if i % 4 == 0 {
                     0.5 * rng.next_f32()
                 } else {
@@ -754,15 +767,12 @@ mod tests {
             .closest(Vec3::new(0.0, 0.5, 2.0), Vec3::NEG_Z, 0.0, f32::INFINITY)
             .unwrap();
         let surf = accel.surface(&hit, Vec3::new(0.0, 0.5, 2.0), Vec3::NEG_Z, &fur, None);
-        let origin =
-            crate::render::aov::offset_origin(surf.position, surf.normal, surf.radius, 1.0);
+        let origin = super::offset_origin(surf.position, surf.normal, surf.radius, 1.0);
         let mut blocked = 0;
         for _ in 0..5000 {
-            let d = crate::shading::sampling::cosine_hemisphere(
-                surf.normal,
-                rng.next_f32(),
-                rng.next_f32(),
-            );
+            // Uniform over the hemisphere about the normal.
+            let u = crate::testing::random_unit(&mut rng);
+            let d = if u.dot(surf.normal) < 0.0 { -u } else { u };
             // Strand 0's own surface never stops it; strand 1 (0.1 away along +x) may.
             if accel.hair_occluded(origin, d, 0.0, f32::INFINITY) {
                 blocked += 1;

@@ -431,7 +431,7 @@ fn closest_on_triangle(v: &[Vec3; 3], p: Vec3) -> Vec3 {
 mod tests {
     use super::*;
     use crate::rng::Rng;
-    use crate::shading::sampling::tests::random_unit;
+    use crate::testing::random_unit;
 
     #[test]
     fn support_is_the_brute_force_maximum() {

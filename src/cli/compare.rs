@@ -104,7 +104,7 @@ fn compare_cache(p: &Preset, reference_passes: u32, output: &std::path::Path) ->
         )));
     }
     let (scene, _) = load_scene(p)?;
-    let study = furgather::render::cache_study::cache_study(
+    let study = furgather::study::cache::cache_study(
         &scene,
         &p.look(),
         &p.render_settings(),
@@ -252,7 +252,7 @@ fn compare_visibility(
             ))
         })?;
     let (scene, _) = load_scene(p)?;
-    let study = furgather::render::primary_study::visibility_study(
+    let study = furgather::study::visibility::visibility_study(
         &scene,
         &p.look(),
         &p.render_settings(),
@@ -337,11 +337,11 @@ fn write_labelled_sheet(
             for c in &mut img.pixels {
                 *c *= exposure;
             }
-            furgather::render::sheet::label(&mut img, name, label_scale);
+            furgather::report::sheet::label(&mut img, name, label_scale);
             img
         })
         .collect();
-    furgather::render::sheet::side_by_side(&images, 4).save_png(output, 0.0, true)?;
+    furgather::report::sheet::side_by_side(&images, 4).save_png(output, 0.0, true)?;
     println!(
         "wrote {} (panes left to right: {})",
         output.display(),

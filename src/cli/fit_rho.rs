@@ -35,7 +35,7 @@ pub fn run(args: Args) -> Result<(), Error> {
             "--rho-max {rho_max} --steps {steps}: need a finite ρ_max > 0 and 2..=200 steps"
         )));
     }
-    let fit = furgather::render::fit::fit_rho(
+    let fit = furgather::study::fit_rho::fit_rho(
         &p.scene()?,
         &p.look(),
         &p.render_settings(),

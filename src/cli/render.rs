@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use furgather::render::animation::CameraMove;
+use furgather::scene::CameraMove;
 use furgather::{Aov, Error, Renderer};
 
 use super::common::{apply_cache, apply_size, load_scene, CacheArgs, SizeArgs};
@@ -175,7 +175,7 @@ fn render_animation(
     );
     let mut last = (Instant::now(), 0u64);
     let figures =
-        furgather::render::animation::animate(&mut renderer, mv, |k, image, flicker, stats| {
+        furgather::study::flicker::animate(&mut renderer, mv, |k, image, flicker, stats| {
             let path = render_job::numbered(output, k);
             image.save_png(&path, exposure, beauty)?;
             let secs = last.0.elapsed().as_secs_f64();
@@ -190,7 +190,7 @@ fn render_animation(
             }
             Ok::<(), Error>(())
         })?;
-    let mean = furgather::render::animation::mean_flicker(&figures);
+    let mean = furgather::study::flicker::mean_flicker(&figures);
     print!("{}", renderer.plan());
     println!(
         "flicker over {} frame pairs (cache {}): shading |dY| {:.6} (relative {:.5}) on {} px of cached fur at fixed visibility; raw consecutive frames |dY| {:.6}",

@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use furgather::render::animation::CameraMove;
 use furgather::render::layers::{self, Extras};
+use furgather::scene::CameraMove;
 use furgather::{Aov, Error, Preset, RenderSettings, Renderer, Scene};
 
 /// What one `render` writes and when it stops.

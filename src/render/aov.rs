@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use super::image::Image;
 use super::primary::{FragmentKind, PrimaryFrame};
-use crate::accel::SceneAccel;
+use crate::accel::{offset_origin, SceneAccel};
 use crate::rng::Rng;
 use crate::scene::Scene;
 use crate::shading::{point_lit, Look};
@@ -138,19 +138,6 @@ pub fn open_directions(
             !accel.occluded(origin, d, 0.0, f32::INFINITY)
         })
         .count() as u32
-}
-
-/// Moves a ray origin off the surface along its normal: by 1% of the strand radius
-/// on hair (a neighbour strand closer than that is touching), by 1e-5 of the scene on
-/// skin, and always by more than the position's own rounding error.
-pub fn offset_origin(p: Vec3, n: Vec3, radius: f32, extent: f32) -> Vec3 {
-    let scale = if radius > 0.0 {
-        0.01 * radius
-    } else {
-        1e-5 * extent
-    };
-    let rounding = 16.0 * f32::EPSILON * p.abs().max_element();
-    p + n * (scale + rounding)
 }
 
 /// The point-lit beauty image (Kajiya-Kay hair, Lambert skin under the distant

@@ -503,8 +503,12 @@ fn run_nodes(
                 if sum.passes < ctx.goal && !ctx.cancelled() {
                     let mut stream =
                         point_stream(ctx.settings, node.strand as u64, tag | node.key, sum.passes);
-                    let origin =
-                        super::aov::offset_origin(node.position, node.normal, node.radius, extent);
+                    let origin = crate::accel::offset_origin(
+                        node.position,
+                        node.normal,
+                        node.radius,
+                        extent,
+                    );
                     let coat_normal = ctx.scene.fur.root_normals[node.strand as usize];
                     let coat = CoatPoint {
                         height: node.t,
@@ -550,7 +554,7 @@ struct HitPoint<'a> {
 impl HitPoint<'_> {
     fn origin(&self) -> Vec3 {
         let s = &self.f.surface;
-        super::aov::offset_origin(s.position, s.normal, s.radius, self.extent)
+        crate::accel::offset_origin(s.position, s.normal, s.radius, self.extent)
     }
 
     fn gather_strand(

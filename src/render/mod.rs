@@ -1,19 +1,14 @@
 //! The frame pipeline (DESIGN.md): plan, primary pass, shading/outputs, stats. The
 //! CLI and the viewer drive the same `Renderer`.
 
-pub mod animation;
 pub mod aov;
-pub mod cache_study;
 pub mod coverage;
-pub mod fit;
 pub mod gather;
 pub mod image;
 pub mod layers;
 pub mod metrics;
 pub mod plan;
 pub mod primary;
-pub mod primary_study;
-pub mod sheet;
 pub mod stats;
 
 use std::time::Instant;

@@ -10,6 +10,7 @@
 pub mod noise;
 pub mod plot;
 pub mod reference;
+pub mod sheet;
 pub mod study;
 pub mod summary;
 

@@ -3,7 +3,7 @@
 
 use glam::Vec3;
 
-use crate::render::sheet;
+use super::sheet;
 use crate::render::Image;
 
 pub struct Line {

@@ -97,6 +97,36 @@ impl CameraRays {
     }
 }
 
+/// A camera move over `frames` frames: an orbit about the target's vertical axis
+/// by `orbit_deg` in total and a dolly that scales the distance to the target by
+/// `dolly` at the last frame (geometrically in between).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraMove {
+    pub frames: u32,
+    pub orbit_deg: f32,
+    pub dolly: f32,
+}
+
+impl CameraMove {
+    pub fn camera(&self, base: &Camera, frame: u32) -> Camera {
+        let s = if self.frames > 1 {
+            frame as f32 / (self.frames - 1) as f32
+        } else {
+            0.0
+        };
+        let offset = base.position - base.target;
+        let rotation = glam::Quat::from_axis_angle(
+            base.up.normalize_or(glam::Vec3::Y),
+            (self.orbit_deg * s).to_radians(),
+        );
+        let scale = self.dolly.powf(s);
+        Camera {
+            position: base.target + rotation * offset * scale,
+            ..base.clone()
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

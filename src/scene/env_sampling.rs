@@ -541,7 +541,7 @@ mod tests {
     /// sample lies in the cap, and the solid angle is 2π(1 − cos r) in f64.
     #[test]
     fn sun_cap_samples_are_uniform_over_the_cap_chi_squared() {
-        use crate::shading::sampling::tests::{chi2, chi2_quantile, z_upper};
+        use crate::testing::{chi2, chi2_quantile, z_upper};
         for (dir, r_deg) in [
             (Vec3::new(0.4, 0.8, 0.45), 2.5f32),
             (Vec3::new(0.0, -1.0, 0.0), 0.27),

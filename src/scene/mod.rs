@@ -13,7 +13,7 @@ pub mod usd;
 
 use glam::Vec3;
 
-pub use camera::Camera;
+pub use camera::{Camera, CameraMove};
 pub use env::Environment;
 pub use fur::{Fur, GrowParams};
 pub use mesh::TriMesh;

@@ -282,9 +282,9 @@ pub fn blur_rad_for_exponent(p: f32) -> f32 {
 mod tests {
     use super::*;
     use crate::rng::Rng;
-    use crate::shading::sampling::tests::random_unit;
-    use crate::shading::sampling::tests::{chi2, chi2_quantile, z_upper};
     use crate::shading::sampling::TALK_RAISE;
+    use crate::testing::random_unit;
+    use crate::testing::{chi2, chi2_quantile, z_upper};
 
     fn samplers() -> [Sampler; 3] {
         [

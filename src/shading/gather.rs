@@ -456,8 +456,8 @@ pub fn gather_lobe_mis<R: Into<Incident>>(
 mod tests {
     use super::*;
     use crate::shading::cone_shell::Lobe;
-    use crate::shading::sampling::tests::random_unit;
     use crate::shading::sampling::TALK_RAISE;
+    use crate::testing::random_unit;
 
     const SAMPLERS: [Sampler; 4] = [
         Sampler::Uniform,

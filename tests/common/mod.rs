@@ -1,4 +1,6 @@
 #![allow(dead_code)]
+// Test helpers: a failure here is a failed test, so unwrap is the point.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 //! Helpers shared by the integration tests.
 
 use std::path::{Path, PathBuf};

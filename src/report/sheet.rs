@@ -3,7 +3,7 @@
 
 use glam::Vec3;
 
-use super::image::Image;
+use crate::render::Image;
 
 /// Places `images` left to right with a `gap_px` dark gutter; heights may differ
 /// (shorter images are padded at the bottom).

@@ -11,43 +11,13 @@
 
 use glam::Vec3;
 
-use super::gather::{fragment_radiance, FragmentSums};
-use super::metrics::luminance;
-use super::primary::{FragmentKind, PrimaryFrame};
-use super::{Image, Renderer};
 use crate::cache::{CacheLayout, CacheLobe};
-use crate::scene::{Camera, Scene};
+use crate::render::gather::{fragment_radiance, FragmentSums};
+use crate::render::metrics::luminance;
+use crate::render::primary::{FragmentKind, PrimaryFrame};
+use crate::render::{Image, Renderer};
+use crate::scene::{CameraMove, Scene};
 use crate::shading::Look;
-
-/// A camera move over `frames` frames: an orbit about the target's vertical axis
-/// by `orbit_deg` in total and a dolly that scales the distance to the target by
-/// `dolly` at the last frame (geometrically in between).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct CameraMove {
-    pub frames: u32,
-    pub orbit_deg: f32,
-    pub dolly: f32,
-}
-
-impl CameraMove {
-    pub fn camera(&self, base: &Camera, frame: u32) -> Camera {
-        let s = if self.frames > 1 {
-            frame as f32 / (self.frames - 1) as f32
-        } else {
-            0.0
-        };
-        let offset = base.position - base.target;
-        let rotation = glam::Quat::from_axis_angle(
-            base.up.normalize_or(Vec3::Y),
-            (self.orbit_deg * s).to_radians(),
-        );
-        let scale = self.dolly.powf(s);
-        Camera {
-            position: base.target + rotation * offset * scale,
-            ..base.clone()
-        }
-    }
-}
 
 /// Flicker between two consecutive frames.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -112,7 +82,11 @@ pub fn shading_flicker(
 }
 
 /// Mean |ΔY| between two images over pixels where `mask` is true.
-pub fn raw_difference(a: &super::Image, b: &super::Image, mask: impl Fn(usize) -> bool) -> f64 {
+pub fn raw_difference(
+    a: &crate::render::Image,
+    b: &crate::render::Image,
+    mask: impl Fn(usize) -> bool,
+) -> f64 {
     let (mut d, mut n) = (0.0f64, 0usize);
     for (i, (x, y)) in a.pixels.iter().zip(&b.pixels).enumerate() {
         if mask(i) {
@@ -134,7 +108,7 @@ pub fn raw_difference(a: &super::Image, b: &super::Image, mask: impl Fn(usize) -
 pub fn animate<E>(
     renderer: &mut Renderer,
     mv: CameraMove,
-    mut each: impl FnMut(u32, &Image, Option<Flicker>, &super::Stats) -> Result<(), E>,
+    mut each: impl FnMut(u32, &Image, Option<Flicker>, &crate::render::Stats) -> Result<(), E>,
 ) -> Result<Vec<Flicker>, E> {
     let base = renderer.scene.camera.clone();
     let mut previous: Option<(CacheLayout, Image, Image)> = None;

@@ -2,7 +2,7 @@
 //! reference once, then combined occlusion for a scan of ρ over the same primary
 //! pass and gather seeds, and keep the ρ of least rRMSE over covered pixels.
 
-use super::{metrics, Image, RenderSettings, Renderer};
+use crate::render::{metrics, Image, RenderSettings, Renderer};
 use crate::scene::Scene;
 use crate::shading::{Look, Model, Occlusion};
 

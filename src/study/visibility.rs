@@ -6,8 +6,8 @@
 
 use std::time::Instant;
 
-use super::coverage::Overlap;
-use super::{metrics, Image, PrimaryMethod, RenderSettings, Renderer};
+use crate::render::coverage::Overlap;
+use crate::render::{metrics, Image, PrimaryMethod, RenderSettings, Renderer};
 use crate::scene::Scene;
 use crate::shading::{Look, Model};
 
@@ -89,7 +89,7 @@ pub fn visibility_study(
     // The object's pixels: where the reference's coverage is not nil.
     let (coverage, ..) = run(RenderSettings {
         samples_per_pixel: REFERENCE_FRAME_SPP,
-        aov: super::Aov::Coverage,
+        aov: crate::render::Aov::Coverage,
         ..base.clone()
     });
     let object = |i: usize| coverage.pixels[i].x > 0.01;

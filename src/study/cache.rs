@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-use super::{metrics, Image, RenderSettings, Renderer};
+use crate::render::{metrics, Image, RenderSettings, Renderer};
 use crate::scene::Scene;
 use crate::shading::{Look, Model};
 
