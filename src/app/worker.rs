@@ -2,6 +2,13 @@
 //! passes in turn. The UI thread only posts parameters and takes the latest finished
 //! frames; it never waits on a pass. A new post cancels the pass in flight (between
 //! work items) and the renderers restart only the stages the change invalidated.
+//!
+//! What a change throws away: colours re-resolve; β_s regathers the specular lobe,
+//! β_d the diffuse, and ρ, the mode or the sampler both; cache densities relay the
+//! cache, keeping every surviving node; the camera redoes primary visibility; a
+//! groom change regrows the fur (and the hair BVH only if something traces hair);
+//! an environment change rebuilds its sampling table. Until the first full pass
+//! after a change lands, a one-ray preview at full resolution shows it.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};

@@ -22,6 +22,44 @@ fn best_of<T>(repeat: u32, mut f: impl FnMut() -> T) -> (f64, T) {
     (best, last.unwrap_or_else(f))
 }
 
+/// The report of [`run`] as a markdown table: its first line as the caption, and
+/// each `  label  value ms  note` line as a row (other lines are kept as they are).
+pub fn markdown(report: &str) -> String {
+    let mut lines = report.lines();
+    let mut out = String::new();
+    if let Some(title) = lines.next() {
+        let _ = writeln!(out, "{}\n", title.trim());
+    }
+    let _ = writeln!(out, "| measurement | time | what |\n|---|---|---|");
+    for line in lines {
+        let row = line
+            .strip_prefix("  ")
+            .and_then(|l| l.split_once(" ms"))
+            .and_then(|(head, note)| {
+                let head = head.trim_end();
+                let at = head.rfind(' ')?;
+                let (label, value) = head.split_at(at);
+                value.trim().parse::<f64>().ok()?;
+                Some(format!(
+                    "| {} | {} ms | {} |",
+                    label.trim(),
+                    value.trim(),
+                    note.trim().replace('|', "/")
+                ))
+            });
+        match row {
+            Some(r) => {
+                let _ = writeln!(out, "{r}");
+            }
+            None if line.trim().is_empty() => {}
+            None => {
+                let _ = writeln!(out, "| {} | | |", line.trim().replace('|', "/"));
+            }
+        }
+    }
+    out
+}
+
 pub fn run(preset: &Preset, repeat: u32) -> Result<String, Error> {
     let mut out = String::new();
     let threads = rayon::current_num_threads();
@@ -341,4 +379,27 @@ pub fn samplers(preset: &Preset) -> Result<String, Error> {
         );
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod markdown_tests {
+    #[test]
+    fn report_lines_become_table_rows() {
+        let report = "furgather bench: paper (640x480, 4 spp, 2 threads, best of 3)\n  fur generation      12.500 ms   53000 strands x 8 segments\n  coverage (masks)  103.250 ms   1.2 M fragments/s | more\n  gather, none   (not run)\n";
+        let md = super::markdown(report);
+        let lines: Vec<&str> = md.lines().collect();
+        assert_eq!(
+            lines[0],
+            "furgather bench: paper (640x480, 4 spp, 2 threads, best of 3)"
+        );
+        assert!(
+            md.contains("| fur generation | 12.500 ms | 53000 strands x 8 segments |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("| coverage (masks) | 103.250 ms | 1.2 M fragments/s / more |"),
+            "{md}"
+        );
+        assert!(md.contains("| gather, none   (not run) | | |"), "{md}");
+    }
 }

@@ -21,6 +21,9 @@ pub struct Args {
     /// (e.g. presets/default.toml) against a many-pass reference.
     #[arg(long, conflicts_with_all = ["viewer", "scaling"])]
     pub samplers: bool,
+    /// Print the measurements as a markdown table (the README's performance table).
+    #[arg(long, conflicts_with_all = ["viewer", "scaling", "noise"])]
+    pub markdown: bool,
     /// Instead: the viewer's β change → updated image latency (no window).
     #[arg(long, conflicts_with = "scaling")]
     pub viewer: bool,
@@ -50,6 +53,7 @@ pub fn run(args: Args) -> Result<(), Error> {
         preset,
         repeat,
         samplers,
+        markdown,
         viewer,
         scaling,
         noise,
@@ -101,7 +105,11 @@ pub fn run(args: Args) -> Result<(), Error> {
         let mut p = Preset::load(&path)?;
         apply_size(&mut p, &size)?;
         let report = furgather::bench::run(&p, repeat.max(1))?;
-        print!("{report}");
+        if markdown {
+            print!("{}", furgather::bench::markdown(&report));
+        } else {
+            print!("{report}");
+        }
         if samplers {
             print!("{}", furgather::bench::samplers(&p)?);
         }
