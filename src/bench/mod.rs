@@ -23,8 +23,27 @@ fn best_of<T>(repeat: u32, mut f: impl FnMut() -> T) -> (f64, T) {
 }
 
 /// The report of [`run`] as a markdown table: its first line as the caption, and
-/// each `  label  value ms  note` line as a row (other lines are kept as they are).
+/// each `  label  value ms  note` line as a row, the note without its parenthesised
+/// detail (other lines are kept as they are).
 pub fn markdown(report: &str) -> String {
+    // A note without its parenthesised groups, spaces collapsed.
+    fn brief(note: &str) -> String {
+        let mut depth = 0u32;
+        let mut out = String::new();
+        for c in note.chars() {
+            match c {
+                '(' => depth += 1,
+                ')' => depth = depth.saturating_sub(1),
+                _ if depth == 0 => out.push(c),
+                _ => {}
+            }
+        }
+        out.split_whitespace()
+            .collect::<Vec<_>>()
+            .join(" ")
+            .replace(" ,", ",")
+            .replace(" ;", ";")
+    }
     let mut lines = report.lines();
     let mut out = String::new();
     if let Some(title) = lines.next() {
@@ -44,7 +63,7 @@ pub fn markdown(report: &str) -> String {
                     "| {} | {} ms | {} |",
                     label.trim(),
                     value.trim(),
-                    note.trim().replace('|', "/")
+                    brief(note).replace('|', "/")
                 ))
             });
         match row {
