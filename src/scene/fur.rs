@@ -237,9 +237,10 @@ fn grow_strand(params: &GrowParams, root: Vec3, normal: Vec3, rng: &mut Rng, out
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
+    /// A groom with every growth feature on, for tests anywhere in the crate.
     pub(crate) fn params(strands: u32) -> GrowParams {
         GrowParams {
             strands,

@@ -208,29 +208,11 @@ pub fn decode(bytes: &[u8]) -> Result<Fur, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::fur::GrowParams;
     use crate::scene::mesh::TriMesh;
 
     fn sample_fur() -> Fur {
         let skin = TriMesh::sphere(Vec3::ZERO, 1.0, 16);
-        Fur::grow(
-            &skin,
-            &GrowParams {
-                strands: 300,
-                segments: 5,
-                length: 0.2,
-                length_variation: 0.3,
-                root_radius: 0.004,
-                tip_radius: 0.001,
-                bend_direction: Vec3::NEG_Y,
-                bend: 0.3,
-                curl_radius: 0.0,
-                curl_turns: 0.0,
-                jitter_rad: 0.05,
-                color_variation: 0.3,
-                seed: 3,
-            },
-        )
+        Fur::grow(&skin, &crate::scene::fur::tests::params(300))
     }
 
     #[test]

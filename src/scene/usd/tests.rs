@@ -6,29 +6,12 @@ use std::path::{Path, PathBuf};
 use glam::{Affine3A, Vec3};
 
 use super::*;
-use crate::scene::fur::{Fur, GrowParams};
+use crate::scene::fur::Fur;
 use crate::scene::mesh::TriMesh;
 
 fn grown() -> (TriMesh, Fur) {
     let skin = TriMesh::sphere(Vec3::ZERO, 1.0, 16);
-    let fur = Fur::grow(
-        &skin,
-        &GrowParams {
-            strands: 400,
-            segments: 6,
-            length: 0.2,
-            length_variation: 0.3,
-            root_radius: 0.004,
-            tip_radius: 0.001,
-            bend_direction: Vec3::NEG_Y,
-            bend: 0.3,
-            curl_radius: 0.01,
-            curl_turns: 1.5,
-            jitter_rad: 0.05,
-            color_variation: 0.3,
-            seed: 9,
-        },
-    );
+    let fur = Fur::grow(&skin, &crate::scene::fur::tests::params(400));
     (skin, fur)
 }
 
