@@ -467,6 +467,24 @@ fn field_of_view_reset_camera_exposure_and_save_image() {
         [png.width() as usize, png.height() as usize],
         [pane.width, pane.height]
     );
+    // An .exr is the pane's linear image: the PNG's pixels are its sRGB encoding
+    // at the exposure (1.5 stops here).
+    let exr_path = dir.path().join("shot.exr");
+    h.state_mut().image_path = exr_path.display().to_string();
+    h.get_by_role_and_label(Role::Button, "save image")
+        .click_accesskit();
+    h.run_steps(2);
+    let exr = image::open(&exr_path).unwrap().to_rgb32f();
+    assert_eq!([exr.width(), exr.height()], [png.width(), png.height()]);
+    let pane = &h.state().snapshot.panes[0];
+    assert_eq!(*pane.linear, {
+        let mut img = furgather::Image::new(exr.width(), exr.height());
+        for (p, q) in img.pixels.iter_mut().zip(exr.pixels()) {
+            *p = glam::Vec3::new(q.0[0], q.0[1], q.0[2]);
+        }
+        img
+    });
+    assert_eq!(pane.linear.to_srgba8(1.5, true), *pane.rgba);
     // A path that cannot be written says so and loses nothing.
     h.state_mut().image_path = dir.path().join("no/such/dir/x.png").display().to_string();
     h.get_by_role_and_label(Role::Button, "save image")

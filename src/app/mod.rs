@@ -413,8 +413,16 @@ impl ViewerApp {
             self.message = "not saved: no image yet".into();
             return;
         };
-        let result =
-            crate::io::write_png(&path, pane.width as u32, pane.height as u32, 4, &pane.rgba);
+        let exr = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("exr"));
+        // An .exr is the pane's linear image (no exposure); anything else a PNG as shown.
+        let result = if exr {
+            pane.linear.save_exr(&path).map_err(|e| e.to_string())
+        } else {
+            crate::io::write_png(&path, pane.width as u32, pane.height as u32, 4, &pane.rgba)
+                .map_err(|e| format!("{}: {e}", path.display()))
+        };
         self.message = match result {
             Ok(()) => format!(
                 "saved {} ({} passes, {})",
@@ -422,7 +430,7 @@ impl ViewerApp {
                 pane.passes,
                 pane.mode.name()
             ),
-            Err(e) => format!("not saved: {}: {e}", path.display()),
+            Err(e) => format!("not saved: {e}"),
         };
     }
 

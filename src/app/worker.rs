@@ -100,6 +100,9 @@ pub struct PaneFrame {
     pub height: usize,
     /// sRGB, exposure applied, 4 bytes a pixel (shared: the UI reads it every frame).
     pub rgba: Arc<Vec<u8>>,
+    /// The same image in linear light, before exposure (what "save image" writes
+    /// to an .exr).
+    pub linear: Arc<crate::render::Image>,
     /// Changes whenever `rgba` shows a different image: what the UI re-uploads on.
     pub version: u64,
     pub passes: u32,
@@ -159,7 +162,8 @@ struct Pane {
     /// The image last published, encoded, and the version it shows: a pane whose
     /// image did not change is not encoded again, and a pane whose image a change
     /// has just dropped keeps showing its last one until the new one is ready.
-    shown: Option<(u64, Arc<Vec<u8>>, Option<f64>)>,
+    /// (version, sRGB bytes, estimated error, the linear image) last shown.
+    shown: Option<(u64, Arc<Vec<u8>>, Option<f64>, Arc<crate::render::Image>)>,
     /// (seconds since the change, estimated rRMSE) after each full pass.
     history: Vec<(f64, f64)>,
 }
@@ -594,20 +598,23 @@ fn publish(
                     let error = pane
                         .variance
                         .relative_error(|k| pane.coverage.get(k).copied().unwrap_or(false));
-                    pane.shown = Some((pane.version, Arc::new(rgba), error));
+                    pane.shown =
+                        Some((pane.version, Arc::new(rgba), error, Arc::new(image.clone())));
                 }
                 (Some(shown), _) if fits(&shown.1) => {}
                 _ => {
-                    let blank = crate::render::Image::new(width, height).to_srgba8(0.0, true);
-                    pane.shown = Some((pane.version, Arc::new(blank), None));
+                    let black = crate::render::Image::new(width, height);
+                    let blank = black.to_srgba8(0.0, true);
+                    pane.shown = Some((pane.version, Arc::new(blank), None, Arc::new(black)));
                 }
             }
-            let (version, rgba, estimated_error) = pane.shown.clone().unwrap_or_default();
+            let (version, rgba, estimated_error, linear) = pane.shown.clone().unwrap_or_default();
             PaneFrame {
                 mode: pane.mode,
                 width: width as usize,
                 height: height as usize,
                 rgba,
+                linear,
                 version,
                 passes: r.passes_done(),
                 estimated_error,
