@@ -92,6 +92,18 @@ pub struct Params {
     pub base_dir: Option<std::path::PathBuf>,
 }
 
+/// The image a pane last published: encoded once per `version`.
+#[derive(Clone, Debug, Default)]
+struct Shown {
+    version: u64,
+    /// sRGB, exposure applied.
+    rgba: Arc<Vec<u8>>,
+    /// Its estimated per-pixel rRMSE.
+    error: Option<f64>,
+    /// The same image in linear light.
+    linear: Arc<crate::render::Image>,
+}
+
 /// One pane's latest image, ready to upload.
 #[derive(Clone, Debug)]
 pub struct PaneFrame {
@@ -162,8 +174,7 @@ struct Pane {
     /// The image last published, encoded, and the version it shows: a pane whose
     /// image did not change is not encoded again, and a pane whose image a change
     /// has just dropped keeps showing its last one until the new one is ready.
-    /// (version, sRGB bytes, estimated error, the linear image) last shown.
-    shown: Option<(u64, Arc<Vec<u8>>, Option<f64>, Arc<crate::render::Image>)>,
+    shown: Option<Shown>,
     /// (seconds since the change, estimated rRMSE) after each full pass.
     history: Vec<(f64, f64)>,
 }
@@ -178,7 +189,7 @@ impl Pane {
                 && self
                     .shown
                     .as_ref()
-                    .and_then(|s| s.2)
+                    .and_then(|s| s.error)
                     .is_some_and(|e| e <= target)
         });
         passes >= p.max_passes || under_target
@@ -589,7 +600,10 @@ fn publish(
             let r = &pane.renderer;
             let (width, height) = (r.scene.camera.width, r.scene.camera.height);
             let exposure = p.settings.exposure_stops;
-            let stale = pane.shown.as_ref().is_none_or(|s| s.0 != pane.version);
+            let stale = pane
+                .shown
+                .as_ref()
+                .is_none_or(|s| s.version != pane.version);
             let image = pane.preview.as_ref().or(r.image());
             let fits = |rgba: &Arc<Vec<u8>>| rgba.len() == 4 * (width * height) as usize;
             match (&pane.shown, image) {
@@ -598,17 +612,31 @@ fn publish(
                     let error = pane
                         .variance
                         .relative_error(|k| pane.coverage.get(k).copied().unwrap_or(false));
-                    pane.shown =
-                        Some((pane.version, Arc::new(rgba), error, Arc::new(image.clone())));
+                    pane.shown = Some(Shown {
+                        version: pane.version,
+                        rgba: Arc::new(rgba),
+                        error,
+                        linear: Arc::new(image.clone()),
+                    });
                 }
-                (Some(shown), _) if fits(&shown.1) => {}
+                (Some(shown), _) if fits(&shown.rgba) => {}
                 _ => {
                     let black = crate::render::Image::new(width, height);
                     let blank = black.to_srgba8(0.0, true);
-                    pane.shown = Some((pane.version, Arc::new(blank), None, Arc::new(black)));
+                    pane.shown = Some(Shown {
+                        version: pane.version,
+                        rgba: Arc::new(blank),
+                        error: None,
+                        linear: Arc::new(black),
+                    });
                 }
             }
-            let (version, rgba, estimated_error, linear) = pane.shown.clone().unwrap_or_default();
+            let Shown {
+                version,
+                rgba,
+                error: estimated_error,
+                linear,
+            } = pane.shown.clone().unwrap_or_default();
             PaneFrame {
                 mode: pane.mode,
                 width: width as usize,
