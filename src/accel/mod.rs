@@ -770,9 +770,9 @@ mod tests {
         let origin = super::offset_origin(surf.position, surf.normal, surf.radius, 1.0);
         let mut blocked = 0;
         for _ in 0..5000 {
-            // Uniform over the hemisphere about the normal.
-            let u = crate::testing::random_unit(&mut rng);
-            let d = if u.dot(surf.normal) < 0.0 { -u } else { u };
+            // Cosine-weighted about the normal: the normal plus a uniform unit
+            // vector, normalised, has density cos θ / π.
+            let d = (surf.normal + crate::testing::random_unit(&mut rng)).normalize();
             // Strand 0's own surface never stops it; strand 1 (0.1 away along +x) may.
             if accel.hair_occluded(origin, d, 0.0, f32::INFINITY) {
                 blocked += 1;

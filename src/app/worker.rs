@@ -22,13 +22,13 @@ use crate::shading::{Look, Occlusion};
 
 /// The preview after a change gathers one ray at every n-th cache node along a
 /// strand (diffuse, specular) and interpolates between: diffuse radiance varies
-/// slowly along a strand, specular less so. On default.toml this brings the first
-/// updated image from ~170 ms to under 100 ms (`bench --viewer`).
+/// slowly along a strand, specular less so. This keeps the first updated image
+/// after a β change under 100 ms on default.toml (`bench --viewer`).
 const PREVIEW_NODE_STRIDE: [usize; 2] = [6, 3];
 /// What the preview's gathers (hits and nodes) may take, at the speed the pane's
 /// passes ran: bigger scenes (or a busier machine) widen the strides to keep to it.
-/// The rest of a preview (save, resolve, publish) is ~25 ms on default.toml, so
-/// this keeps a β change well inside the 100 ms the viewer is held to.
+/// With the rest of a preview (save, resolve, publish), this keeps a β change
+/// inside the 100 ms the viewer is held to.
 const PREVIEW_GATHER_SECS: f64 = 0.02;
 /// The share of `PREVIEW_GATHER_SECS` the nodes keep however many hits there are,
 /// so a scene of mostly uncached hits still gets a coarse node preview.

@@ -89,12 +89,9 @@ pub(super) fn distance_bits(d: f32) -> u32 {
 /// nearest depth's last 12 bits are not worth a pass. By keys of distance bits
 /// (`distance_bits`) and place, a digit at a time from the lowest (a radix
 /// sort: each pass keeps the order of the last among equal digits), skipping
-/// the digits all keys share — the exponent's, mostly. On paper.toml one pass
-/// of 12 bits a band, where a byte at a time over all 32 took three passes
-/// (49 M instructions a frame; the comparison sort of the keys 79 M). One sort
-/// of the frame's segments before binning took fewer instructions still, but
-/// twice the time: serial, and out of cache (binning 27–32 ms against 14–16 ms
-/// a frame).
+/// the digits all keys share — the exponent's, mostly: usually one pass of 12
+/// bits a band. Sorting per band, not the frame's segments once before binning,
+/// keeps the sort parallel and in cache.
 pub(super) fn sorted_by_nearest(segments: &[BandSegment]) -> Vec<BandSegment> {
     const DROPPED_BITS: u32 = 12;
     // Digits (shift, bits) from the lowest, above the segment's place (the low
@@ -201,10 +198,8 @@ pub(super) fn rasterise_band(
         .collect();
 
     // Candidates: every pixel a footprint covers and is not hidden in, with its
-    // depth, mask and exact area, kept by row: a row's (~80 KB on paper.toml)
-    // are then sorted and resolved in cache, where the band's together (~1.2
-    // MB, and as much again sorted) overflowed a core's 1 MB L2 (callgrind's
-    // cache model: 8.4 M → 6.2 M L2 misses a frame).
+    // depth, mask and exact area, kept by row, so that a row's are sorted and
+    // resolved in cache (a whole band's overflow a core's L2).
     let mut by_row: Vec<Vec<Candidate>> = (0..rows)
         .map(|_| Vec::with_capacity(4 * segments.len() / rows))
         .collect();
@@ -217,8 +212,7 @@ pub(super) fn rasterise_band(
     // A band meets its segments in no order of theirs, so each one's points are
     // a cache miss: they are touched for a run of segments at a time, in a loop
     // of loads alone that keeps many misses in flight, before the run is drawn
-    // and reads them again from cache. Copying the points out there instead
-    // cost 10 M instructions a paper.toml frame more, and ~1.5 ms.
+    // and reads them again from cache (cheaper than copying the points out).
     const RUN: usize = 32;
     for (run, run_segments) in segments.chunks(RUN).enumerate() {
         for seg in run_segments {

@@ -29,9 +29,7 @@ pub(super) fn build_fragments(
         band_start.push(band_start[band_start.len() - 1] + pending.len());
     }
     // Where each pixel's start: each band's running sum from where the band
-    // starts, all bands at once. Pushed one at a time on one thread, with an
-    // index of the last each time, this took ~10 M instructions a paper.toml
-    // frame while the other core waited.
+    // starts, all bands at once (serially, one core would wait on the other).
     let mut first = super::par_filled(0u32, (rays.width * rays.height) as usize + 1);
     first[1..]
         .par_chunks_mut((super::BAND_ROWS * rays.width) as usize)
@@ -45,8 +43,7 @@ pub(super) fn build_fragments(
             }
         });
     // Each fragment is built in its place in the frame, in parallel: the list is
-    // ~61 MB on paper.toml, and at 78 MB a serial pass (with the page faults of
-    // the fresh list) kept one core busy for 60 ms.
+    // tens of megabytes, too much for one core to fill while the other waits.
     let total = band_start[outputs.len()];
     let mut fragments = spare;
     fragments.clear();

@@ -109,8 +109,7 @@ impl Overlap {
 
 /// Rows per band: few enough bands that a segment meets one or two (each band
 /// it meets builds its edges again), enough that they outnumber threads many
-/// times over. On paper.toml (callgrind, a frame): 1.479 G instructions at 8
-/// rows, 1.441 G at 16, 1.460 G at 32, for the same fragments.
+/// times over; 16 costs the fewest instructions of 8, 16 and 32 on paper.toml.
 const BAND_ROWS: u32 = 16;
 /// Hair fragments kept per pixel; further ones (rare: the pixel is nearly always
 /// opaque long before) leave their share to what lies behind.
@@ -463,8 +462,7 @@ fn segments_in_front(
 /// band sorting its own stably by distance (`sort_by_nearest`) puts them in one
 /// total order, nearest first and ties by point: the result never depends on the
 /// threads. The chunks write in parallel, each into places of its own in every
-/// band, where one pass over a frame-wide list, after joining the folds' lists,
-/// kept one core busy for ~6 ms a paper.toml frame.
+/// band, rather than one serial pass over a frame-wide list.
 fn bin_by_band<T: Copy + Default + Send + Sync>(
     chunks: &[BinChunk<T>],
     bands: usize,

@@ -124,10 +124,8 @@ impl Piece {
 
     /// Per row, the columns this segment may cover and own (`RowSpans`): lanes
     /// 0 and 1 for the long sides (rounded down, `footprint::Side`), 2 and 3 for
-    /// the joints. All four lanes at once, with two divisions: lane by lane
-    /// (`row_spans_scalar`, which each lane follows operation for operation, so
-    /// the spans are the same) it took ~200 instructions a segment, over 270 k
-    /// segments a paper.toml frame.
+    /// the joints. All four lanes at once, with two divisions; each lane follows
+    /// `row_spans_scalar` operation for operation, so the spans are the same.
     pub(super) fn row_spans(&self) -> RowSpans {
         let v = self.footprint.v;
         let (m0, o0) = self.e0.joint.unwrap_or((Vec2::ZERO, 0.0));
@@ -226,8 +224,8 @@ impl Piece {
 /// The lines bounding the columns of a row a segment may cover and own, a lane
 /// each: its footprint's long sides (`Footprint::LONG`) and its joints' lines
 /// (`Piece::owns`), each x(y) = at + (y − from)·dxdy + shift + margin, rounded
-/// up or down. A row's span is then a few vector operations, where side by side
-/// it took ~80 instructions, over 1.4 M rows a paper.toml frame.
+/// up or down. A row's span is then a few vector operations, for the million
+/// rows of a frame.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct RowSpans {
     at: Vec4,

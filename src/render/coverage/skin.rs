@@ -36,9 +36,7 @@ impl TriangleBins {
     /// meaningless there, and the caller traces rays instead.
     pub fn new(mesh: &TriMesh, rays: &CameraRays, band_rows: u32) -> Option<Self> {
         let bands = rays.height.div_ceil(band_rows) as usize;
-        // In parallel, as the fur is: on one thread the skin's vertices and
-        // triangles took ~6 M instructions a paper.toml frame while the other
-        // core waited.
+        // In parallel, as the fur is: serially, one core would wait on the other.
         let projected: Vec<Vec2> = mesh
             .positions
             .par_iter()

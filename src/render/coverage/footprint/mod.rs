@@ -143,10 +143,9 @@ impl Footprint {
     /// and the pixels near it are split between them by who owns their centres.
     pub fn edges_open(&self, open: [bool; 2]) -> Edges {
         // The four edges a lane each: one square root and three divisions for
-        // all of them, where edge by edge it took four square roots and twenty
-        // divisions (~300 instructions a segment, 4% of a paper.toml frame). Each
-        // lane does the scalar arithmetic of `edges_open_scalar` in its order, so
-        // the results are the same bits (`vector_edges_are_the_scalar_ones`).
+        // all of them, not four and twenty edge by edge. Each lane does the scalar
+        // arithmetic of `edges_open_scalar` in its order, so the results are the
+        // same bits (`vector_edges_are_the_scalar_ones`).
         let v = self.v;
         let ax = Vec4::new(v[0].x, v[1].x, v[2].x, v[3].x);
         let ay = Vec4::new(v[0].y, v[1].y, v[2].y, v[3].y);
