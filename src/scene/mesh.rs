@@ -175,14 +175,20 @@ impl TriMesh {
         if mesh.indices.is_empty() {
             return Err("contains no triangles".into());
         }
+        mesh.transform(world_from_file);
+        Ok(mesh)
+    }
+
+    /// Places a mesh read from a file: positions by `world_from_file`, normals by
+    /// its inverse transpose (renormalised).
+    pub fn transform(&mut self, world_from_file: glam::Affine3A) {
         let normal_from_file = Mat3::from(world_from_file.matrix3).inverse().transpose();
-        for p in &mut mesh.positions {
+        for p in &mut self.positions {
             *p = world_from_file.transform_point3(*p);
         }
-        for n in &mut mesh.normals {
+        for n in &mut self.normals {
             *n = (normal_from_file * *n).try_normalize().unwrap_or(Vec3::Y);
         }
-        Ok(mesh)
     }
 }
 

@@ -4,7 +4,7 @@
 //!   `catmullRom`; `nonperiodic` or `pinned` wrap) is tessellated span by span so
 //!   that the polyline stays within the tolerance of the curve (`basis`): by
 //!   default a quarter of the curve's thinnest width, at most
-//!   [`MAX_PIECES_PER_SPAN`] pieces a span. Periodic (closed) curves, the hermite
+//!   [`MAX_PIECES_PER_SPAN`](super::MAX_PIECES_PER_SPAN) pieces a span. Periodic (closed) curves, the hermite
 //!   basis and NurbsCurves are refused: strands are open curves.
 //! - `widths` are diameters (constant, uniform, varying or vertex; vertex widths
 //!   of cubic curves follow the basis, varying ones are linear along each span);
@@ -21,7 +21,7 @@ use std::path::Path;
 use glam::{DMat4, Vec3};
 use openusd::usd::{Prim, Stage};
 
-use super::basis::{bezier, pieces, Basis, MAX_PIECES_PER_SPAN};
+use super::basis::{bezier, pieces, Basis};
 use super::{
     attr_value, float_array, guarded, int_array, interpolation, open_stage, prims_of_type,
     token_of, transform_normals, transform_points, vec3_array, width_scale, world_from_prim,
@@ -227,7 +227,7 @@ fn read_prim(
         }
     };
     let points = attr_value(prim, "points")?.ok_or("has no points")?;
-    let mut points = vec3_array(&points, "points")?;
+    let points = vec3_array(&points, "points")?;
     let counts = attr_value(prim, "curveVertexCounts")?.ok_or("has no curveVertexCounts")?;
     let counts = int_array(&counts, "curveVertexCounts")?;
     let mut sum = 0usize;
@@ -272,18 +272,12 @@ fn read_prim(
     if let Some(c) = &colors {
         c.check("primvars:displayColor", curves, sum, varying_total)?;
     }
-    let root_normals = read_primvar(
-        prim,
-        super::curves::ROOT_NORMAL_PRIMVAR,
-        "uniform",
-        vec3_array,
-    )?;
+    let root_normals = read_primvar(prim, ROOT_NORMAL_PRIMVAR, "uniform", vec3_array)?;
     if let Some(n) = &root_normals {
         n.check(ROOT_NORMAL_PRIMVAR, curves, sum, varying_total)?;
     }
     let world = world_from_prim(stage, prim)?;
     let scale = width_scale(&world) as f32;
-    points.shrink_to_fit();
 
     let (mut vertex, mut vary) = (0usize, 0usize);
     for (c, &n) in counts.iter().enumerate() {
@@ -398,7 +392,7 @@ fn tessellate(
     let mut widths_out = Vec::with_capacity(spans * 4 + 1);
     for s in 0..spans {
         let b = basis.span(cps, s, pinned);
-        let k = pieces(b, tol).min(MAX_PIECES_PER_SPAN);
+        let k = pieces(b, tol);
         let wb = match widths {
             Some(Values::Vertex(w)) => Some(basis.span(w, s, pinned)),
             _ => None,

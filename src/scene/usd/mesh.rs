@@ -35,15 +35,7 @@ pub fn read_mesh(
         if mesh.indices.is_empty() {
             return Err("contains no triangles".into());
         }
-        let normal_from_file = glam::Mat3::from(world_from_file.matrix3)
-            .inverse()
-            .transpose();
-        for p in &mut mesh.positions {
-            *p = world_from_file.transform_point3(*p);
-        }
-        for n in &mut mesh.normals {
-            *n = (normal_from_file * *n).try_normalize().unwrap_or(Vec3::Y);
-        }
+        mesh.transform(world_from_file);
         Ok(mesh)
     })
 }
