@@ -90,6 +90,12 @@ fn replicated(
             statistics(&common::render(&p, Aov::Beauty).0)
         })
         .collect();
+    spread(&runs)
+}
+
+/// Per statistic over replicas (one row of statistics each): the mean and the
+/// standard deviation of one replica.
+fn spread(runs: &[Vec<f64>]) -> Vec<(f64, f64)> {
     let k = runs.len() as f64;
     (0..runs[0].len())
         .map(|i| {
@@ -233,13 +239,9 @@ fn regenerate() {
         let out = reference_path(&path);
         std::fs::create_dir_all(out.parent().unwrap()).unwrap();
         sum.mean().save_exr(&out).unwrap();
-        let k = runs.len() as f64;
-        let stats: Vec<serde_json::Value> = (0..runs[0].len())
-            .map(|i| {
-                let mean = runs.iter().map(|r| r[i]).sum::<f64>() / k;
-                let var = runs.iter().map(|r| (r[i] - mean).powi(2)).sum::<f64>() / (k - 1.0);
-                serde_json::json!({ "mean": mean, "sd": var.sqrt() })
-            })
+        let stats: Vec<serde_json::Value> = spread(&runs)
+            .into_iter()
+            .map(|(mean, sd)| serde_json::json!({ "mean": mean, "sd": sd }))
             .collect();
         let json = serde_json::json!({
             "preset": path.file_name().unwrap().to_string_lossy(),
