@@ -190,6 +190,7 @@ fn assert_light_sampling_keeps_the_expected_image(p: &Preset) {
         low_discrepancy: false,
         emitters: false,
         table_corners: false,
+        node_pool: 1,
     };
     let (old, old_se2) = mean_and_variance(p, off);
     let (new, new_se2) = mean_and_variance(p, LightSampling::default());
@@ -233,4 +234,47 @@ fn light_sampling_keeps_the_expected_image_near_an_emitter() {
     )
     .unwrap();
     assert_light_sampling_keeps_the_expected_image(&p);
+}
+
+/// Rays shared between neighbouring cache nodes (not on by default) change the
+/// noise, not the expectation, of the sunlit preset, small; and the pooled render
+/// is the same bits on 1 and 3 threads (a pool is one strand's run of nodes,
+/// gathered on one thread from the nodes' own streams).
+#[test]
+fn shared_node_rays_keep_the_expected_image_under_a_sun() {
+    use furgather::render::{LightSampling, SHARED_NODE_POOL};
+    let mut p = common::preset("sunlit.toml");
+    common::shrink(&mut p, 64, 2);
+    p.file.fur.strands = Some(6000);
+    p.file.render.passes = 2;
+    let pooled = LightSampling {
+        node_pool: SHARED_NODE_POOL,
+        ..LightSampling::default()
+    };
+    let (alone, alone_se2) = mean_and_variance(&p, LightSampling::default());
+    let (shared, shared_se2) = mean_and_variance(&p, pooled);
+    let se = (alone_se2 + shared_se2).sqrt();
+    assert!(
+        (alone - shared).abs() < 5.0 * se,
+        "alone {alone} vs shared {shared} (se of the difference {se})"
+    );
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut settings = p.render_settings();
+        settings.light = pooled;
+        pool.install(|| {
+            Renderer::new(p.scene().unwrap(), p.look(), settings)
+                .render()
+                .clone()
+        })
+    };
+    let (a, b) = (run(1), run(3));
+    assert!(a
+        .pixels
+        .iter()
+        .zip(&b.pixels)
+        .all(|(x, y)| x.to_array().map(f32::to_bits) == y.to_array().map(f32::to_bits)));
 }

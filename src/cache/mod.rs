@@ -513,6 +513,27 @@ impl CacheLayout {
         carried
     }
 
+    /// The stored nodes of `lobe` in runs of at most `size` neighbours along one
+    /// strand, in storage order: each node lies in exactly one run, and no run
+    /// spans two strands.
+    pub fn node_runs(&self, lobe: CacheLobe, size: usize) -> Vec<std::ops::Range<usize>> {
+        let size = size.max(1);
+        let mut runs = Vec::new();
+        for nodes in self.strands.iter().filter_map(|s| s.lobes[lobe.index()]) {
+            let (first, end) = (nodes.first as usize, (nodes.first + nodes.count) as usize);
+            let mut at = first;
+            while at < end {
+                // Runs of equal length where the count does not divide evenly.
+                let left = end - at;
+                let parts = left.div_ceil(size);
+                let len = left.div_ceil(parts);
+                runs.push(at..at + len);
+                at += len;
+            }
+        }
+        runs
+    }
+
     /// Which nodes of `lobe` a coarse preview gathers: along each strand's stored
     /// nodes, every `stride`-th and the last, so every strand keeps at least one and
     /// the gaps between them are at most `stride` − 1 nodes wide.

@@ -15,12 +15,13 @@ use super::primary::{Fragment, FragmentKind, PrimaryFrame};
 use super::RenderSettings;
 use crate::accel::support::SkinBound;
 use crate::accel::SceneAccel;
-use crate::cache::{CacheLayout, CacheLobe, Taps};
+use crate::cache::{CacheLayout, CacheLobe, Node, Taps};
 use crate::scene::Scene;
 use crate::shading::cone_shell::{ConeShell, Lobe};
 use crate::shading::gather::{
-    gather_lobe_mis, CosineLobe, Incident, Lights, LobeSum, ShellLobe, Stream,
+    gather_lobe_mis, CosineLobe, GatherLobe, Incident, Lights, LobeSum, ShellLobe, Stream,
 };
+use crate::shading::pool::{gather_pool_mis, PoolScratch};
 use crate::shading::{occlusion, Look, Occlusion};
 
 /// Running sums of one fragment: diffuse (or skin irradiance) and specular.
@@ -136,6 +137,37 @@ impl<'a> Lighting<'a> {
             radiance: l * v,
             emitter,
         }
+    }
+
+    /// For a pool, which meets no emitter: V·L along `dir` with nothing traced
+    /// in the way, the environment's radiance along `dir` kept in `env` for the
+    /// other points of the pool.
+    #[inline]
+    fn open_incident(&self, dir: Vec3, coat: CoatPoint, env: &mut Option<Vec3>) -> Vec3 {
+        let v = if self.occlusion.volumetric() {
+            occlusion::visibility(self.rho, coat.height, coat.normal, dir)
+        } else {
+            1.0
+        };
+        if v == 0.0 {
+            return Vec3::ZERO;
+        }
+        v * *env.get_or_insert_with(|| self.scene.environment.radiance(dir))
+    }
+
+    /// For a pool: whether the skin or a hair (as the mode traces them) is in
+    /// the way along `dir` from `origin`.
+    #[inline]
+    fn blocked(&self, origin: Vec3, dir: Vec3, coat: CoatPoint) -> bool {
+        let occ = self.occlusion;
+        (occ.traces_skin()
+            && self
+                .accel
+                .skin_occluded_beyond(&coat.skin, origin, dir, f32::INFINITY))
+            || (occ.traces_hair()
+                && self
+                    .accel
+                    .hair_occluded_except(origin, dir, 0.0, f32::INFINITY, coat.strand))
     }
 
     /// The light sampled from `origin`: the environment's table and sun, and the
@@ -462,13 +494,14 @@ fn run_hits(
 }
 
 /// Gathers the cache nodes below the goal; with a mask, only those it marks.
+/// Without a mask, runs of `node_pool` neighbouring nodes of a strand share
+/// their rays (`shading::pool`); a masked (coarse) pass gathers node by node.
 fn run_nodes(
     ctx: &PassContext,
     layout: &mut CacheLayout,
     masks: [Option<&[bool]>; 2],
 ) -> PassOutcome {
     let lighting = ctx.lighting();
-    let extent = ctx.scene.extent();
     let mut total = PassOutcome::empty();
     for cache_lobe in CacheLobe::BOTH {
         let (lobe, n, blur) = match cache_lobe {
@@ -486,62 +519,224 @@ fn run_nodes(
         if n == 0 {
             continue;
         }
-        let tag = TAG_NODE[cache_lobe as usize];
-        let cache = layout.lobe_mut(cache_lobe);
+        let gather = NodeGather {
+            ctx,
+            lighting: &lighting,
+            extent: ctx.scene.extent(),
+            lobe,
+            cache_lobe,
+            n,
+            blur,
+            tag: TAG_NODE[cache_lobe as usize],
+        };
         let mask = masks[cache_lobe as usize];
-        let out = cache
-            .nodes
-            .par_iter()
-            .zip(cache.sums.par_iter_mut())
-            .enumerate()
-            .with_min_len(64)
-            .map_init(Vec::new, |scratch, (i, (node, sum))| {
-                let mut out = PassOutcome::empty();
-                if mask.is_some_and(|m| !m[i]) {
-                    return out;
-                }
-                if sum.passes < ctx.goal && !ctx.cancelled() {
-                    let mut stream =
-                        point_stream(ctx.settings, node.strand as u64, tag | node.key, sum.passes);
-                    let origin = crate::accel::offset_origin(
-                        node.position,
-                        node.normal,
-                        node.radius,
-                        extent,
-                    );
-                    let coat_normal = ctx.scene.fur.root_normals[node.strand as usize];
-                    let coat = CoatPoint {
-                        height: node.t,
-                        normal: coat_normal,
-                        skin: ctx.accel.skin_plane(coat_normal),
-                        strand: Some(node.strand),
-                    };
-                    let shell = ConeShell::new(lobe, node.tangent, node.eye, blur);
-                    let traced = gather_lobe_mis(
-                        &ShellLobe {
-                            shell: &shell,
-                            sampler: &ctx.settings.sampler,
-                        },
-                        &lighting.lights(origin),
-                        n,
-                        &mut stream,
-                        scratch,
-                        |d| lighting.incident(origin, d, coat),
-                        sum,
-                    ) as u64;
-                    match cache_lobe {
-                        CacheLobe::Diffuse => out.rays.diffuse += traced,
-                        CacheLobe::Specular => out.rays.specular += traced,
+        let pool = ctx.settings.light.node_pool as usize;
+        let out = if mask.is_none() && pool > 1 {
+            let runs = layout.node_runs(cache_lobe, pool);
+            let cache = layout.lobe_mut(cache_lobe);
+            let nodes = &cache.nodes;
+            let mut parts = Vec::with_capacity(runs.len());
+            let mut rest = cache.sums.as_mut_slice();
+            let mut at = 0;
+            for run in runs {
+                // Runs are in storage order; skip any node no strand lists.
+                let (_, tail) = rest.split_at_mut(run.start - at);
+                let (part, tail) = tail.split_at_mut(run.len());
+                parts.push((&nodes[run.clone()], part));
+                rest = tail;
+                at = run.end;
+            }
+            parts
+                .into_par_iter()
+                .with_min_len(16)
+                .map_init(NodeScratch::default, |scratch, (nodes, sums)| {
+                    gather.pool(nodes, sums, scratch)
+                })
+                .reduce(PassOutcome::empty, PassOutcome::merge)
+        } else {
+            let cache = layout.lobe_mut(cache_lobe);
+            cache
+                .nodes
+                .par_iter()
+                .zip(cache.sums.par_iter_mut())
+                .enumerate()
+                .with_min_len(64)
+                .map_init(NodeScratch::default, |scratch, (i, (node, sum))| {
+                    let mut out = PassOutcome::empty();
+                    if mask.is_some_and(|m| !m[i]) {
+                        return out;
                     }
-                    out.nodes[cache_lobe as usize] += 1;
-                }
-                out.count(sum.passes, ctx.goal);
-                out
-            })
-            .reduce(PassOutcome::empty, PassOutcome::merge);
+                    if sum.passes < ctx.goal && !ctx.cancelled() {
+                        gather.one(node, sum, &mut scratch.points, &mut out);
+                    }
+                    out.count(sum.passes, ctx.goal);
+                    out
+                })
+                .reduce(PassOutcome::empty, PassOutcome::merge)
+        };
         total = total.merge(out);
     }
     total
+}
+
+/// Buffers a worker reuses from node to node.
+#[derive(Default)]
+struct NodeScratch {
+    points: Vec<(f32, f32)>,
+    pool: PoolScratch,
+}
+
+/// One lobe's gather at cache nodes in one pass.
+struct NodeGather<'a> {
+    ctx: &'a PassContext<'a>,
+    lighting: &'a Lighting<'a>,
+    extent: f32,
+    lobe: Lobe,
+    cache_lobe: CacheLobe,
+    n: u32,
+    blur: f32,
+    tag: u64,
+}
+
+impl NodeGather<'_> {
+    fn stream(&self, node: &Node, passes: u32) -> Stream {
+        point_stream(
+            self.ctx.settings,
+            node.strand as u64,
+            self.tag | node.key,
+            passes,
+        )
+    }
+
+    fn origin(&self, node: &Node) -> Vec3 {
+        crate::accel::offset_origin(node.position, node.normal, node.radius, self.extent)
+    }
+
+    fn coat(&self, node: &Node) -> CoatPoint {
+        let normal = self.ctx.scene.fur.root_normals[node.strand as usize];
+        CoatPoint {
+            height: node.t,
+            normal,
+            skin: self.ctx.accel.skin_plane(normal),
+            strand: Some(node.strand),
+        }
+    }
+
+    fn shell(&self, node: &Node) -> ConeShell {
+        ConeShell::new(self.lobe, node.tangent, node.eye, self.blur)
+    }
+
+    fn book(&self, traced: u64, out: &mut PassOutcome) {
+        match self.cache_lobe {
+            CacheLobe::Diffuse => out.rays.diffuse += traced,
+            CacheLobe::Specular => out.rays.specular += traced,
+        }
+        out.nodes[self.cache_lobe as usize] += 1;
+    }
+
+    /// One node's gather on its own.
+    fn one(
+        &self,
+        node: &Node,
+        sum: &mut LobeSum,
+        points: &mut Vec<(f32, f32)>,
+        out: &mut PassOutcome,
+    ) {
+        let mut stream = self.stream(node, sum.passes);
+        let (origin, coat, shell) = (self.origin(node), self.coat(node), self.shell(node));
+        let lighting = self.lighting;
+        let traced = gather_lobe_mis(
+            &ShellLobe {
+                shell: &shell,
+                sampler: &self.ctx.settings.sampler,
+            },
+            &lighting.lights(origin),
+            self.n,
+            &mut stream,
+            points,
+            |d| lighting.incident(origin, d, coat),
+            sum,
+        );
+        self.book(traced as u64, out);
+    }
+
+    /// A run of neighbouring nodes: those below the goal share their rays, or
+    /// gather one by one where the pool cannot share.
+    fn pool(&self, nodes: &[Node], sums: &mut [LobeSum], scratch: &mut NodeScratch) -> PassOutcome {
+        let ctx = self.ctx;
+        let mut out = PassOutcome::empty();
+        let active: Vec<usize> = if ctx.cancelled() {
+            Vec::new()
+        } else {
+            (0..nodes.len())
+                .filter(|&j| sums[j].passes < ctx.goal)
+                .collect()
+        };
+        // A pool's rays meet no emitter (its open and blocked parts assume so).
+        if active.len() >= 2 && self.lighting.accel.objects.is_none() {
+            let shells: Vec<ConeShell> = active.iter().map(|&j| self.shell(&nodes[j])).collect();
+            let lobes: Vec<ShellLobe> = shells
+                .iter()
+                .map(|shell| ShellLobe {
+                    shell,
+                    sampler: &ctx.settings.sampler,
+                })
+                .collect();
+            let mut streams: Vec<Stream> = active
+                .iter()
+                .map(|&j| self.stream(&nodes[j], sums[j].passes))
+                .collect();
+            let points: Vec<(Vec3, CoatPoint)> = active
+                .iter()
+                .map(|&j| (self.origin(&nodes[j]), self.coat(&nodes[j])))
+                .collect();
+            let lighting = self.lighting;
+            let mut blocked = |k: usize, d: Vec3| {
+                let (origin, coat) = points[k];
+                lighting.blocked(origin, d, coat)
+            };
+            let traces = lighting.occlusion.traces_skin() || lighting.occlusion.traces_hair();
+            let shared = gather_pool_mis(
+                &lobes,
+                &mut streams,
+                &lighting.lights(points[0].0),
+                self.n,
+                &mut scratch.pool,
+                |k, d, env| lighting.open_incident(d, points[k].1, env),
+                if traces { Some(&mut blocked) } else { None },
+            );
+            if let Some(traced) = shared {
+                for (k, &j) in active.iter().enumerate() {
+                    let sum = &mut sums[j];
+                    sum.radiance += scratch.pool.radiance[k];
+                    sum.weight += lobes[k].integral() as f32;
+                    sum.passes += 1;
+                    self.book(0, &mut out);
+                }
+                out.rays += match self.cache_lobe {
+                    CacheLobe::Diffuse => GatherRays {
+                        diffuse: traced as u64,
+                        ..Default::default()
+                    },
+                    CacheLobe::Specular => GatherRays {
+                        specular: traced as u64,
+                        ..Default::default()
+                    },
+                };
+                for sum in sums.iter() {
+                    out.count(sum.passes, ctx.goal);
+                }
+                return out;
+            }
+        }
+        for &j in &active {
+            self.one(&nodes[j], &mut sums[j], &mut scratch.points, &mut out);
+        }
+        for sum in sums.iter() {
+            out.count(sum.passes, ctx.goal);
+        }
+        out
+    }
 }
 
 /// A primary hit about to be shaded directly.

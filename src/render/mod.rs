@@ -133,6 +133,9 @@ pub struct LightSampling {
     /// The environment's table reads each cell at its centre and corners (else at
     /// its centre alone).
     pub table_corners: bool,
+    /// Cache nodes, neighbours along one strand, that share every ray they draw
+    /// (`shading::pool`); 1 shares none.
+    pub node_pool: u32,
 }
 
 impl Default for LightSampling {
@@ -143,9 +146,19 @@ impl Default for LightSampling {
             low_discrepancy: true,
             emitters: true,
             table_corners: true,
+            node_pool: NODE_POOL,
         }
     }
 }
+
+/// Cache nodes share no rays by default (1). Pools of `SHARED_NODE_POOL` gather
+/// less noise per second on stills (`bench --noise --ablation`), but the lattice
+/// nodes they gather flicker more under a moving camera (tests/cache.rs), so they
+/// are not on by default.
+pub const NODE_POOL: u32 = 1;
+
+/// The pool size measured against the default.
+pub const SHARED_NODE_POOL: u32 = 4;
 
 impl Default for RenderSettings {
     fn default() -> Self {

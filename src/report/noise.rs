@@ -142,14 +142,17 @@ fn term_image(renderer: &Renderer, look: &Look, term: Term) -> Image {
 /// none (the table of the whole environment, read at cell centres, for hair
 /// only; independent points), the table read at cell corners too, the sun split
 /// off, the skin's gather sampling the light, emitters sampled by area,
-/// low-discrepancy points; then each part left out of the whole, alone.
-pub fn ablation_steps() -> [(&'static str, LightSampling); 11] {
+/// low-discrepancy points (which make the default); then each part left out of
+/// the default, alone; then the default with rays shared between neighbouring
+/// cache nodes (`shading::pool`, not on by default).
+pub fn ablation_steps() -> [(&'static str, LightSampling); 12] {
     let none = LightSampling {
         sun_split: false,
         skin: false,
         low_discrepancy: false,
         emitters: false,
         table_corners: false,
+        node_pool: 1,
     };
     let corners = LightSampling {
         table_corners: true,
@@ -164,6 +167,10 @@ pub fn ablation_steps() -> [(&'static str, LightSampling); 11] {
         emitters: true,
         ..skin
     };
+    let low_discrepancy = LightSampling {
+        low_discrepancy: true,
+        ..emitters
+    };
     let all = LightSampling::default();
     [
         ("hair env MIS only", none),
@@ -171,7 +178,7 @@ pub fn ablation_steps() -> [(&'static str, LightSampling); 11] {
         ("+ sun cap", sun),
         ("+ skin MIS", skin),
         ("+ emitters by area", emitters),
-        ("+ low discrepancy", LightSampling::default()),
+        ("+ low discrepancy", low_discrepancy),
         (
             "all but table corners",
             LightSampling {
@@ -198,6 +205,13 @@ pub fn ablation_steps() -> [(&'static str, LightSampling); 11] {
             "all but low discrepancy",
             LightSampling {
                 low_discrepancy: false,
+                ..all
+            },
+        ),
+        (
+            "all + shared node rays",
+            LightSampling {
+                node_pool: crate::render::SHARED_NODE_POOL,
                 ..all
             },
         ),

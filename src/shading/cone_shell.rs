@@ -31,6 +31,29 @@ pub struct ConeShell {
     /// (four f64 transcendentals a call when they were derived each time).
     bounds: (f64, f64),
     z_span: f64,
+    /// The shell in f32 for `weight_pdf`, where it is wide enough for f32.
+    wide: Option<WideShell>,
+}
+
+/// A shell at least `WideShell::MIN_BETA` wide, in f32: its weight and density
+/// lose nothing visible in f32 there, and a pooled gather evaluates them for every
+/// point of a pool at every ray.
+#[derive(Clone, Copy, Debug)]
+struct WideShell {
+    t: Vec3,
+    cos_mid: f32,
+    sin_mid: f32,
+    /// 1 / (4 sin²(β/2)).
+    inv_chord: f32,
+    z_lo: f32,
+    inv_span: f32,
+    /// 1 / (2π z_span).
+    density: f32,
+}
+
+impl WideShell {
+    /// Below ~1°, f32's rounding of z is no longer far below the ring's width.
+    const MIN_BETA: f64 = 0.02;
 }
 
 /// One gather direction with its weights.
@@ -81,6 +104,15 @@ impl ConeShell {
             half_beta_sin2: (0.5 * beta).sin().powi(2),
             bounds,
             z_span,
+            wide: (beta >= WideShell::MIN_BETA && z_span > 0.0).then(|| WideShell {
+                t: t.as_vec3(),
+                cos_mid: cos_mid as f32,
+                sin_mid: sin_mid as f32,
+                inv_chord: (0.25 / (0.5 * beta).sin().powi(2)) as f32,
+                z_lo: z_lo as f32,
+                inv_span: (1.0 / z_span) as f32,
+                density: (1.0 / (std::f64::consts::TAU * z_span)) as f32,
+            }),
         }
     }
 
@@ -213,6 +245,26 @@ impl ConeShell {
             return 0.0;
         }
         1.0
+    }
+
+    /// `weight` and `pdf` of one direction at once: in f32 for a wide shell (one
+    /// projection on T, the chord form of the taper), else as the two calls.
+    #[inline]
+    pub fn weight_pdf(&self, sampler: &Sampler, dir: Vec3) -> (f32, f32) {
+        let Some(w) = &self.wide else {
+            return (self.weight(dir), self.pdf(sampler, dir));
+        };
+        let z = dir.dot(w.t).clamp(-1.0, 1.0);
+        let r = (dir - w.t * z).length();
+        let (dz, dr) = (z - w.cos_mid, r - w.sin_mid);
+        let weight = (1.0 - (dz * dz + dr * dr) * w.inv_chord).clamp(0.0, 1.0);
+        let x = (z - w.z_lo) * w.inv_span;
+        let pdf = if (-1e-6..=1.0 + 1e-6).contains(&x) {
+            sampler.pdf_f32(x.clamp(0.0, 1.0)) * w.density
+        } else {
+            0.0
+        };
+        (weight, pdf)
     }
 
     /// Solid-angle density of a direction sampled with `sampler` (infinite for a

@@ -58,6 +58,10 @@ pub trait GatherLobe {
     fn weight(&self, dir: Vec3) -> f32;
     /// Solid-angle density of `sample` at a direction.
     fn pdf(&self, dir: Vec3) -> f32;
+    /// `weight` and `pdf` at once, where the lobe can share their work.
+    fn weight_pdf(&self, dir: Vec3) -> (f32, f32) {
+        (self.weight(dir), self.pdf(dir))
+    }
     /// ∫ weight dω.
     fn integral(&self) -> f64;
     /// Whether some direction of the cap has weight (else the cap gets no rays).
@@ -79,6 +83,10 @@ impl GatherLobe for ShellLobe<'_> {
     }
     fn pdf(&self, dir: Vec3) -> f32 {
         self.shell.pdf(self.sampler, dir)
+    }
+    #[inline]
+    fn weight_pdf(&self, dir: Vec3) -> (f32, f32) {
+        self.shell.weight_pdf(self.sampler, dir)
     }
     fn integral(&self) -> f64 {
         self.shell.weight_integral()
@@ -218,9 +226,9 @@ impl From<Vec3> for Incident {
     }
 }
 
-const DIM_LOBE: u64 = 1;
-const DIM_ENV: u64 = 2;
-const DIM_SUN: u64 = 3;
+pub(super) const DIM_LOBE: u64 = 1;
+pub(super) const DIM_ENV: u64 = 2;
+pub(super) const DIM_SUN: u64 = 3;
 const DIM_EMITTER: u64 = 4;
 
 /// Adds n gather rays of `shell` to `sum`, independent and self-normalised (the
@@ -262,11 +270,11 @@ fn self_normalised<R: Into<Incident>>(
 
 /// How a gather's n rays are shared between the strategies.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-struct Split {
-    sun: u32,
-    lobe: u32,
-    env: u32,
-    emitters: u32,
+pub(super) struct Split {
+    pub sun: u32,
+    pub lobe: u32,
+    pub env: u32,
+    pub emitters: u32,
 }
 
 /// Half the rays to the sun where it reaches the lobe (it carries most of the
@@ -275,7 +283,7 @@ struct Split {
 /// environment's table takes three quarters for a wide lobe and half for a narrow
 /// one (whose table rays mostly fall outside it and are not traced), the lobe the
 /// others, at least one. A single ray goes to the sun or to the rest by a fair coin.
-fn split(n: u32, sun: bool, table: bool, emitters: bool, wide: bool) -> Split {
+pub(super) fn split(n: u32, sun: bool, table: bool, emitters: bool, wide: bool) -> Split {
     let sun_rays = match (sun, n) {
         (false, _) => 0,
         (true, 1) => 1,
@@ -305,7 +313,7 @@ fn split(n: u32, sun: bool, table: bool, emitters: bool, wide: bool) -> Split {
 /// A lobe whose weight covers more than this solid angle (∫w' dω, sr) counts as
 /// wide: the cosine lobe (π) and diffuse shells (π² at β = 90°), not a 12°
 /// specular ring (~0.7).
-const WIDE_LOBE_SR: f64 = 1.5;
+pub(super) const WIDE_LOBE_SR: f64 = 1.5;
 
 /// As `gather_lobe`, with the light sampled too. The light is split by direction:
 /// the environment's sun cap (when it has one and it reaches the lobe) is

@@ -6,6 +6,7 @@ pub mod gather;
 pub mod kajiya_kay;
 pub mod occlusion;
 pub mod point_lit;
+pub mod pool;
 pub mod sampling;
 
 use glam::Vec3;

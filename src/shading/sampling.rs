@@ -48,6 +48,22 @@ impl Sampler {
     }
 
     /// Density q(x) on [0, 1] (integrates to 1).
+    /// `pdf` in f32.
+    #[inline]
+    pub fn pdf_f32(&self, x: f32) -> f32 {
+        if !(0.0..=1.0).contains(&x) {
+            return 0.0;
+        }
+        match *self {
+            Sampler::Uniform => 1.0,
+            Sampler::RaisedTriangle { raise } => raise + 4.0 * (1.0 - raise) * x.min(1.0 - x),
+            Sampler::Semicircle => {
+                let y = 2.0 * x - 1.0;
+                4.0 / std::f32::consts::PI * ((1.0 - y) * (1.0 + y)).max(0.0).sqrt()
+            }
+        }
+    }
+
     pub fn pdf(&self, x: f64) -> f64 {
         if !(0.0..=1.0).contains(&x) {
             return 0.0;
