@@ -513,20 +513,25 @@ impl CacheLayout {
         carried
     }
 
-    /// The stored nodes of `lobe` in runs of at most `size` neighbours along one
-    /// strand, in storage order: each node lies in exactly one run, and no run
-    /// spans two strands.
+    /// The stored nodes of `lobe` in runs of neighbours along one strand, in
+    /// storage order: each node lies in exactly one run, no run spans two
+    /// strands, and a run holds the stored nodes of one block of `size` lattice
+    /// slots (slot / size). Blocks are fixed on the lattice, so a node shares its
+    /// rays with the same neighbours from frame to frame (and so draws the same
+    /// points) whatever else the camera makes visible.
     pub fn node_runs(&self, lobe: CacheLobe, size: usize) -> Vec<std::ops::Range<usize>> {
-        let size = size.max(1);
+        let size = size.max(1) as u32;
+        let slots = &self.lobes[lobe.index()].slots;
         let mut runs = Vec::new();
         for nodes in self.strands.iter().filter_map(|s| s.lobes[lobe.index()]) {
             let (first, end) = (nodes.first as usize, (nodes.first + nodes.count) as usize);
             let mut at = first;
             while at < end {
-                // Runs of equal length where the count does not divide evenly.
-                let left = end - at;
-                let parts = left.div_ceil(size);
-                let len = left.div_ceil(parts);
+                let block = slots[at] / size;
+                let len = slots[at..end]
+                    .iter()
+                    .take_while(|&&slot| slot / size == block)
+                    .count();
                 runs.push(at..at + len);
                 at += len;
             }
@@ -916,6 +921,41 @@ mod tests {
                 );
                 assert_eq!(lobe.sums[i].passes, 1);
             }
+        }
+    }
+
+    /// Runs cover every stored node once, in order, and hold one lattice block
+    /// each: a node keeps its run whether the strand is seen whole or only near
+    /// its tip.
+    #[test]
+    fn node_runs_are_fixed_blocks_of_lattice_slots() {
+        let (fur, rays) = scene(1.0);
+        let whole = CacheLayout::build(&fur, &rays, &whole(), Some(CacheSettings::default()));
+        let tip = Visible::from_hits((0..=100).map(|i| (0, 0.83 + 0.0015 * i as f32)).collect());
+        let part = CacheLayout::build(&fur, &rays, &tip, Some(CacheSettings::default()));
+        let blocks = |layout: &CacheLayout, size: usize| -> Vec<Vec<u32>> {
+            let slots = &layout.lobes[0].slots;
+            let runs = layout.node_runs(CacheLobe::Diffuse, size);
+            let flat: Vec<usize> = runs.iter().flat_map(|r| r.clone()).collect();
+            assert_eq!(flat, (0..slots.len()).collect::<Vec<_>>(), "size {size}");
+            runs.iter().map(|r| slots[r.clone()].to_vec()).collect()
+        };
+        for size in [1, 3, 4, 8] {
+            let all = blocks(&whole, size);
+            assert!(all.len() > 2, "size {size}: {} runs", all.len());
+            for run in &all {
+                assert!(run.len() <= size && !run.is_empty());
+                assert!(run.iter().all(|&s| s / size as u32 == run[0] / size as u32));
+            }
+            // The tip's runs are the whole strand's, cut to the stored slots.
+            let stored = &part.lobes[0].slots;
+            assert!(stored.len() < whole.lobes[0].slots.len());
+            let cut: Vec<Vec<u32>> = all
+                .iter()
+                .map(|run| run.iter().copied().filter(|s| stored.contains(s)).collect())
+                .filter(|run: &Vec<u32>| !run.is_empty())
+                .collect();
+            assert_eq!(blocks(&part, size), cut, "size {size}");
         }
     }
 
