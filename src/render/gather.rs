@@ -106,26 +106,10 @@ impl<'a> Lighting<'a> {
             radiance: Vec3::ZERO,
             emitter,
         };
-        let occ = self.occlusion;
-        if occ.traces_skin()
-            && self
-                .accel
-                .skin_occluded_beyond(&coat.skin, origin, dir, tmax)
-        {
+        if self.blocked(origin, dir, coat, tmax) {
             return dark;
         }
-        if occ.traces_hair()
-            && self
-                .accel
-                .hair_occluded_except(origin, dir, 0.0, tmax, coat.strand)
-        {
-            return dark;
-        }
-        let v = if occ.volumetric() {
-            occlusion::visibility(self.rho, coat.height, coat.normal, dir)
-        } else {
-            1.0
-        };
+        let v = self.volume_visibility(dir, coat);
         if v == 0.0 {
             return dark;
         }
@@ -144,30 +128,37 @@ impl<'a> Lighting<'a> {
     /// other points of the pool.
     #[inline]
     fn open_incident(&self, dir: Vec3, coat: CoatPoint, env: &mut Option<Vec3>) -> Vec3 {
-        let v = if self.occlusion.volumetric() {
-            occlusion::visibility(self.rho, coat.height, coat.normal, dir)
-        } else {
-            1.0
-        };
+        let v = self.volume_visibility(dir, coat);
         if v == 0.0 {
             return Vec3::ZERO;
         }
         v * *env.get_or_insert_with(|| self.scene.environment.radiance(dir))
     }
 
-    /// For a pool: whether the skin or a hair (as the mode traces them) is in
-    /// the way along `dir` from `origin`.
+    /// Whether the skin or a hair (as the mode traces them) is in the way along
+    /// `dir` from `origin`, before `tmax`.
     #[inline]
-    fn blocked(&self, origin: Vec3, dir: Vec3, coat: CoatPoint) -> bool {
+    fn blocked(&self, origin: Vec3, dir: Vec3, coat: CoatPoint, tmax: f32) -> bool {
         let occ = self.occlusion;
         (occ.traces_skin()
             && self
                 .accel
-                .skin_occluded_beyond(&coat.skin, origin, dir, f32::INFINITY))
+                .skin_occluded_beyond(&coat.skin, origin, dir, tmax))
             || (occ.traces_hair()
                 && self
                     .accel
-                    .hair_occluded_except(origin, dir, 0.0, f32::INFINITY, coat.strand))
+                    .hair_occluded_except(origin, dir, 0.0, tmax, coat.strand))
+    }
+
+    /// The volume model's V along `dir` from the coat point (1 where the mode
+    /// has no volume).
+    #[inline]
+    fn volume_visibility(&self, dir: Vec3, coat: CoatPoint) -> f32 {
+        if self.occlusion.volumetric() {
+            occlusion::visibility(self.rho, coat.height, coat.normal, dir)
+        } else {
+            1.0
+        }
     }
 
     /// The light sampled from `origin`: the environment's table and sun, and the
@@ -626,12 +617,13 @@ impl NodeGather<'_> {
         ConeShell::new(self.lobe, node.tangent, node.eye, self.blur)
     }
 
-    fn book(&self, traced: u64, out: &mut PassOutcome) {
+    /// Counts `nodes` nodes gathered with `traced` rays between them.
+    fn book(&self, traced: u64, nodes: u64, out: &mut PassOutcome) {
         match self.cache_lobe {
             CacheLobe::Diffuse => out.rays.diffuse += traced,
             CacheLobe::Specular => out.rays.specular += traced,
         }
-        out.nodes[self.cache_lobe as usize] += 1;
+        out.nodes[self.cache_lobe as usize] += nodes;
     }
 
     /// One node's gather on its own.
@@ -657,7 +649,7 @@ impl NodeGather<'_> {
             |d| lighting.incident(origin, d, coat),
             sum,
         );
-        self.book(traced as u64, out);
+        self.book(traced as u64, 1, out);
     }
 
     /// A run of neighbouring nodes: those below the goal share their rays, or
@@ -665,7 +657,7 @@ impl NodeGather<'_> {
     fn pool(&self, nodes: &[Node], sums: &mut [LobeSum], scratch: &mut NodeScratch) -> PassOutcome {
         let ctx = self.ctx;
         let mut out = PassOutcome::empty();
-        let active: Vec<usize> = if ctx.cancelled() {
+        let mut active: Vec<usize> = if ctx.cancelled() {
             Vec::new()
         } else {
             (0..nodes.len())
@@ -693,7 +685,7 @@ impl NodeGather<'_> {
             let lighting = self.lighting;
             let mut blocked = |k: usize, d: Vec3| {
                 let (origin, coat) = points[k];
-                lighting.blocked(origin, d, coat)
+                lighting.blocked(origin, d, coat, f32::INFINITY)
             };
             let traces = lighting.occlusion.traces_skin() || lighting.occlusion.traces_hair();
             let shared = gather_pool_mis(
@@ -711,22 +703,10 @@ impl NodeGather<'_> {
                     sum.radiance += scratch.pool.radiance[k];
                     sum.weight += lobes[k].integral() as f32;
                     sum.passes += 1;
-                    self.book(0, &mut out);
                 }
-                out.rays += match self.cache_lobe {
-                    CacheLobe::Diffuse => GatherRays {
-                        diffuse: traced as u64,
-                        ..Default::default()
-                    },
-                    CacheLobe::Specular => GatherRays {
-                        specular: traced as u64,
-                        ..Default::default()
-                    },
-                };
-                for sum in sums.iter() {
-                    out.count(sum.passes, ctx.goal);
-                }
-                return out;
+                self.book(traced as u64, active.len() as u64, &mut out);
+                // Gathered: none is left to gather on its own.
+                active.clear();
             }
         }
         for &j in &active {

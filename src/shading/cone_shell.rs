@@ -92,6 +92,7 @@ impl ConeShell {
         let bounds = (z_hi.clamp(-1.0, 1.0).acos(), z_lo.clamp(-1.0, 1.0).acos());
         let (a, b) = bounds;
         let z_span = 2.0 * (0.5 * (a + b)).sin() * (0.5 * (b - a)).sin();
+        let half_beta_sin2 = (0.5 * beta).sin().powi(2);
         Self {
             t,
             u,
@@ -101,14 +102,14 @@ impl ConeShell {
             sin_mid,
             beta,
             z_lo,
-            half_beta_sin2: (0.5 * beta).sin().powi(2),
+            half_beta_sin2,
             bounds,
             z_span,
             wide: (beta >= WideShell::MIN_BETA && z_span > 0.0).then(|| WideShell {
                 t: t.as_vec3(),
                 cos_mid: cos_mid as f32,
                 sin_mid: sin_mid as f32,
-                inv_chord: (0.25 / (0.5 * beta).sin().powi(2)) as f32,
+                inv_chord: (0.25 / half_beta_sin2) as f32,
                 z_lo: z_lo as f32,
                 inv_span: (1.0 / z_span) as f32,
                 density: (1.0 / (std::f64::consts::TAU * z_span)) as f32,
@@ -337,6 +338,44 @@ mod tests {
     use crate::shading::sampling::TALK_RAISE;
     use crate::testing::random_unit;
     use crate::testing::{chi2, chi2_quantile, z_upper};
+
+    /// The f32 `weight_pdf` of a wide shell agrees with `weight` and `pdf` to
+    /// f32 rounding (1e-4 of the peak weight, 1e-3 of the density plus 1e-3 of
+    /// its peak near the ring's ends), over random directions, both lobes, every
+    /// sampler and β from 1.2° to 90°; a narrow shell returns the two calls.
+    #[test]
+    fn weight_pdf_matches_weight_and_pdf() {
+        let mut rng = Rng::new(77);
+        for sampler in samplers() {
+            for (lobe, beta_deg) in [
+                (Lobe::Diffuse, 90.0),
+                (Lobe::Diffuse, 30.0),
+                (Lobe::Specular, 12.0),
+                (Lobe::Specular, 1.2),
+                (Lobe::Specular, 0.5),
+            ] {
+                let t = random_unit(&mut rng);
+                let eye = random_unit(&mut rng);
+                let shell = ConeShell::new(lobe, t, eye, (beta_deg as f32).to_radians());
+                let peak = (0..200)
+                    .map(|_| shell.pdf(&sampler, random_unit(&mut rng)))
+                    .fold(0.0f32, f32::max);
+                for _ in 0..20_000 {
+                    let d = random_unit(&mut rng);
+                    let (w, p) = shell.weight_pdf(&sampler, d);
+                    let (w0, p0) = (shell.weight(d), shell.pdf(&sampler, d));
+                    assert!(
+                        (w - w0).abs() < 1e-4,
+                        "{lobe:?} β {beta_deg}: weight {w} vs {w0}"
+                    );
+                    assert!(
+                        (p - p0).abs() <= 1e-3 * (p0 + peak),
+                        "{lobe:?} β {beta_deg} {sampler:?}: pdf {p} vs {p0}"
+                    );
+                }
+            }
+        }
+    }
 
     fn samplers() -> [Sampler; 3] {
         [

@@ -47,7 +47,6 @@ impl Sampler {
         }
     }
 
-    /// Density q(x) on [0, 1] (integrates to 1).
     /// `pdf` in f32.
     #[inline]
     pub fn pdf_f32(&self, x: f32) -> f32 {
@@ -64,6 +63,7 @@ impl Sampler {
         }
     }
 
+    /// Density q(x) on [0, 1] (integrates to 1).
     pub fn pdf(&self, x: f64) -> f64 {
         if !(0.0..=1.0).contains(&x) {
             return 0.0;
