@@ -146,7 +146,7 @@ fn white_furnace_through_the_cache() {
     let mut checked = 0;
     for (f, s) in frame.fragments.iter().zip(sums) {
         if f.kind == furgather::render::primary::FragmentKind::Strand {
-            let c = furgather::render::gather::fragment_radiance(&scene, &look, layout, f, s);
+            let c = furgather::render::resolve::fragment_radiance(&scene, &look, layout, f, s);
             let tint = scene.fur.colors[f.surface.strand as usize];
             let expected = look.hair_color * tint + glam::Vec3::splat(look.specular);
             assert!(

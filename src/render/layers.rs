@@ -20,13 +20,16 @@
 //! camera looking down −Z; NDC is OpenGL's clip space before the divide by w).
 
 use std::path::Path;
+use std::time::Instant;
 
 use glam::{Mat4, Vec3};
 use rayon::prelude::*;
 
-use super::gather::{self, FragmentSums};
 use super::image::{Image, OutputError};
+use super::passes::FragmentSums;
 use super::primary::{FragmentKind, PrimaryFrame};
+use super::resolve::fragment_paths;
+use super::{aov, Aov, Renderer};
 use crate::cache::{CacheLayout, CacheLobe, Taps};
 use crate::scene::{Camera, Scene};
 use crate::shading::Look;
@@ -87,7 +90,7 @@ pub fn light_paths(
             for (k, f) in frame.pixel(i).iter().enumerate() {
                 let t = &taps[start + k];
                 let read = |lobe: CacheLobe| layout.read_taps(lobe, &t[lobe as usize]);
-                let paths = gather::fragment_paths(scene, look, f, &sums[start + k], read);
+                let paths = fragment_paths(scene, look, f, &sums[start + k], read);
                 for (o, p) in out.iter_mut().zip(paths) {
                     *o += p * f.weight;
                 }
@@ -291,4 +294,82 @@ pub fn content_hash(bytes: &[u8]) -> String {
         h = h.wrapping_mul(0x0000_0100_0000_01b3);
     }
     format!("{h:016x}")
+}
+
+impl Renderer {
+    /// Every compositing layer of the passes run so far (see `layers`): the light
+    /// paths from the same sums `resolve` reads, geometry from the primary frame, and
+    /// ambient occlusion traced now (building the hair and skin BVHs if the plan had
+    /// none). Only cone-shell beauty has light paths.
+    pub fn layers(&mut self, extras: Extras) -> Result<Layers, String> {
+        if self.settings.aov != Aov::Beauty || self.look.model != crate::shading::Model::ConeShell {
+            return Err(
+                "the layers need a cone-shell beauty render (--aov beauty, model = \"cone-shell\")"
+                    .into(),
+            );
+        }
+        self.resolve();
+        if self.accel.hair.is_none() && !self.scene.fur.is_empty() {
+            let t = Instant::now();
+            self.accel.hair = Some(crate::accel::HairBvh::build(&self.scene.fur));
+            self.stats.time("hair bvh", t.elapsed().as_secs_f64());
+        }
+        if self.accel.skin.is_none() {
+            if let Some(mesh) = &self.scene.skin {
+                let t = Instant::now();
+                self.accel.skin = crate::accel::SkinBvh::build(mesh);
+                self.stats.time("skin bvh", t.elapsed().as_secs_f64());
+            }
+        }
+        let Some(frame) = self.frame.primary.as_ref() else {
+            return Err("no primary frame".into());
+        };
+        let empty = CacheLayout::default();
+        let layout = self.cache.layout.as_ref().unwrap_or(&empty);
+        let t = Instant::now();
+        let [diffuse, specular, skin] = light_paths(
+            &self.scene,
+            &self.look,
+            frame,
+            layout,
+            &self.cache.taps,
+            &self.sums,
+        );
+        let rgb = diffuse
+            .iter()
+            .zip(&specular)
+            .zip(&skin)
+            .map(|((d, s), k)| *d + *s + *k)
+            .collect();
+        let alpha = aov::coverage(frame).pixels.iter().map(|c| c.x).collect();
+        let depth = depth_or_infinity(frame, self.scene.camera.position);
+        let tangent = aov::tangent(frame).pixels;
+        let id = extras.id.then(|| strand_ids(frame));
+        self.stats.time("layers", t.elapsed().as_secs_f64());
+        let t = Instant::now();
+        let (ao, rays) = aov::ambient_occlusion(
+            &self.scene,
+            &self.accel,
+            frame,
+            self.settings.ao_samples,
+            self.settings.seed,
+        );
+        self.stats.rays.ao += rays;
+        self.stats.time("ao", t.elapsed().as_secs_f64());
+        Ok(Layers {
+            width: frame.width,
+            height: frame.height,
+            rgb,
+            alpha,
+            depth,
+            tangent,
+            ao: ao.pixels.iter().map(|p| p.x).collect(),
+            diffuse,
+            specular,
+            skin,
+            background: self.frame.background.clone(),
+            id,
+            extras,
+        })
+    }
 }

@@ -3,12 +3,14 @@
 
 pub mod aov;
 pub mod coverage;
-pub mod gather;
 pub mod image;
 pub mod layers;
 pub mod metrics;
+pub mod passes;
 pub mod plan;
+mod preview;
 pub mod primary;
+pub mod resolve;
 pub mod stats;
 
 use std::time::Instant;
@@ -190,33 +192,67 @@ pub struct Renderer {
     pub look: Look,
     pub settings: RenderSettings,
     accel: SceneAccel,
+    stats: Stats,
+    frame: FrameState,
+    cache: CacheUse,
+    /// Running sums of every fragment (only the hits shaded at the hit write them).
+    sums: Vec<passes::FragmentSums>,
+    progress: Progress,
+    image: Option<Image>,
+    /// Buffers a preview saves the sums into, kept between previews.
+    preview_saved: preview::Saved,
+}
+
+/// Primary visibility and what depends on it alone; redone with the camera, the
+/// pixel samples or the groom.
+#[derive(Default)]
+struct FrameState {
     primary: Option<PrimaryFrame>,
     /// The last primary frame's fragment list, emptied, for the next coverage
     /// frame to build in: as the camera moves, each new frame reuses its memory.
     spare_fragments: Vec<primary::Fragment>,
+    /// Per pixel, the environment its background fragments see.
+    background: Vec<glam::Vec3>,
+}
+
+/// The cache layout and the per-fragment lists made from it; redone together.
+#[derive(Default)]
+struct CacheUse {
     layout: Option<CacheLayout>,
-    /// Where each fragment reads the cache (follows `layout`).
+    /// Where each fragment reads the cache.
     taps: Vec<[crate::cache::Taps; 2]>,
-    /// The fragments shaded at the hit rather than read from the cache (follows
-    /// `layout`).
+    /// The fragments shaded at the hit rather than read from the cache.
     shaded: Vec<u32>,
-    /// The hits a preview shades at the hit (follows `shaded`).
-    coarse: gather::CoarseHits,
-    sums: Vec<gather::FragmentSums>,
+    /// The hits a preview shades at the hit (a subset of `shaded`).
+    coarse: preview::CoarseHits,
+}
+
+impl CacheUse {
+    /// Builds the per-fragment lists of `layout` for `frame` and keeps them.
+    fn set(&mut self, frame: &PrimaryFrame, layout: CacheLayout) {
+        (self.taps, self.shaded) = passes::fragment_reads(frame, &layout);
+        self.coarse = preview::CoarseHits::new(frame, &self.shaded);
+        self.layout = Some(layout);
+    }
+}
+
+/// How far the passes have come: a small value a preview copies and puts back.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+struct Progress {
     /// The pass count every active shading point is brought to.
     pass_goal: u32,
-    /// Points below the goal after the last pass (or unknown after a reset).
+    /// Points below the goal after the last pass (u64::MAX: unknown, after a reset).
     behind: u64,
+    /// Passes every active shading point has received.
     passes_done: u32,
-    image: Option<Image>,
-    stats: Stats,
-    /// Per pixel, the environment its background fragments see (follows `primary`).
-    background: Vec<glam::Vec3>,
-    /// Buffers a preview saves the sums into, kept between previews.
-    preview_saved: (
-        Vec<gather::FragmentSums>,
-        [Vec<crate::shading::gather::LobeSum>; 2],
-    ),
+}
+
+impl Progress {
+    /// Some points were reset: they catch up to the goal before it moves on.
+    fn catch_up(&mut self) {
+        self.behind = u64::MAX;
+        self.passes_done = 0;
+    }
 }
 
 /// Which stages a change threw away (DESIGN.md: invalidation by stage).
@@ -301,20 +337,13 @@ impl Renderer {
             look,
             settings,
             accel,
-            primary: None,
-            spare_fragments: Vec::new(),
-            layout: None,
-            taps: Vec::new(),
-            shaded: Vec::new(),
-            coarse: Default::default(),
-            sums: Vec::new(),
-            pass_goal: 0,
-            behind: 0,
-            passes_done: 0,
-            image: None,
             stats,
+            frame: FrameState::default(),
+            cache: CacheUse::default(),
+            sums: Vec::new(),
+            progress: Progress::default(),
+            image: None,
             preview_saved: Default::default(),
-            background: Vec::new(),
         };
         // What the BVH build above leaves to the plan's later needs (the
         // environment's table), built where a settings change builds it too.
@@ -342,8 +371,8 @@ impl Renderer {
     pub fn primary(&mut self) -> &PrimaryFrame {
         let (scene, accel, settings, stats) =
             (&self.scene, &self.accel, &self.settings, &mut self.stats);
-        let spare = &mut self.spare_fragments;
-        self.primary.get_or_insert_with(|| {
+        let spare = &mut self.frame.spare_fragments;
+        self.frame.primary.get_or_insert_with(|| {
             let t = Instant::now();
             let frame = match settings.primary {
                 PrimaryMethod::Rays => {
@@ -394,11 +423,11 @@ impl Renderer {
     }
 
     fn ensure_layout(&mut self) {
-        if self.layout.is_some() {
+        if self.cache.layout.is_some() {
             return;
         }
         self.primary();
-        let Some(frame) = self.primary.as_ref() else {
+        let Some(frame) = self.frame.primary.as_ref() else {
             return;
         };
         let t = Instant::now();
@@ -410,10 +439,8 @@ impl Renderer {
             effective_cache(&self.look, &self.settings),
         );
         self.stats.plan.cache = Some(layout.summary());
-        (self.taps, self.shaded) = gather::fragment_reads(frame, &layout);
-        self.coarse = gather::CoarseHits::new(frame, &self.shaded);
+        self.cache.set(frame, layout);
         self.stats.time("cache layout", t.elapsed().as_secs_f64());
-        self.layout = Some(layout);
     }
 
     /// Changes the look, keeping geometry, BVHs and primary visibility; resets only
@@ -487,11 +514,10 @@ impl Renderer {
         }
         if inv.diffuse || inv.specular || inv.layout || specular_was_off {
             // Some points may now be below the goal: let them catch up first.
-            self.behind = u64::MAX;
-            self.passes_done = 0;
+            self.progress.catch_up();
             self.stats.passes = 0;
         }
-        if let Some(layout) = &self.layout {
+        if let Some(layout) = &self.cache.layout {
             self.stats.plan.cache = Some(layout.summary());
         }
         if inv.image {
@@ -557,12 +583,11 @@ impl Renderer {
         for lobe in CacheLobe::BOTH {
             self.reset_lobe(lobe);
         }
-        if let Some(layout) = &self.layout {
+        if let Some(layout) = &self.cache.layout {
             self.stats.plan.cache = Some(layout.summary());
         }
-        self.background.clear();
-        self.behind = u64::MAX;
-        self.passes_done = 0;
+        self.frame.background.clear();
+        self.progress.catch_up();
         self.stats.passes = 0;
         self.image = None;
         Invalidation {
@@ -576,28 +601,23 @@ impl Renderer {
     }
 
     fn reset_primary(&mut self) {
-        if let Some(frame) = self.primary.take() {
-            self.spare_fragments = frame.fragments;
-            self.spare_fragments.clear();
+        if let Some(frame) = self.frame.primary.take() {
+            self.frame.spare_fragments = frame.fragments;
+            self.frame.spare_fragments.clear();
         }
-        self.layout = None;
-        self.taps.clear();
-        self.shaded.clear();
-        self.coarse = Default::default();
+        self.frame.background.clear();
+        self.cache = CacheUse::default();
         self.sums.clear();
-        self.background.clear();
-        self.pass_goal = 0;
-        self.behind = 0;
-        self.passes_done = 0;
+        self.progress = Progress::default();
         self.stats.passes = 0;
         self.image = None;
     }
 
     fn relayout(&mut self) -> usize {
-        let Some(old) = self.layout.take() else {
+        let Some(old) = self.cache.layout.take() else {
             return 0;
         };
-        let Some(frame) = self.primary.as_ref() else {
+        let Some(frame) = self.frame.primary.as_ref() else {
             return 0;
         };
         let t = Instant::now();
@@ -625,19 +645,17 @@ impl Renderer {
                 }
             }
         }
-        (self.taps, self.shaded) = gather::fragment_reads(frame, &layout);
-        self.coarse = gather::CoarseHits::new(frame, &self.shaded);
+        self.cache.set(frame, layout);
         self.stats.time("cache layout", t.elapsed().as_secs_f64());
-        self.layout = Some(layout);
         carried
     }
 
     fn reset_lobe(&mut self, lobe: CacheLobe) {
-        if self.layout.is_some() {
+        if self.cache.layout.is_some() {
             // Only the hits shaded at the hit hold sums a pass wrote; the others read
             // the cache (a relayout resets a hit whose lobe leaves it). Touching just
             // these spares a β change a walk over every fragment.
-            for &h in &self.shaded {
+            for &h in &self.cache.shaded {
                 if let Some(s) = self.sums.get_mut(h as usize) {
                     *s.lobe_mut(lobe) = Default::default();
                 }
@@ -647,7 +665,7 @@ impl Renderer {
                 *s.lobe_mut(lobe) = Default::default();
             }
         }
-        if let Some(layout) = &mut self.layout {
+        if let Some(layout) = &mut self.cache.layout {
             layout.reset(lobe);
         }
     }
@@ -660,17 +678,17 @@ impl Renderer {
 
     /// Fragments of the primary frame (0 before the primary pass).
     pub fn fragment_count(&self) -> usize {
-        self.primary.as_ref().map_or(0, |f| f.fragments.len())
+        self.frame.primary.as_ref().map_or(0, |f| f.fragments.len())
     }
 
     /// Passes every active shading point has received.
     pub fn passes_done(&self) -> u32 {
-        self.passes_done
+        self.progress.passes_done
     }
 
     /// Adds one progressive gather pass (cone-shell beauty only; other outputs are
     /// complete after the primary pass).
-    pub fn run_pass(&mut self) -> Option<gather::PassOutcome> {
+    pub fn run_pass(&mut self) -> Option<passes::PassOutcome> {
         self.run_pass_cancellable(None)
     }
 
@@ -679,7 +697,7 @@ impl Renderer {
     pub fn run_pass_cancellable(
         &mut self,
         cancel: Option<&std::sync::atomic::AtomicBool>,
-    ) -> Option<gather::PassOutcome> {
+    ) -> Option<passes::PassOutcome> {
         self.gather_pass(cancel, None)
     }
 
@@ -689,7 +707,7 @@ impl Renderer {
         &mut self,
         cancel: Option<&std::sync::atomic::AtomicBool>,
         node_stride: Option<[usize; 2]>,
-    ) -> Option<gather::PassOutcome> {
+    ) -> Option<passes::PassOutcome> {
         self.ensure_layout();
         let gathering = self.gathers();
         self.ensure_skin_bounds();
@@ -698,32 +716,28 @@ impl Renderer {
             look,
             settings,
             accel,
-            primary,
-            layout,
+            frame,
+            cache,
             sums,
-            shaded,
-            coarse,
-            pass_goal,
-            behind,
-            passes_done,
+            progress,
             image,
             stats,
             ..
         } = self;
-        let (Some(frame), Some(layout)) = (primary.as_ref(), layout.as_mut()) else {
+        let (Some(frame), Some(layout)) = (frame.primary.as_ref(), cache.layout.as_mut()) else {
             return None;
         };
         let mut outcome = None;
         if gathering {
             if sums.len() != frame.fragments.len() {
-                *sums = vec![gather::FragmentSums::default(); frame.fragments.len()];
+                *sums = vec![passes::FragmentSums::default(); frame.fragments.len()];
             }
-            let goal = if *behind > 0 {
-                *pass_goal
+            let goal = if progress.behind > 0 {
+                progress.pass_goal
             } else {
-                *pass_goal + 1
+                progress.pass_goal + 1
             };
-            let ctx = gather::PassContext {
+            let ctx = passes::PassContext {
                 scene,
                 look,
                 settings,
@@ -733,249 +747,39 @@ impl Renderer {
             };
             let t = Instant::now();
             let out = match node_stride {
-                Some(stride) => gather::run_coarse_pass(&ctx, frame, layout, sums, coarse, stride),
-                None => gather::run_pass(&ctx, frame, layout, sums, shaded),
+                Some(stride) => {
+                    preview::run_coarse_pass(&ctx, frame, layout, sums, &cache.coarse, stride)
+                }
+                None => passes::run_pass(&ctx, frame, layout, sums, &cache.shaded),
             };
             stats.rays.diffuse += out.rays.diffuse;
             stats.rays.specular += out.rays.specular;
             stats.rays.skin += out.rays.skin;
             stats.time("gather", t.elapsed().as_secs_f64());
-            *pass_goal = goal.max(1);
-            *behind = out.behind;
-            *passes_done = if out.min_passes == u32::MAX {
-                *pass_goal
+            progress.pass_goal = goal.max(1);
+            progress.behind = out.behind;
+            progress.passes_done = if out.min_passes == u32::MAX {
+                progress.pass_goal
             } else {
                 out.min_passes
             };
             outcome = Some(out);
         } else {
-            *pass_goal += 1;
-            *passes_done = *pass_goal;
+            progress.pass_goal += 1;
+            progress.passes_done = progress.pass_goal;
         }
-        stats.passes = *passes_done;
+        stats.passes = progress.passes_done;
         *image = None;
         outcome
-    }
-
-    /// A quick look after a change: one pass with at most `rays` rays per shading
-    /// point that is behind, gathering only every `node_stride[lobe]`-th cache node along a
-    /// strand (the others interpolate them), into a scratch copy of the sums,
-    /// resolved and returned.
-    /// The renderer's own sums, pass counts and image are left as they were, so the
-    /// passes that follow (and the final image) are exactly those of a render that
-    /// never previewed. None outside cone-shell beauty or when nothing is behind.
-    pub fn preview(
-        &mut self,
-        rays: u32,
-        node_stride: [usize; 2],
-        cancel: Option<&std::sync::atomic::AtomicBool>,
-    ) -> Option<Image> {
-        self.ensure_layout();
-        let gathering = self.gathers();
-        self.ensure_skin_bounds();
-        // A frame no pass has run on yet (new visibility, a regrown groom) previews
-        // too: every point is behind the first pass's goal.
-        let fresh = self.passes_done == 0 && self.pass_goal == 0;
-        let n = self.primary.as_ref().map_or(0, |f| f.fragments.len());
-        if !gathering || n == 0 || (self.behind == 0 && !fresh) {
-            return None;
-        }
-        if self.sums.len() != n {
-            self.sums = vec![gather::FragmentSums::default(); n];
-        }
-        // A pass writes only the sums of the hits shaded at the hit and of the cache
-        // nodes: those are saved, into buffers kept from the last preview (a fresh
-        // copy would spend most of its time faulting pages in).
-        let mut saved_sums = std::mem::take(&mut self.preview_saved.0);
-        saved_sums.clear();
-        saved_sums.extend(self.shaded.iter().map(|&h| self.sums[h as usize]));
-        let mut saved_nodes = std::mem::take(&mut self.preview_saved.1);
-        if let Some(l) = self.layout.as_ref() {
-            saved_nodes[0].clone_from(&l.lobes[0].sums);
-            saved_nodes[1].clone_from(&l.lobes[1].sums);
-        }
-        let saved = (
-            self.pass_goal,
-            self.behind,
-            self.passes_done,
-            self.stats.passes,
-            self.image.take(),
-            self.settings.clone(),
-        );
-        let s = &mut self.settings;
-        s.diffuse_rays = s.diffuse_rays.min(rays);
-        s.specular_rays = s.specular_rays.min(rays);
-        s.skin_rays = s.skin_rays.min(rays);
-        self.gather_pass(cancel, Some(node_stride));
-        let image = self.resolve().clone();
-        for (&h, s) in self.shaded.iter().zip(&saved_sums) {
-            self.sums[h as usize] = *s;
-        }
-        if let Some(layout) = self.layout.as_mut() {
-            std::mem::swap(&mut layout.lobes[0].sums, &mut saved_nodes[0]);
-            std::mem::swap(&mut layout.lobes[1].sums, &mut saved_nodes[1]);
-        }
-        self.preview_saved = (saved_sums, saved_nodes);
-        (
-            self.pass_goal,
-            self.behind,
-            self.passes_done,
-            self.stats.passes,
-            self.image,
-            self.settings,
-        ) = saved;
-        Some(image)
     }
 
     /// Renders the frame's output (the plan's AOV) and returns it, linear: runs the
     /// planned passes that have not run yet, then resolves.
     pub fn render(&mut self) -> &Image {
-        while self.passes_done < self.stats.plan.passes {
+        while self.progress.passes_done < self.stats.plan.passes {
             self.run_pass();
         }
         self.resolve()
-    }
-
-    /// The image from the passes run so far.
-    pub fn resolve(&mut self) -> &Image {
-        self.ensure_layout();
-        let Renderer {
-            scene,
-            look,
-            settings,
-            accel,
-            primary,
-            layout,
-            taps,
-            sums,
-            image,
-            stats,
-            background,
-            ..
-        } = self;
-        image.get_or_insert_with(|| {
-            let Some(frame) = primary.as_ref() else {
-                return Image::new(scene.camera.width, scene.camera.height);
-            };
-            let empty = CacheLayout::default();
-            let layout = layout.as_ref().unwrap_or(&empty);
-            let t = Instant::now();
-            let (img, stage) = match settings.aov {
-                Aov::Beauty => match look.model {
-                    crate::shading::Model::ConeShell => {
-                        if sums.len() != frame.fragments.len() {
-                            *sums = vec![gather::FragmentSums::default(); frame.fragments.len()];
-                        }
-                        if taps.len() != frame.fragments.len() {
-                            *taps = gather::fragment_taps(frame, layout);
-                        }
-                        if background.len() != frame.pixel_count() {
-                            *background = gather::background(scene, frame);
-                        }
-                        (
-                            gather::resolve(scene, look, frame, layout, taps, sums, background),
-                            "resolve",
-                        )
-                    }
-                    crate::shading::Model::KajiyaKay => (
-                        aov::point_lit_beauty(scene, look, frame, glam::Vec3::ZERO),
-                        "shade",
-                    ),
-                },
-                Aov::Coverage => (aov::coverage(frame), "coverage"),
-                Aov::Depth => (aov::depth(frame, scene.camera.position), "depth"),
-                Aov::Tangent => (aov::tangent(frame), "tangent"),
-                Aov::Ao => {
-                    let (img, rays) = aov::ambient_occlusion(
-                        scene,
-                        accel,
-                        frame,
-                        settings.ao_samples,
-                        settings.seed,
-                    );
-                    stats.rays.ao += rays;
-                    (img, "ao")
-                }
-            };
-            stats.time(stage, t.elapsed().as_secs_f64());
-            img
-        })
-    }
-
-    /// Every compositing layer of the passes run so far (see `layers`): the light
-    /// paths from the same sums `resolve` reads, geometry from the primary frame, and
-    /// ambient occlusion traced now (building the hair and skin BVHs if the plan had
-    /// none). Only cone-shell beauty has light paths.
-    pub fn layers(&mut self, extras: layers::Extras) -> Result<layers::Layers, String> {
-        if self.settings.aov != Aov::Beauty || self.look.model != crate::shading::Model::ConeShell {
-            return Err(
-                "the layers need a cone-shell beauty render (--aov beauty, model = \"cone-shell\")"
-                    .into(),
-            );
-        }
-        self.resolve();
-        if self.accel.hair.is_none() && !self.scene.fur.is_empty() {
-            let t = Instant::now();
-            self.accel.hair = Some(crate::accel::HairBvh::build(&self.scene.fur));
-            self.stats.time("hair bvh", t.elapsed().as_secs_f64());
-        }
-        if self.accel.skin.is_none() {
-            if let Some(mesh) = &self.scene.skin {
-                let t = Instant::now();
-                self.accel.skin = crate::accel::SkinBvh::build(mesh);
-                self.stats.time("skin bvh", t.elapsed().as_secs_f64());
-            }
-        }
-        let Some(frame) = self.primary.as_ref() else {
-            return Err("no primary frame".into());
-        };
-        let empty = CacheLayout::default();
-        let layout = self.layout.as_ref().unwrap_or(&empty);
-        let t = Instant::now();
-        let [diffuse, specular, skin] = layers::light_paths(
-            &self.scene,
-            &self.look,
-            frame,
-            layout,
-            &self.taps,
-            &self.sums,
-        );
-        let rgb = diffuse
-            .iter()
-            .zip(&specular)
-            .zip(&skin)
-            .map(|((d, s), k)| *d + *s + *k)
-            .collect();
-        let alpha = aov::coverage(frame).pixels.iter().map(|c| c.x).collect();
-        let depth = layers::depth_or_infinity(frame, self.scene.camera.position);
-        let tangent = aov::tangent(frame).pixels;
-        let id = extras.id.then(|| layers::strand_ids(frame));
-        self.stats.time("layers", t.elapsed().as_secs_f64());
-        let t = Instant::now();
-        let (ao, rays) = aov::ambient_occlusion(
-            &self.scene,
-            &self.accel,
-            frame,
-            self.settings.ao_samples,
-            self.settings.seed,
-        );
-        self.stats.rays.ao += rays;
-        self.stats.time("ao", t.elapsed().as_secs_f64());
-        Ok(layers::Layers {
-            width: frame.width,
-            height: frame.height,
-            rgb,
-            alpha,
-            depth,
-            tangent,
-            ao: ao.pixels.iter().map(|p| p.x).collect(),
-            diffuse,
-            specular,
-            skin,
-            background: self.background.clone(),
-            id,
-            extras,
-        })
     }
 
     /// Forgets the resolved image so the next `resolve` runs again (benchmarks).
@@ -986,7 +790,7 @@ impl Renderer {
     /// Hits a preview shades at the hit: (skin, strand). Skin hits gather the
     /// diffuse lobe only, strand hits both; node strides do not thin them.
     pub fn preview_hits(&self) -> (usize, usize) {
-        (self.coarse.skin, self.coarse.strands())
+        (self.cache.coarse.skin, self.cache.coarse.strands())
     }
 
     /// The image resolved last, if nothing has changed since.
@@ -996,8 +800,12 @@ impl Renderer {
 
     /// The primary frame, cache layout and hit sums as they stand (after `resolve`),
     /// for studies that read shading at fixed visibility (the flicker figure).
-    pub fn shading_state(&self) -> Option<(&PrimaryFrame, &CacheLayout, &[gather::FragmentSums])> {
-        Some((self.primary.as_ref()?, self.layout.as_ref()?, &self.sums))
+    pub fn shading_state(&self) -> Option<(&PrimaryFrame, &CacheLayout, &[passes::FragmentSums])> {
+        Some((
+            self.frame.primary.as_ref()?,
+            self.cache.layout.as_ref()?,
+            &self.sums,
+        ))
     }
 
     /// The output as it should look in a PNG: tone-mapped beauty, or the AOV mapped

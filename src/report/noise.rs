@@ -15,9 +15,9 @@ use glam::Vec3;
 
 use crate::cache::CacheLobe;
 use crate::preset::Preset;
-use crate::render::gather::fragment_radiance;
 use crate::render::metrics;
 use crate::render::primary::FragmentKind;
+use crate::render::resolve::fragment_radiance;
 use crate::render::{Image, LightSampling, Renderer};
 use crate::shading::Look;
 use crate::Error;

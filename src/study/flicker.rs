@@ -12,9 +12,10 @@
 use glam::Vec3;
 
 use crate::cache::{CacheLayout, CacheLobe};
-use crate::render::gather::{fragment_radiance, FragmentSums};
 use crate::render::metrics::luminance;
+use crate::render::passes::FragmentSums;
 use crate::render::primary::{FragmentKind, PrimaryFrame};
+use crate::render::resolve::fragment_radiance;
 use crate::render::{Image, Renderer};
 use crate::scene::{CameraMove, Scene};
 use crate::shading::Look;

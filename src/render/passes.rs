@@ -3,15 +3,15 @@
 //! not cached for that lobe, and N skin rays (cosine-weighted) to every skin hit,
 //! refining running sums. Every shading point counts its own passes, so a point that
 //! a look change reset (or a cancelled pass skipped) catches up while the rest wait.
-//! Resolve (step 5) turns the sums into pixels.
+//! `resolve` turns the sums into pixels; `preview` runs a thinned pass for a quick look.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::image::Image;
 use super::primary::{Fragment, FragmentKind, PrimaryFrame};
+use super::resolve::fragment_taps;
 use super::RenderSettings;
 use crate::accel::support::SkinBound;
 use crate::accel::SceneAccel;
@@ -185,7 +185,7 @@ pub struct PassOutcome {
 }
 
 impl PassOutcome {
-    fn merge(mut self, o: Self) -> Self {
+    pub(super) fn merge(mut self, o: Self) -> Self {
         self.rays += o.rays;
         self.behind += o.behind;
         self.min_passes = self.min_passes.min(o.min_passes);
@@ -291,89 +291,6 @@ pub fn run_pass(
     hits.merge(nodes)
 }
 
-/// A pass for a quick look: as `run_pass`, but only every `stride[lobe]`-th cache
-/// node along each strand (`CacheLayout::coarse_nodes`; the nodes left out
-/// interpolate their gathered neighbours) and one skin hit per pixel (the others
-/// copy it). Meant for scratch sums only.
-pub fn run_coarse_pass(
-    ctx: &PassContext,
-    frame: &PrimaryFrame,
-    layout: &mut CacheLayout,
-    sums: &mut [FragmentSums],
-    coarse: &CoarseHits,
-    stride: [usize; 2],
-) -> PassOutcome {
-    let hits = run_hits(ctx, frame, layout, sums, &coarse.gathered);
-    for &(to, from) in &coarse.copies {
-        let (to, from) = (to as usize, from as usize);
-        if sums[to].diffuse.passes < sums[from].diffuse.passes {
-            sums[to].diffuse = sums[from].diffuse;
-        }
-    }
-    let masks = CacheLobe::BOTH.map(|lobe| layout.coarse_nodes(lobe, stride[lobe as usize]));
-    let nodes = run_nodes(ctx, layout, [Some(&masks[0]), Some(&masks[1])]);
-    for lobe in CacheLobe::BOTH {
-        layout.fill_from_coarse(lobe, &masks[lobe as usize]);
-    }
-    hits.merge(nodes)
-}
-
-/// Pixels per side of the blocks whose skin hits share one gather in a preview.
-pub const PREVIEW_SKIN_BLOCK: u32 = 2;
-
-/// The hits a coarse pass shades at the hit: the shaded hits less every skin hit
-/// but the first of its `PREVIEW_SKIN_BLOCK`² block of pixels, and (skipped, first)
-/// pairs, so the skipped hits can take the first one's sums — skin irradiance
-/// barely changes over a couple of pixels, and a one-ray preview is noisier than
-/// that. Follows the layout, as `shaded_hits` does.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct CoarseHits {
-    pub gathered: Vec<u32>,
-    pub copies: Vec<(u32, u32)>,
-    /// How many of `gathered` are skin hits (one lobe, diffuse) rather than strand
-    /// hits (both lobes), for the preview's time budget.
-    pub skin: usize,
-}
-
-impl CoarseHits {
-    pub fn new(frame: &PrimaryFrame, shaded: &[u32]) -> Self {
-        let mut c = CoarseHits {
-            gathered: Vec::with_capacity(shaded.len()),
-            ..Default::default()
-        };
-        let block_columns = frame.width.div_ceil(PREVIEW_SKIN_BLOCK) as usize;
-        let block_rows = frame.height.div_ceil(PREVIEW_SKIN_BLOCK) as usize;
-        let mut first_skin: Vec<Option<u32>> = vec![None; block_columns * block_rows];
-        let mut pixel = 0usize;
-        for &h in shaded {
-            while frame.first[pixel + 1] <= h {
-                pixel += 1;
-            }
-            if frame.fragments[h as usize].kind != FragmentKind::Skin {
-                c.gathered.push(h);
-                continue;
-            }
-            let (x, y) = (pixel as u32 % frame.width, pixel as u32 / frame.width);
-            let block = (y / PREVIEW_SKIN_BLOCK) as usize * block_columns
-                + (x / PREVIEW_SKIN_BLOCK) as usize;
-            match first_skin[block] {
-                Some(g) => c.copies.push((h, g)),
-                None => {
-                    first_skin[block] = Some(h);
-                    c.gathered.push(h);
-                    c.skin += 1;
-                }
-            }
-        }
-        c
-    }
-
-    /// Strand hits among `gathered`.
-    pub fn strands(&self) -> usize {
-        self.gathered.len() - self.skin
-    }
-}
-
 /// Where every fragment reads the cache, and which fragments are shaded at the hit:
 /// both follow the layout, so they are made together.
 pub fn fragment_reads(frame: &PrimaryFrame, layout: &CacheLayout) -> (Vec<[Taps; 2]>, Vec<u32>) {
@@ -401,7 +318,7 @@ pub fn shaded_hits(frame: &PrimaryFrame, layout: &CacheLayout) -> Vec<u32> {
 /// the thread count.
 const HIT_CHUNK: usize = 4096;
 
-fn run_hits(
+pub(super) fn run_hits(
     ctx: &PassContext,
     frame: &PrimaryFrame,
     layout: &CacheLayout,
@@ -487,7 +404,7 @@ fn run_hits(
 /// Gathers the cache nodes below the goal; with a mask, only those it marks.
 /// Without a mask, runs of `node_pool` neighbouring nodes of a strand share
 /// their rays (`shading::pool`); a masked (coarse) pass gathers node by node.
-fn run_nodes(
+pub(super) fn run_nodes(
     ctx: &PassContext,
     layout: &mut CacheLayout,
     masks: [Option<&[bool]>; 2],
@@ -807,177 +724,5 @@ impl HitPoint<'_> {
             |d| lighting.incident(origin, d, coat),
             sum,
         )
-    }
-}
-
-/// Where every fragment reads each lobe of the cache (computed once per layout).
-pub fn fragment_taps(frame: &PrimaryFrame, layout: &CacheLayout) -> Vec<[Taps; 2]> {
-    frame
-        .fragments
-        .par_iter()
-        .map(|f| match f.kind {
-            FragmentKind::Strand => {
-                let (s, t) = (f.surface.strand, f.surface.strand_t);
-                [
-                    layout.taps(s, CacheLobe::Diffuse, t),
-                    layout.taps(s, CacheLobe::Specular, t),
-                ]
-            }
-            _ => [Taps::NONE; 2],
-        })
-        .collect()
-}
-
-/// Pixels from the running sums: k_d·tint·D + k_s·S on hair (D and S read from the
-/// cache where the strand's lobe is cached, else from the hit's own sums),
-/// albedo·E on skin, the environment behind.
-pub fn resolve(
-    scene: &Scene,
-    look: &Look,
-    frame: &PrimaryFrame,
-    layout: &CacheLayout,
-    taps: &[[Taps; 2]],
-    sums: &[FragmentSums],
-    background: &[Vec3],
-) -> Image {
-    let pixels: Vec<Vec3> = (0..frame.pixel_count())
-        .into_par_iter()
-        .with_min_len(64)
-        .map(|i| {
-            let start = frame.first[i] as usize;
-            let end = frame.first[i + 1] as usize;
-            let shaded: Vec3 = frame
-                .pixel(i)
-                .iter()
-                .zip(&sums[start..end])
-                .zip(&taps[start..end])
-                .filter(|((f, _), _)| f.kind != FragmentKind::Background)
-                .map(|((f, s), t)| {
-                    let read = |lobe: CacheLobe| layout.read_taps(lobe, &t[lobe as usize]);
-                    radiance(scene, look, f, s, read) * f.weight
-                })
-                .sum();
-            background[i] + shaded
-        })
-        .collect();
-    Image {
-        width: frame.width,
-        height: frame.height,
-        pixels,
-    }
-}
-
-/// Per pixel, the weighted environment seen by its background fragments: it depends
-/// on visibility alone, so `resolve` reads it instead of looking the map up again.
-pub fn background(scene: &Scene, frame: &PrimaryFrame) -> Vec<Vec3> {
-    (0..frame.pixel_count())
-        .into_par_iter()
-        .with_min_len(64)
-        .map(|i| {
-            frame
-                .pixel(i)
-                .iter()
-                .filter(|f| f.kind == FragmentKind::Background)
-                .map(|f| {
-                    scene
-                        .environment
-                        .radiance(f.view_dir(scene.camera.position))
-                        * f.weight
-                })
-                .sum()
-        })
-        .collect()
-}
-
-/// Radiance of one fragment towards the camera, reading the cache at the hit.
-pub fn fragment_radiance(
-    scene: &Scene,
-    look: &Look,
-    layout: &CacheLayout,
-    f: &Fragment,
-    s: &FragmentSums,
-) -> Vec3 {
-    let read = |lobe| layout.read(f.surface.strand, lobe, f.surface.strand_t);
-    radiance(scene, look, f, s, read)
-}
-
-#[inline]
-fn radiance(
-    scene: &Scene,
-    look: &Look,
-    f: &Fragment,
-    s: &FragmentSums,
-    read: impl Fn(CacheLobe) -> Option<Vec3>,
-) -> Vec3 {
-    match f.kind {
-        FragmentKind::Background => scene
-            .environment
-            .radiance(f.view_dir(scene.camera.position)),
-        FragmentKind::Skin => fragment_paths(scene, look, f, s, read)[2],
-        FragmentKind::Strand => {
-            let [diffuse, specular, _] = fragment_paths(scene, look, f, s, read);
-            diffuse + specular
-        }
-    }
-}
-
-/// A surface fragment's light towards the camera by path: hair diffuse (k_d times
-/// the strand's tint times the diffuse lobe), hair specular (k_s times the specular
-/// lobe), skin (albedo times its Lambert gather); zero for the background. The
-/// cache is read where `read` has a value, the hit's own sums otherwise.
-#[inline]
-pub fn fragment_paths(
-    scene: &Scene,
-    look: &Look,
-    f: &Fragment,
-    s: &FragmentSums,
-    read: impl Fn(CacheLobe) -> Option<Vec3>,
-) -> [Vec3; 3] {
-    match f.kind {
-        FragmentKind::Background => [Vec3::ZERO; 3],
-        FragmentKind::Skin => [Vec3::ZERO, Vec3::ZERO, look.skin_color * s.diffuse.mean()],
-        FragmentKind::Strand => {
-            let tint = scene.fur.colors[f.surface.strand as usize];
-            let specular = if look.specular > 0.0 {
-                look.specular * read(CacheLobe::Specular).unwrap_or_else(|| s.specular.mean())
-            } else {
-                Vec3::ZERO
-            };
-            let diffuse = read(CacheLobe::Diffuse).unwrap_or_else(|| s.diffuse.mean());
-            [look.hair_color * tint * diffuse, specular, Vec3::ZERO]
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_coarse_pass_gathers_one_skin_hit_per_block_of_pixels() {
-        let fragment = |kind| Fragment {
-            kind,
-            weight: 0.25,
-            surface: crate::accel::SurfaceHit::NONE,
-        };
-        use FragmentKind::{Background, Skin, Strand};
-        assert_eq!(PREVIEW_SKIN_BLOCK, 2, "the layout below assumes 2×2 blocks");
-        let kinds = [
-            Skin, Strand, Skin, Background, Skin, Skin, Skin, Strand, Skin,
-        ];
-        let frame = PrimaryFrame {
-            width: 3,
-            height: 2,
-            // Row 0 — pixel 0: fragments 0..3, pixel 1: 3..4, pixel 2: 4..6;
-            // row 1 — pixel 3: 6..8, pixel 4: none, pixel 5: 8..9.
-            first: vec![0, 3, 4, 6, 8, 8, 9],
-            fragments: kinds.iter().map(|&k| fragment(k)).collect(),
-        };
-        let shaded = [0, 1, 2, 4, 5, 6, 7, 8];
-        let coarse = CoarseHits::new(&frame, &shaded);
-        // Block (0, 0) holds pixels 0, 1, 3, 4; block (1, 0) pixels 2 and 5.
-        assert_eq!(coarse.gathered, vec![0, 1, 4, 7]);
-        assert_eq!(coarse.copies, vec![(2, 0), (5, 4), (6, 0), (8, 4)]);
-        assert_eq!((coarse.skin, coarse.strands()), (2, 2));
     }
 }
