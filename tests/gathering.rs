@@ -191,6 +191,7 @@ fn assert_light_sampling_keeps_the_expected_image(p: &Preset) {
         emitters: false,
         table_corners: false,
         node_pool: 1,
+        oriented_tables: false,
     };
     let (old, old_se2) = mean_and_variance(p, off);
     let (new, new_se2) = mean_and_variance(p, LightSampling::default());
@@ -277,4 +278,29 @@ fn shared_node_rays_keep_the_expected_image_under_a_sun() {
         .iter()
         .zip(&b.pixels)
         .all(|(x, y)| x.to_array().map(f32::to_bits) == y.to_array().map(f32::to_bits)));
+}
+
+/// Environment tables oriented by the skin's normal (not on by default) change the
+/// noise, not the expectation: under the sky with a sun, and under the forest
+/// map, whose light they sample worse.
+#[test]
+fn oriented_tables_keep_the_expected_image() {
+    use furgather::render::LightSampling;
+    for name in ["sunlit.toml", "paper.toml"] {
+        let mut p = common::preset(name);
+        common::shrink(&mut p, 64, 2);
+        p.file.fur.strands = Some(6000);
+        p.file.render.passes = 2;
+        let oriented = LightSampling {
+            oriented_tables: true,
+            ..LightSampling::default()
+        };
+        let (whole, whole_se2) = mean_and_variance(&p, LightSampling::default());
+        let (facing, facing_se2) = mean_and_variance(&p, oriented);
+        let se = (whole_se2 + facing_se2).sqrt();
+        assert!(
+            (whole - facing).abs() < 5.0 * se,
+            "{name}: whole-sphere table {whole} vs oriented {facing} (se of the difference {se})"
+        );
+    }
 }

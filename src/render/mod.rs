@@ -138,6 +138,12 @@ pub struct LightSampling {
     /// Cache nodes, neighbours along one strand, that share every ray they draw
     /// (`shading::pool`); 1 shares none.
     pub node_pool: u32,
+    /// Each point samples the environment's table for its skin normal
+    /// (`EnvSampler::oriented`), not the whole sphere's. Off by default: it lowers
+    /// the noise under the sky with a sun, on the bunny and on the default preset,
+    /// but raises it under the forest map (`bench --noise --ablation`), and no
+    /// preset may get noisier.
+    pub oriented_tables: bool,
 }
 
 impl Default for LightSampling {
@@ -149,6 +155,7 @@ impl Default for LightSampling {
             emitters: true,
             table_corners: true,
             node_pool: NODE_POOL,
+            oriented_tables: false,
         }
     }
 }
@@ -481,12 +488,8 @@ impl Renderer {
             || settings != *old_settings;
         let specular_was_off =
             effective_cache(old_look, old_settings).is_none() || old_look.specular <= 0.0;
-        if (settings.light.sun_split, settings.light.table_corners)
-            != (
-                old_settings.light.sun_split,
-                old_settings.light.table_corners,
-            )
-        {
+        let tables = |l: &LightSampling| (l.sun_split, l.table_corners, l.oriented_tables);
+        if tables(&settings.light) != tables(&old_settings.light) {
             // The table is built with or without the sun split off.
             self.accel.env = None;
         }
@@ -539,10 +542,11 @@ impl Renderer {
             let t = Instant::now();
             let env = &self.scene.environment;
             let light = self.settings.light;
-            self.accel.env = crate::scene::env_sampling::EnvSampler::build_with(
+            self.accel.env = crate::scene::env_sampling::EnvSampler::build_full(
                 env,
                 light.sun_split,
                 light.table_corners,
+                light.oriented_tables,
             );
             self.stats.time("env sampler", t.elapsed().as_secs_f64());
         }

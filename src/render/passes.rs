@@ -161,11 +161,12 @@ impl<'a> Lighting<'a> {
         }
     }
 
-    /// The light sampled from `origin`: the environment's table and sun, and the
-    /// emitters as seen from there.
-    fn lights(&self, origin: Vec3) -> Lights<'a> {
+    /// The light sampled from `origin` above a skin of this `normal`: the
+    /// environment's table for that normal (`EnvSampler::oriented`) and its sun,
+    /// and the emitters as seen from there.
+    fn lights(&self, origin: Vec3, normal: Vec3) -> Lights<'a> {
         Lights {
-            env: self.env,
+            env: self.env.map(|e| e.oriented(normal)),
             emitters: self.emitters.map(|e| (e, origin)),
         }
     }
@@ -559,7 +560,7 @@ impl NodeGather<'_> {
                 shell: &shell,
                 sampler: &self.ctx.settings.sampler,
             },
-            &lighting.lights(origin),
+            &lighting.lights(origin, coat.normal),
             self.n,
             &mut stream,
             points,
@@ -608,7 +609,7 @@ impl NodeGather<'_> {
             let shared = gather_pool_mis(
                 &lobes,
                 &mut streams,
-                &lighting.lights(points[0].0),
+                &lighting.lights(points[0].0, points[0].1.normal),
                 self.n,
                 &mut scratch.pool,
                 |k, d, env| lighting.open_incident(d, points[k].1, env),
@@ -679,7 +680,7 @@ impl HitPoint<'_> {
                 shell: &shell,
                 sampler: &ctx.settings.sampler,
             },
-            &lighting.lights(origin),
+            &lighting.lights(origin, coat.normal),
             n,
             stream,
             scratch,
@@ -711,7 +712,7 @@ impl HitPoint<'_> {
         };
         let lighting = self.lighting;
         let lights = if ctx.settings.light.skin {
-            lighting.lights(origin)
+            lighting.lights(origin, normal)
         } else {
             Lights::default()
         };

@@ -143,9 +143,10 @@ fn term_image(renderer: &Renderer, look: &Look, term: Term) -> Image {
 /// only; independent points), the table read at cell corners too, the sun split
 /// off, the skin's gather sampling the light, emitters sampled by area,
 /// low-discrepancy points (which make the default); then each part left out of
-/// the default, alone; then the default with rays shared between neighbouring
-/// cache nodes (`shading::pool`, not on by default).
-pub fn ablation_steps() -> [(&'static str, LightSampling); 12] {
+/// the default, alone; then the default with tables oriented by the skin's normal
+/// (`EnvSampler::oriented`) and with rays shared between neighbouring cache nodes
+/// (`shading::pool`), neither on by default.
+pub fn ablation_steps() -> [(&'static str, LightSampling); 13] {
     let none = LightSampling {
         sun_split: false,
         skin: false,
@@ -153,6 +154,7 @@ pub fn ablation_steps() -> [(&'static str, LightSampling); 12] {
         emitters: false,
         table_corners: false,
         node_pool: 1,
+        oriented_tables: false,
     };
     let corners = LightSampling {
         table_corners: true,
@@ -205,6 +207,13 @@ pub fn ablation_steps() -> [(&'static str, LightSampling); 12] {
             "all but low discrepancy",
             LightSampling {
                 low_discrepancy: false,
+                ..all
+            },
+        ),
+        (
+            "all + oriented tables",
+            LightSampling {
+                oriented_tables: true,
                 ..all
             },
         ),

@@ -89,6 +89,10 @@ pub struct EnvSampler {
     columns: Vec<f32>,
     /// Density over the unit (u, v) square of each cell.
     density: Vec<f32>,
+    /// Tables of the same light seen from above a surface, one per cell of an
+    /// octahedral grid of normals (empty when not built; None where a normal sees
+    /// no light of the table's): see `oriented`.
+    oriented: Vec<Option<EnvSampler>>,
 }
 
 /// Cells of the table; a 512×256 map is sampled at its own texel size.
@@ -112,6 +116,16 @@ impl EnvSampler {
     /// cells read at their centre and corners (else at the centre alone, kept to
     /// measure what the corners buy).
     pub fn build_with(env: &Environment, split: bool, corners: bool) -> Option<Self> {
+        Self::build_full(env, split, corners, false)
+    }
+
+    /// As `build_with`; `oriented`: also build the tables `oriented` picks from.
+    pub fn build_full(
+        env: &Environment,
+        split: bool,
+        corners: bool,
+        oriented: bool,
+    ) -> Option<Self> {
         if env.is_constant() {
             return None;
         }
@@ -124,7 +138,7 @@ impl EnvSampler {
         } else {
             None
         };
-        Self::from_fn_with(WIDTH, HEIGHT, radiance, sun, corners)
+        Self::from_fn_with(WIDTH, HEIGHT, radiance, sun, corners, oriented)
     }
 
     /// A table of the whole of `radiance`, with no cap split off.
@@ -141,7 +155,18 @@ impl EnvSampler {
         sun: Option<SunCap>,
     ) -> Option<Self> {
         let sun = sun.map(|cap| (cap, cap_share(width, height, &radiance, &cap)));
-        Self::from_fn_with(width, height, radiance, sun, true)
+        Self::from_fn_with(width, height, radiance, sun, true, false)
+    }
+
+    /// As `from_fn_split`, with the oriented tables built too (for tests).
+    pub fn from_fn_oriented(
+        width: usize,
+        height: usize,
+        radiance: impl Fn(Vec3) -> Vec3,
+        sun: Option<SunCap>,
+    ) -> Option<Self> {
+        let sun = sun.map(|cap| (cap, cap_share(width, height, &radiance, &cap)));
+        Self::from_fn_with(width, height, radiance, sun, true, true)
     }
 
     fn from_fn_with(
@@ -150,20 +175,25 @@ impl EnvSampler {
         radiance: impl Fn(Vec3) -> Vec3,
         sun_and_share: Option<(SunCap, f32)>,
         corners: bool,
+        oriented: bool,
     ) -> Option<Self> {
         let sun = sun_and_share.map(|(cap, _)| cap);
         let sun_share = sun_and_share.map_or(0.0, |(_, share)| share);
-        let mut table = Self::table(width, height, corners, |d| {
+        let lum = cell_luminance(width, height, corners, |d| {
             if sun.is_some_and(|s| s.contains(d)) {
                 Vec3::ZERO
             } else {
                 radiance(d)
             }
         });
+        let mut table = Self::table(width, height, &lum, |_| 1.0);
         match (&mut table, sun) {
             (Some(t), _) => {
                 t.sun = sun;
                 t.sun_share = sun_share;
+                if oriented {
+                    t.oriented = oriented_tables(width, height, &lum, sun, sun_share);
+                }
                 table
             }
             // Everything is in the cap: a table that is never sampled (density 0).
@@ -175,6 +205,7 @@ impl EnvSampler {
                 rows: vec![0.0, 1.0],
                 columns: vec![0.0, 1.0],
                 density: vec![0.0],
+                oriented: Vec::new(),
             }),
             (None, None) => None,
         }
@@ -206,51 +237,20 @@ impl EnvSampler {
         self.density.iter().any(|&d| d > 0.0)
     }
 
-    /// A cell's mass is the largest luminance of its centre and four corners times
-    /// its solid angle: a cell that a small bright feature (or the rest beside a
-    /// split cap) lights only in part is still sampled as bright as that part, so
-    /// the table's density is never far below the radiance it stands for. Read at
-    /// the centre alone, such a cell got the dim side's density, and the lobe's
-    /// rays that found its bright part carried weights hundreds of times the
-    /// mean: fireflies, and a heavy tail that made short runs read low.
-    fn table(
-        width: usize,
-        height: usize,
-        corners: bool,
-        radiance: impl Fn(Vec3) -> Vec3,
-    ) -> Option<Self> {
-        let lum = |u: f32, v: f32| {
-            let l = luminance(radiance(uv_to_direction(u, v)));
-            if l.is_finite() {
-                l
-            } else {
-                0.0
-            }
-        };
-        let corner_lum: Vec<f32> = if corners {
-            (0..=height)
-                .flat_map(|y| {
-                    let v = y as f32 / height as f32;
-                    (0..=width).map(move |x| (x as f32 / width as f32, v))
-                })
-                .map(|(u, v)| lum(u.min(1.0 - f32::EPSILON), v))
-                .collect()
-        } else {
-            vec![0.0; (width + 1) * (height + 1)]
-        };
-        let corner = |x: usize, y: usize| corner_lum[y * (width + 1) + x];
+    /// The table of `lum` (`cell_luminance`) times `mask` at each cell's centre:
+    /// each cell's mass is that times its solid angle.
+    fn table(width: usize, height: usize, lum: &[f32], mask: impl Fn(Vec3) -> f32) -> Option<Self> {
         let mut mass = vec![0.0f64; width * height];
         for y in 0..height {
             let v = (y as f32 + 0.5) / height as f32;
             let sin_theta = (PI * v).sin() as f64;
             for x in 0..width {
-                let u = (x as f32 + 0.5) / width as f32;
-                let l = lum(u, v)
-                    .max(corner(x, y))
-                    .max(corner(x + 1, y))
-                    .max(corner(x, y + 1))
-                    .max(corner(x + 1, y + 1));
-                mass[y * width + x] = l as f64 * sin_theta;
+                let l = lum[y * width + x];
+                if l > 0.0 {
+                    let u = (x as f32 + 0.5) / width as f32;
+                    let m = mask(uv_to_direction(u, v));
+                    mass[y * width + x] = (l * m) as f64 * sin_theta;
+                }
             }
         }
         let total: f64 = mass.iter().sum();
@@ -295,7 +295,28 @@ impl EnvSampler {
             rows,
             columns,
             density,
+            oriented: Vec::new(),
         })
+    }
+
+    /// The table for a point above a surface of this normal: the light weighted by
+    /// a clamped cosine about the nearest of the grid's normals, reaching a little
+    /// below its horizon (`HORIZON_REACH`). A point in the fur or on the skin sees
+    /// little from below its skin's tangent plane, so the whole sphere's table
+    /// sends many of its rays where the skin blocks them (a forest's sky, for a
+    /// point on the underside of a fur ball); this one sends them where the point
+    /// can see. Any table is unbiased under the balance heuristic with the lobe's
+    /// own rays, which still cover what the mask leaves out. The whole table when
+    /// none was built, the normal is not finite, or the normal's table is empty.
+    pub fn oriented(&self, normal: Vec3) -> &EnvSampler {
+        if self.oriented.is_empty() || !normal.is_finite() || normal == Vec3::ZERO {
+            return self;
+        }
+        let k = octahedral_cell(normal.normalize());
+        self.oriented
+            .get(k)
+            .and_then(|t| t.as_ref())
+            .unwrap_or(self)
     }
 
     /// A direction and its solid-angle density from (ξ1, ξ2) in [0, 1)².
@@ -419,6 +440,143 @@ pub fn find_sun(width: usize, height: usize, radiance: impl Fn(Vec3) -> Vec3) ->
     SunCap::new(centre, (r_deg + cell_deg).to_radians())
 }
 
+/// Normals per side of the octahedral grid of the oriented tables (its cells are
+/// at most ~20° across).
+pub const ORIENTED_SIDE: usize = 8;
+
+/// How far below a table's horizon its mask reaches, as a cosine: past half the
+/// grid's spacing, so a point whose normal is anywhere in the cell is covered.
+pub const HORIZON_REACH: f32 = 0.5;
+
+/// The share of the whole table every direction keeps (defensive sampling): a
+/// lobe ray that finds light where the mask is low still has the table's
+/// density within 1/FLOOR of the whole sphere's, so its weight stays bounded.
+pub const MASK_FLOOR: f32 = 0.25;
+
+/// The clamped, shifted cosine an oriented table weights the light by.
+pub fn horizon_mask(normal: Vec3, dir: Vec3) -> f32 {
+    MASK_FLOOR
+        + (1.0 - MASK_FLOOR) * ((normal.dot(dir) + HORIZON_REACH) / (1.0 + HORIZON_REACH)).max(0.0)
+}
+
+/// The octahedral map of the unit sphere onto [0, 1]² (upper hemisphere in the
+/// inner diamond, y up).
+fn octahedral_uv(n: Vec3) -> (f32, f32) {
+    let s = n.x.abs() + n.y.abs() + n.z.abs();
+    let (mut x, mut z) = (n.x / s, n.z / s);
+    if n.y < 0.0 {
+        (x, z) = ((1.0 - z.abs()) * x.signum(), (1.0 - x.abs()) * z.signum());
+    }
+    (0.5 * (x + 1.0), 0.5 * (z + 1.0))
+}
+
+/// The unit normal at (u, v) of the octahedral map.
+fn octahedral_normal(u: f32, v: f32) -> Vec3 {
+    let (mut x, mut z) = (2.0 * u - 1.0, 2.0 * v - 1.0);
+    let y = 1.0 - x.abs() - z.abs();
+    if y < 0.0 {
+        (x, z) = ((1.0 - z.abs()) * x.signum(), (1.0 - x.abs()) * z.signum());
+    }
+    Vec3::new(x, y, z).normalize()
+}
+
+/// The grid cell holding a unit normal.
+fn octahedral_cell(n: Vec3) -> usize {
+    let (u, v) = octahedral_uv(n);
+    let side = ORIENTED_SIDE as f32;
+    let i = ((u * side) as usize).min(ORIENTED_SIDE - 1);
+    let j = ((v * side) as usize).min(ORIENTED_SIDE - 1);
+    j * ORIENTED_SIDE + i
+}
+
+/// Every cell's oriented table, at half the table's resolution per axis (each
+/// cell the brightest of the four it covers, so it stays conservative).
+fn oriented_tables(
+    width: usize,
+    height: usize,
+    lum: &[f32],
+    sun: Option<SunCap>,
+    sun_share: f32,
+) -> Vec<Option<EnvSampler>> {
+    let (w2, h2) = ((width / 2).max(1), (height / 2).max(1));
+    let half: Vec<f32> = if (w2, h2) == (width, height) || width % 2 + height % 2 > 0 {
+        lum.to_vec()
+    } else {
+        (0..h2)
+            .flat_map(|y| (0..w2).map(move |x| (x, y)))
+            .map(|(x, y)| {
+                let at = |dx: usize, dy: usize| lum[(2 * y + dy) * width + 2 * x + dx];
+                at(0, 0).max(at(1, 0)).max(at(0, 1)).max(at(1, 1))
+            })
+            .collect()
+    };
+    let (tw, th) = if half.len() == lum.len() {
+        (width, height)
+    } else {
+        (w2, h2)
+    };
+    (0..ORIENTED_SIDE * ORIENTED_SIDE)
+        .map(|k| {
+            let (i, j) = (k % ORIENTED_SIDE, k / ORIENTED_SIDE);
+            let side = ORIENTED_SIDE as f32;
+            let n = octahedral_normal((i as f32 + 0.5) / side, (j as f32 + 0.5) / side);
+            EnvSampler::table(tw, th, &half, |d| horizon_mask(n, d)).map(|mut t| {
+                t.sun = sun;
+                t.sun_share = sun_share;
+                t
+            })
+        })
+        .collect()
+}
+
+/// Each cell's luminance for the table: the largest of its centre and four
+/// corners, so a cell that a small bright feature (or the rest beside a split
+/// cap) lights only in part is still sampled as bright as that part, and the
+/// table's density is never far below the radiance it stands for. Read at the
+/// centre alone (`corners` false, kept to measure what the corners buy), such a
+/// cell got the dim side's density, and the lobe's rays that found its bright
+/// part carried weights hundreds of times the mean: fireflies, and a heavy tail
+/// that made short runs read low.
+fn cell_luminance(
+    width: usize,
+    height: usize,
+    corners: bool,
+    radiance: impl Fn(Vec3) -> Vec3,
+) -> Vec<f32> {
+    let lum = |u: f32, v: f32| {
+        let l = luminance(radiance(uv_to_direction(u, v)));
+        if l.is_finite() {
+            l
+        } else {
+            0.0
+        }
+    };
+    let corner_lum: Vec<f32> = if corners {
+        (0..=height)
+            .flat_map(|y| {
+                let v = y as f32 / height as f32;
+                (0..=width).map(move |x| (x as f32 / width as f32, v))
+            })
+            .map(|(u, v)| lum(u.min(1.0 - f32::EPSILON), v))
+            .collect()
+    } else {
+        vec![0.0; (width + 1) * (height + 1)]
+    };
+    let corner = |x: usize, y: usize| corner_lum[y * (width + 1) + x];
+    (0..height)
+        .flat_map(|y| (0..width).map(move |x| (x, y)))
+        .map(|(x, y)| {
+            let u = (x as f32 + 0.5) / width as f32;
+            let v = (y as f32 + 0.5) / height as f32;
+            lum(u, v)
+                .max(corner(x, y))
+                .max(corner(x + 1, y))
+                .max(corner(x, y + 1))
+                .max(corner(x + 1, y + 1))
+        })
+        .collect()
+}
+
 /// The interval of `cdf` holding ξ and ξ's fraction across it (cells of zero mass
 /// are never returned).
 fn pick(cdf: &[f32], xi: f32) -> (usize, f32) {
@@ -451,12 +609,17 @@ mod tests {
     /// density's shape is checked by the integration test below.
     #[test]
     fn samples_follow_the_density_chi_squared() {
-        let (w, h) = (64usize, 32usize);
-        let s = EnvSampler::from_fn(w, h, sunny).unwrap();
-        let (bu, bv) = (w / 4, h / 4);
+        let s = EnvSampler::from_fn(64, 32, sunny).unwrap();
+        assert_samples_follow_the_density(&s, 4, 3);
+    }
+
+    /// χ² of `s`'s samples against its table, in bins of `bin`×`bin` cells.
+    fn assert_samples_follow_the_density(s: &EnvSampler, bin: usize, seed: u64) {
+        let (w, h) = (s.width, s.height);
+        let (bu, bv) = (w / bin, h / bin);
         let n = 200_000;
         let mut counts = vec![0u32; bu * bv];
-        let mut rng = Rng::new(3);
+        let mut rng = Rng::new(seed);
         let mut mismatched = 0;
         for _ in 0..n {
             let (d, pdf) = s.sample(rng.next_f32(), rng.next_f32());
@@ -467,8 +630,8 @@ mod tests {
                 mismatched += 1;
             }
             let (u, v) = direction_to_uv(d);
-            let x = ((u * w as f32) as usize).min(w - 1) / 4;
-            let y = ((v * h as f32) as usize).min(h - 1) / 4;
+            let x = ((u * w as f32) as usize).min(w - 1) / bin;
+            let y = ((v * h as f32) as usize).min(h - 1) / bin;
             counts[y * bu + x] += 1;
         }
         assert!(
@@ -478,7 +641,7 @@ mod tests {
         let mut expected = vec![0.0f64; bu * bv];
         for y in 0..h {
             for x in 0..w {
-                expected[(y / 4) * bu + x / 4] +=
+                expected[(y / bin) * bu + x / bin] +=
                     s.density[y * w + x] as f64 / (w * h) as f64 * n as f64;
             }
         }
@@ -501,12 +664,87 @@ mod tests {
         assert!(dof > 100 && chi2 < limit, "χ² {chi2} over {dof} bins");
     }
 
+    /// Normals of every kind: up, down, sideways, and between the grid's axes.
+    fn test_normals() -> [Vec3; 5] {
+        [
+            Vec3::Y,
+            Vec3::NEG_Y,
+            Vec3::X,
+            Vec3::new(0.3, -0.5, 0.8).normalize(),
+            Vec3::new(-0.6, 0.2, -0.77).normalize(),
+        ]
+    }
+
+    #[test]
+    fn oriented_tables_follow_their_density_chi_squared() {
+        let s = EnvSampler::from_fn_oriented(64, 32, sunny, None).unwrap();
+        for (i, n) in test_normals().into_iter().enumerate() {
+            let t = s.oriented(n);
+            assert!(!std::ptr::eq(t, &s), "{n}: no oriented table");
+            assert_eq!((t.width, t.height), (32, 16));
+            assert_samples_follow_the_density(t, 2, 11 + i as u64);
+        }
+    }
+
+    /// An oriented table leans towards what its normal faces: against the whole
+    /// sphere's table, its density is higher along the normal than against it,
+    /// and against it keeps about the floor's share (the halved resolution's
+    /// brighter cells move the normalisation a little).
+    #[test]
+    fn oriented_tables_favour_what_the_normal_faces() {
+        let s = EnvSampler::from_fn_oriented(64, 32, sunny, None).unwrap();
+        for n in test_normals() {
+            let t = s.oriented(n);
+            // Read just off the poles, where the lat-long density is 0/0.
+            let off = Vec3::new(0.03, 0.0, 0.02);
+            let lean = |d: Vec3| t.pdf(d) / s.pdf(d);
+            let (front, back) = (lean((n + off).normalize()), lean((off - n).normalize()));
+            assert!(
+                front > 2.0 * back && back > 0.5 * MASK_FLOOR,
+                "{n}: {front} along the normal, {back} against it"
+            );
+        }
+    }
+
+    /// Every normal lands in a grid cell whose own normal is within the cell's
+    /// reach (a cell spans at most ~25° on the octahedral map of 8×8), and the
+    /// map is a bijection: a cell's normal lands back in that cell.
+    #[test]
+    fn octahedral_cells_hold_their_normals() {
+        let mut rng = Rng::new(21);
+        let side = ORIENTED_SIDE as f32;
+        for _ in 0..10_000 {
+            let n = crate::testing::random_unit(&mut rng);
+            let k = octahedral_cell(n);
+            let (i, j) = (k % ORIENTED_SIDE, k / ORIENTED_SIDE);
+            let c = octahedral_normal((i as f32 + 0.5) / side, (j as f32 + 0.5) / side);
+            assert!(n.dot(c) > 30f32.to_radians().cos(), "{n} vs {c}");
+            assert_eq!(octahedral_cell(c), k);
+        }
+        // HORIZON_REACH must cover the farthest a normal lies from its cell's.
+        assert!(HORIZON_REACH >= 30f32.to_radians().sin());
+    }
+
     /// E[L/p] over env samples is ∫L dω: checked against quadrature, with a
     /// tolerance of 5 standard errors of the estimate.
     #[test]
     fn radiance_over_density_integrates_the_environment() {
         let s = EnvSampler::from_fn(128, 64, sunny).unwrap();
-        let mut rng = Rng::new(9);
+        assert_integrates_the_environment(&s, 9);
+    }
+
+    /// With a floor, an oriented table covers every direction, so its L/p still
+    /// integrates the whole environment.
+    #[test]
+    fn oriented_tables_integrate_the_environment() {
+        let s = EnvSampler::from_fn_oriented(128, 64, sunny, None).unwrap();
+        for (i, n) in test_normals().into_iter().enumerate() {
+            assert_integrates_the_environment(s.oriented(n), 40 + i as u64);
+        }
+    }
+
+    fn assert_integrates_the_environment(s: &EnvSampler, seed: u64) {
+        let mut rng = Rng::new(seed);
         let n = 100_000;
         let (mut sum, mut sum2) = (0.0f64, 0.0f64);
         for _ in 0..n {
