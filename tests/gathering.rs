@@ -244,21 +244,12 @@ fn light_sampling_keeps_the_expected_image_near_an_emitter() {
 #[test]
 fn shared_node_rays_keep_the_expected_image_under_a_sun() {
     use furgather::render::{LightSampling, SHARED_NODE_POOL};
-    let mut p = common::preset("sunlit.toml");
-    common::shrink(&mut p, 64, 2);
-    p.file.fur.strands = Some(6000);
-    p.file.render.passes = 2;
+    let p = small_scene("sunlit.toml");
     let pooled = LightSampling {
         node_pool: SHARED_NODE_POOL,
         ..LightSampling::default()
     };
-    let (alone, alone_se2) = mean_and_variance(&p, LightSampling::default());
-    let (shared, shared_se2) = mean_and_variance(&p, pooled);
-    let se = (alone_se2 + shared_se2).sqrt();
-    assert!(
-        (alone - shared).abs() < 5.0 * se,
-        "alone {alone} vs shared {shared} (se of the difference {se})"
-    );
+    assert_same_expectation(&p, pooled, "shared node rays");
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -280,6 +271,29 @@ fn shared_node_rays_keep_the_expected_image_under_a_sun() {
         .all(|(x, y)| x.to_array().map(f32::to_bits) == y.to_array().map(f32::to_bits)));
 }
 
+/// A preset shrunk to 64 px, 6,000 strands and 2 passes, for comparing
+/// expectations over many replicas.
+fn small_scene(name: &str) -> Preset {
+    let mut p = common::preset(name);
+    common::shrink(&mut p, 64, 2);
+    p.file.fur.strands = Some(6000);
+    p.file.render.passes = 2;
+    p
+}
+
+/// The default's image and `light`'s have the same expectation, within 5
+/// standard errors of the difference read off the renders' own spread.
+fn assert_same_expectation(p: &Preset, light: furgather::render::LightSampling, what: &str) {
+    let (default, default_se2) = mean_and_variance(p, Default::default());
+    let (other, other_se2) = mean_and_variance(p, light);
+    let se = (default_se2 + other_se2).sqrt();
+    assert!(
+        (default - other).abs() < 5.0 * se,
+        "{}: default {default} vs {what} {other} (se of the difference {se})",
+        p.file.name
+    );
+}
+
 /// Environment tables oriented by the skin's normal (not on by default) change the
 /// noise, not the expectation: under the sky with a sun, and under the forest
 /// map, whose light they sample worse.
@@ -287,20 +301,10 @@ fn shared_node_rays_keep_the_expected_image_under_a_sun() {
 fn oriented_tables_keep_the_expected_image() {
     use furgather::render::LightSampling;
     for name in ["sunlit.toml", "paper.toml"] {
-        let mut p = common::preset(name);
-        common::shrink(&mut p, 64, 2);
-        p.file.fur.strands = Some(6000);
-        p.file.render.passes = 2;
         let oriented = LightSampling {
             oriented_tables: true,
             ..LightSampling::default()
         };
-        let (whole, whole_se2) = mean_and_variance(&p, LightSampling::default());
-        let (facing, facing_se2) = mean_and_variance(&p, oriented);
-        let se = (whole_se2 + facing_se2).sqrt();
-        assert!(
-            (whole - facing).abs() < 5.0 * se,
-            "{name}: whole-sphere table {whole} vs oriented {facing} (se of the difference {se})"
-        );
+        assert_same_expectation(&small_scene(name), oriented, "oriented tables");
     }
 }

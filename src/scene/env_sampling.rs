@@ -154,19 +154,29 @@ impl EnvSampler {
         radiance: impl Fn(Vec3) -> Vec3,
         sun: Option<SunCap>,
     ) -> Option<Self> {
-        let sun = sun.map(|cap| (cap, cap_share(width, height, &radiance, &cap)));
-        Self::from_fn_with(width, height, radiance, sun, true, false)
+        Self::from_fn_cap(width, height, radiance, sun, false)
     }
 
-    /// As `from_fn_split`, with the oriented tables built too (for tests).
-    pub fn from_fn_oriented(
+    /// As `from_fn_split`, with the oriented tables built too.
+    #[cfg(test)]
+    fn from_fn_oriented(
         width: usize,
         height: usize,
         radiance: impl Fn(Vec3) -> Vec3,
         sun: Option<SunCap>,
     ) -> Option<Self> {
+        Self::from_fn_cap(width, height, radiance, sun, true)
+    }
+
+    fn from_fn_cap(
+        width: usize,
+        height: usize,
+        radiance: impl Fn(Vec3) -> Vec3,
+        sun: Option<SunCap>,
+        oriented: bool,
+    ) -> Option<Self> {
         let sun = sun.map(|cap| (cap, cap_share(width, height, &radiance, &cap)));
-        Self::from_fn_with(width, height, radiance, sun, true, true)
+        Self::from_fn_with(width, height, radiance, sun, true, oriented)
     }
 
     fn from_fn_with(
