@@ -111,7 +111,7 @@ fn emissive_quad_lights_fur_in_a_black_environment() {
 #[test]
 fn kajiya_kay_model_gathers_no_rays() {
     let mut p = furnace_preset("skin");
-    p.file.look.model = "kajiya-kay".into();
+    p.file.look.model = furgather::shading::Model::KajiyaKay;
     p.file.lights = vec![furgather::preset::LightSection {
         direction: [0.0, 1.0, 0.0],
         radiance: [1.0; 3],

@@ -10,7 +10,7 @@ fn small(occlusion: &str, rho: f32) -> Preset {
     let mut p = common::preset("default.toml");
     common::shrink(&mut p, 48, 2);
     p.file.fur.strands = Some(8000);
-    p.file.look.occlusion = occlusion.into();
+    p.file.look.occlusion = furgather::shading::Occlusion::parse(occlusion).unwrap();
     p.file.look.density_rho = rho;
     p.file.render.passes = 1;
     p.validate().unwrap();

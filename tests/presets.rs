@@ -116,7 +116,10 @@ fn aovs_of_the_default_preset_are_in_range() {
 fn sunlit_preset_has_a_small_sun_with_most_of_the_light() {
     let p = common::preset("sunlit.toml");
     let e = &p.file.environment;
-    assert!(e.kind == "sky" && e.sun_angle_deg <= 3.0, "{e:?}");
+    assert!(
+        e.kind == furgather::preset::EnvironmentKind::Sky && e.sun_angle_deg <= 3.0,
+        "{e:?}"
+    );
     let env = p.environment().unwrap();
     let s = glam::Vec3::from(e.sun_direction).normalize();
     let r = (e.sun_angle_deg as f64).to_radians();

@@ -174,7 +174,7 @@ fn skin_bounds_are_built_only_for_frames_whose_gather_rays_meet_the_skin() {
     );
     // Volumetric occlusion never asks the skin; the depth output never gathers.
     let mut volumetric = p.clone();
-    volumetric.file.look.occlusion = "volumetric".into();
+    volumetric.file.look.occlusion = furgather::shading::Occlusion::Volumetric;
     let (_, stats) = common::render(&volumetric, Aov::Beauty);
     assert!(
         stats.secs("skin bounds").is_none(),

@@ -630,7 +630,7 @@ fn dropped_files_open_a_preset_or_replace_skin_fur_and_map_and_bad_ones_change_n
     drop_file(&mut h, assets.join("bunny.glb"));
     assert_eq!(
         h.state().preset.file.skin.shape,
-        "mesh",
+        furgather::preset::SkinShape::Mesh,
         "{}",
         h.state().message
     );
@@ -682,7 +682,8 @@ fn dropped_files_open_a_preset_or_replace_skin_fur_and_map_and_bad_ones_change_n
     drop_file(&mut h, skin_usd);
     let s = &h.state().preset.file.skin;
     assert!(
-        s.shape == "mesh" && s.mesh.as_deref().is_some_and(|m| m.ends_with("skin.usda")),
+        s.shape == furgather::preset::SkinShape::Mesh
+            && s.mesh.as_deref().is_some_and(|m| m.ends_with("skin.usda")),
         "{}",
         h.state().message
     );

@@ -13,7 +13,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
-use crate::preset::{CameraSection, Preset, PresetFile};
+use crate::preset::{CameraSection, EnvironmentKind, Preset, PresetFile, SkinShape};
 use crate::shading::Occlusion;
 pub use bench::bench_beta_change;
 use worker::{Params, Snapshot, Worker};
@@ -451,7 +451,7 @@ impl ViewerApp {
         let f = &mut edited.file;
         let check = match ext.as_str() {
             "glb" | "gltf" => {
-                f.skin.shape = "mesh".into();
+                f.skin.shape = SkinShape::Mesh;
                 f.skin.mesh = Some(rel);
                 edited.skin().map(|_| ())
             }
@@ -473,14 +473,14 @@ impl ViewerApp {
                         .and_then(|skin| edited.fur(skin.as_ref()))
                         .map(|_| ())
                 } else {
-                    f.skin.shape = "mesh".into();
+                    f.skin.shape = SkinShape::Mesh;
                     f.skin.mesh = Some(rel);
                     f.skin.mesh_prim = None;
                     edited.skin().map(|_| ())
                 }
             }
             "exr" | "hdr" => {
-                f.environment.kind = "map".into();
+                f.environment.kind = EnvironmentKind::Map;
                 f.environment.map = Some(rel);
                 edited.environment().map(|_| ())
             }

@@ -2,8 +2,7 @@
 //! nothing else; `ViewerApp::ui_all` posts whatever changed to the worker.
 
 use super::{ViewerApp, PANE_MODES};
-use crate::preset::Preset;
-use crate::shading::Occlusion;
+use crate::preset::{EnvironmentKind, Named, Preset};
 
 /// Open, save, save as, and the unsaved-changes marker.
 pub fn preset_ui(ui: &mut egui::Ui, app: &mut ViewerApp) {
@@ -124,19 +123,17 @@ pub fn look_ui(ui: &mut egui::Ui, preset: &mut Preset) {
     colour_ui(ui, &mut l.hair_color, "k_d hair colour");
     ui.add(egui::Slider::new(&mut l.specular, 0.0..=1.0).text("k_s specular"));
     colour_ui(ui, &mut l.skin_color, "skin colour");
-    egui::ComboBox::from_label("occlusion")
-        .selected_text(l.occlusion.clone())
+    named_ui(ui, "occlusion", &mut l.occlusion);
+    named_ui(ui, "sampler", &mut preset.file.render.sampler);
+}
+
+/// A menu of every value of an enumerated preset field, by its preset name.
+fn named_ui<T: Named>(ui: &mut egui::Ui, label: &str, value: &mut T) {
+    egui::ComboBox::from_label(label)
+        .selected_text(value.name())
         .show_ui(ui, |ui| {
-            for m in Occlusion::ALL {
-                ui.selectable_value(&mut l.occlusion, m.name().to_string(), m.name());
-            }
-        });
-    let r = &mut preset.file.render;
-    egui::ComboBox::from_label("sampler")
-        .selected_text(r.sampler.clone())
-        .show_ui(ui, |ui| {
-            for s in ["uniform", "raised-triangle", "semicircle"] {
-                ui.selectable_value(&mut r.sampler, s.to_string(), s);
+            for &v in T::ALL {
+                ui.selectable_value(value, v, v.name());
             }
         });
 }
@@ -219,7 +216,7 @@ pub fn view_ui(ui: &mut egui::Ui, app: &mut ViewerApp) {
     let f = &mut app.preset.file;
     ui.add(egui::Slider::new(&mut f.render.exposure_stops, -8.0..=8.0).text("exposure stops"));
     let e = &mut f.environment;
-    if e.kind == "map" {
+    if e.kind == EnvironmentKind::Map {
         let maps = sibling_maps(&app.preset);
         let e = &mut app.preset.file.environment;
         let current = e.map.clone().unwrap_or_default();

@@ -5,6 +5,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
+use furgather::preset::Named;
 use furgather::{Error, Preset, Renderer};
 
 use super::common::{apply_size, load_scene, SizeArgs};
@@ -65,7 +66,10 @@ fn compare_models(p: &Preset, models: &str, output: &std::path::Path) -> Result<
         .split(',')
         .map(|m| {
             furgather::shading::Model::parse(m.trim()).ok_or_else(|| {
-                Error::Usage(format!("--models {m}: must be kajiya-kay or cone-shell"))
+                Error::Usage(format!(
+                    "--models {m}: must be one of {}",
+                    furgather::shading::Model::names()
+                ))
             })
         })
         .collect::<Result<_, _>>()?;
@@ -157,7 +161,8 @@ fn compare_modes(p: &Preset, modes: &str, output: &std::path::Path) -> Result<()
         .map(|m| {
             Occlusion::parse(m.trim()).ok_or_else(|| {
                 Error::Usage(format!(
-                    "--modes {m}: must be none, skin, volumetric, combined or true-hair"
+                    "--modes {m}: must be one of {}",
+                    Occlusion::names()
                 ))
             })
         })

@@ -10,6 +10,7 @@ use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use furgather::preset::{Named, SamplerKind};
 use furgather::render::PrimaryMethod;
 use furgather::report::{self, Event, Options};
 use furgather::shading::Occlusion;
@@ -134,24 +135,14 @@ pub fn options(args: &ReportArgs, preset: &Preset, output: &Path) -> Result<Opti
         },
         "on, off",
     )?;
-    o.occlusions = list(
-        "modes",
-        &args.modes,
-        Occlusion::parse,
-        "none, skin, volumetric, combined, true-hair",
-    )?;
+    o.occlusions = list("modes", &args.modes, Occlusion::parse, &Occlusion::names())?;
     // By name among the full set, which carries the preset's raise.
     let all_samplers = o.samplers.clone();
     o.samplers = list(
         "samplers",
         &args.samplers,
-        |x| {
-            all_samplers
-                .iter()
-                .copied()
-                .find(|s| report::study::sampler_name(*s) == x)
-        },
-        "uniform, raised-triangle, semicircle",
+        |x| all_samplers.iter().copied().find(|s| s.kind().name() == x),
+        &SamplerKind::names(),
     )?;
     o.validate()?;
     Ok(o)

@@ -33,7 +33,7 @@ impl Configuration {
             self.primary.name(),
             if self.cache { "on" } else { "off" },
             self.occlusion.name(),
-            sampler_name(self.sampler),
+            self.sampler.kind().name(),
         ]
     }
 
@@ -69,15 +69,6 @@ impl Configuration {
         l.model = crate::shading::Model::ConeShell;
         l.occlusion = self.occlusion;
         l
-    }
-}
-
-/// The sampler's short name, as the CLI takes it.
-pub fn sampler_name(s: Sampler) -> &'static str {
-    match s {
-        Sampler::Uniform => "uniform",
-        Sampler::RaisedTriangle { .. } => "raised-triangle",
-        Sampler::Semicircle => "semicircle",
     }
 }
 

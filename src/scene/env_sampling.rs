@@ -661,17 +661,13 @@ mod tests {
             "masses sum to {}",
             total / n as f64
         );
-        let mut chi2 = 0.0;
-        let mut dof = 0;
-        for (c, e) in counts.iter().zip(&expected) {
-            if *e >= 5.0 {
-                chi2 += (*c as f64 - e).powi(2) / e;
-                dof += 1;
-            }
-        }
-        // χ² with ~128 degrees of freedom: mean dof, sd √(2 dof) ≈ 16; allow 5 sd.
-        let limit = dof as f64 + 5.0 * (2.0 * dof as f64).sqrt();
-        assert!(dof > 100 && chi2 < limit, "χ² {chi2} over {dof} bins");
+        use crate::testing::{chi2, chi2_quantile, z_upper};
+        let counts: Vec<f64> = counts.iter().map(|&c| c as f64).collect();
+        let (stat, dof) = chi2(&counts, &expected);
+        assert!(
+            dof > 100.0 && stat < chi2_quantile(dof, z_upper(1e-4)),
+            "χ² {stat} over {dof} degrees of freedom"
+        );
     }
 
     /// Normals of every kind: up, down, sideways, and between the grid's axes.

@@ -88,10 +88,10 @@ impl Model {
         }
     }
 
+    pub const ALL: [Model; 2] = [Model::ConeShell, Model::KajiyaKay];
+
     pub fn parse(s: &str) -> Option<Self> {
-        [Model::ConeShell, Model::KajiyaKay]
-            .into_iter()
-            .find(|o| o.name() == s)
+        Model::ALL.into_iter().find(|o| o.name() == s)
     }
 }
 

@@ -18,7 +18,48 @@ pub enum Sampler {
 
 pub const TALK_RAISE: f32 = 8.0 / 9.0;
 
+/// Which sampler, without its parameter: what a preset names.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SamplerKind {
+    Uniform,
+    RaisedTriangle,
+    Semicircle,
+}
+
+impl SamplerKind {
+    pub const ALL: [SamplerKind; 3] = [
+        SamplerKind::Uniform,
+        SamplerKind::RaisedTriangle,
+        SamplerKind::Semicircle,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            SamplerKind::Uniform => "uniform",
+            SamplerKind::RaisedTriangle => "raised-triangle",
+            SamplerKind::Semicircle => "semicircle",
+        }
+    }
+
+    /// The sampler of this kind; `raise` is the raised triangle's end density.
+    pub fn with_raise(self, raise: f32) -> Sampler {
+        match self {
+            SamplerKind::Uniform => Sampler::Uniform,
+            SamplerKind::RaisedTriangle => Sampler::RaisedTriangle { raise },
+            SamplerKind::Semicircle => Sampler::Semicircle,
+        }
+    }
+}
+
 impl Sampler {
+    pub fn kind(&self) -> SamplerKind {
+        match self {
+            Sampler::Uniform => SamplerKind::Uniform,
+            Sampler::RaisedTriangle { .. } => SamplerKind::RaisedTriangle,
+            Sampler::Semicircle => SamplerKind::Semicircle,
+        }
+    }
+
     pub fn name(&self) -> String {
         match self {
             Sampler::Uniform => "uniform".into(),
