@@ -100,8 +100,16 @@ impl EnvMap {
         let fx = x - x0;
         let fy = y - y0;
         let w = self.width as i64;
-        let xi0 = (x0 as i64).rem_euclid(w) as usize;
-        let xi1 = (xi0 + 1) % self.width;
+        // x0 lies in [−1, width − 1] for any u in [0, 1): wrap it by comparison
+        // rather than by the two integer divisions of a general remainder, which
+        // stays for anything else (a NaN direction reads texel 0, as before).
+        let xi = x0 as i64;
+        let xi0 = match xi {
+            -1 => self.width - 1,
+            _ if (0..w).contains(&xi) => xi as usize,
+            _ => xi.rem_euclid(w) as usize,
+        };
+        let xi1 = if xi0 + 1 == self.width { 0 } else { xi0 + 1 };
         let yi0 = y0 as usize;
         let yi1 = (yi0 + 1).min(self.height - 1);
         let t = |xi: usize, yi: usize| self.texels[yi * self.width + xi];

@@ -89,6 +89,10 @@ pub struct EnvSampler {
     columns: Vec<f32>,
     /// Density over the unit (u, v) square of each cell.
     density: Vec<f32>,
+    /// Where to start looking in `rows` and in each row of `columns` for ξ in
+    /// each of `GUIDE` equal steps of [0, 1] (`Guide`).
+    row_guide: Guide,
+    column_guides: Vec<Guide>,
     /// Tables of the same light seen from above a surface, one per cell of an
     /// octahedral grid of normals (empty when not built; None where a normal sees
     /// no light of the table's): see `oriented`.
@@ -215,6 +219,8 @@ impl EnvSampler {
                 rows: vec![0.0, 1.0],
                 columns: vec![0.0, 1.0],
                 density: vec![0.0],
+                row_guide: Guide::new(&[0.0, 1.0]),
+                column_guides: vec![Guide::new(&[0.0, 1.0])],
                 oriented: Vec::new(),
             }),
             (None, None) => None,
@@ -297,6 +303,8 @@ impl EnvSampler {
         for y in 0..height {
             columns[y * (width + 1) + width] = 1.0;
         }
+        let row_guide = Guide::new(&rows);
+        let column_guides = columns.chunks(width + 1).map(Guide::new).collect();
         Some(Self {
             sun: None,
             sun_share: 0.0,
@@ -305,6 +313,8 @@ impl EnvSampler {
             rows,
             columns,
             density,
+            row_guide,
+            column_guides,
             oriented: Vec::new(),
         })
     }
@@ -331,9 +341,9 @@ impl EnvSampler {
 
     /// A direction and its solid-angle density from (ξ1, ξ2) in [0, 1)².
     pub fn sample(&self, xi1: f32, xi2: f32) -> (Vec3, f32) {
-        let (y, fy) = pick(&self.rows, xi1);
+        let (y, fy) = pick(&self.rows, &self.row_guide, xi1);
         let cdf = &self.columns[y * (self.width + 1)..(y + 1) * (self.width + 1)];
-        let (x, fx) = pick(cdf, xi2);
+        let (x, fx) = pick(cdf, &self.column_guides[y], xi2);
         let u = (x as f32 + fx) / self.width as f32;
         let v = (y as f32 + fy) / self.height as f32;
         let dir = uv_to_direction(u.min(1.0 - f32::EPSILON), v);
@@ -587,12 +597,53 @@ fn cell_luminance(
         .collect()
 }
 
+/// Steps of [0, 1] a `Guide` indexes.
+const GUIDE: usize = 64;
+
+/// A guide table for inverting a CDF (the indexed search of Chen and Asau): for
+/// each step k/GUIDE of ξ, how many CDF entries are ≤ k/GUIDE. The count for any
+/// ξ in step k lies between the step's two ends, so a search of that narrow
+/// range finds what a search of the whole CDF finds, in a few steps and one
+/// cache line rather than ~10 unpredictable halvings over kilobytes (a profile
+/// of `paper.toml` had the whole-CDF search at a quarter of the render's time).
+#[derive(Clone, Debug, PartialEq)]
+struct Guide {
+    counts: [u32; GUIDE + 1],
+}
+
+impl Guide {
+    fn new(cdf: &[f32]) -> Self {
+        let mut counts = [0u32; GUIDE + 1];
+        for (k, c) in counts.iter_mut().enumerate() {
+            let x = k as f32 / GUIDE as f32;
+            *c = cdf.partition_point(|&v| v <= x) as u32;
+        }
+        Self { counts }
+    }
+
+    /// How many entries of `cdf` are ≤ ξ: `cdf.partition_point(|&c| c <= ξ)`.
+    #[inline]
+    fn count(&self, cdf: &[f32], xi: f32) -> usize {
+        let k = ((xi * GUIDE as f32) as usize).min(GUIDE - 1);
+        let (mut lo, mut hi) = (self.counts[k] as usize, self.counts[k + 1] as usize);
+        // The step's ends were rounded to f32 as ξ·GUIDE was: widen the range
+        // until it provably holds the answer (entries below it ≤ ξ, above it > ξ).
+        while lo > 0 && cdf[lo - 1] > xi {
+            lo -= 1;
+        }
+        while hi < cdf.len() && cdf[hi] <= xi {
+            hi += 1;
+        }
+        lo + cdf[lo..hi].partition_point(|&c| c <= xi)
+    }
+}
+
 /// The interval of `cdf` holding ξ and ξ's fraction across it (cells of zero mass
 /// are never returned).
-fn pick(cdf: &[f32], xi: f32) -> (usize, f32) {
+fn pick(cdf: &[f32], guide: &Guide, xi: f32) -> (usize, f32) {
     let n = cdf.len() - 1;
     // First index whose CDF exceeds ξ, less one.
-    let i = cdf.partition_point(|&c| c <= xi).clamp(1, n) - 1;
+    let i = guide.count(cdf, xi).clamp(1, n) - 1;
     let (lo, hi) = (cdf[i], cdf[i + 1]);
     let f = if hi > lo { (xi - lo) / (hi - lo) } else { 0.5 };
     (i, f.clamp(0.0, 1.0))
@@ -668,6 +719,59 @@ mod tests {
             dof > 100.0 && stat < chi2_quantile(dof, z_upper(1e-4)),
             "χ² {stat} over {dof} degrees of freedom"
         );
+    }
+
+    /// The guide table's search finds exactly what a search of the whole CDF
+    /// finds, for CDFs with flat runs (empty cells), steep steps, ξ on and next to
+    /// entries and step ends, and ξ outside [0, 1).
+    #[test]
+    fn guided_search_equals_the_whole_search() {
+        let mut rng = Rng::new(17);
+        for case in 0..200 {
+            let n = 1 + case % 37 + (case % 5) * 100;
+            let mut mass: Vec<f32> = (0..n)
+                .map(|_| {
+                    let r = rng.next_f32();
+                    if r < 0.3 {
+                        0.0
+                    } else {
+                        r.powi(8)
+                    }
+                })
+                .collect();
+            if mass.iter().all(|&m| m == 0.0) {
+                mass[0] = 1.0;
+            }
+            let total: f32 = mass.iter().sum();
+            let mut cdf = vec![0.0f32];
+            let mut acc = 0.0f32;
+            for m in &mass {
+                acc += m / total;
+                cdf.push(acc.min(1.0));
+            }
+            *cdf.last_mut().unwrap() = 1.0;
+            let guide = Guide::new(&cdf);
+            let mut xis: Vec<f32> = (0..500).map(|_| rng.next_f32()).collect();
+            for &c in &cdf {
+                xis.extend([
+                    c,
+                    f32::from_bits(c.to_bits().saturating_sub(1)),
+                    c.next_up(),
+                ]);
+            }
+            for k in 0..=GUIDE {
+                let x = k as f32 / GUIDE as f32;
+                xis.extend([x, x.next_up(), x.next_down()]);
+            }
+            xis.extend([-0.1, 0.0, 1.0, 1.5, 1.0 - f32::EPSILON]);
+            for xi in xis {
+                assert_eq!(
+                    guide.count(&cdf, xi),
+                    cdf.partition_point(|&c| c <= xi),
+                    "case {case}, ξ {xi}"
+                );
+            }
+        }
     }
 
     /// Normals of every kind: up, down, sideways, and between the grid's axes.
