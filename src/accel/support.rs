@@ -16,6 +16,8 @@
 
 use glam::Vec3;
 
+use crate::scene::octahedral;
+
 /// Vertices per leaf box of the support search.
 const LEAF: usize = 16;
 
@@ -131,29 +133,15 @@ fn bounds(points: &[Vec3]) -> (Vec3, Vec3) {
         })
 }
 
-/// Octahedral cell of a direction (any length but zero).
+/// Octahedral cell of a direction (any length but zero) in the plane table.
 #[inline]
 fn cell_of(n: Vec3) -> usize {
-    let l1 = n.x.abs() + n.y.abs() + n.z.abs();
-    let (mut u, mut v) = (n.x / l1, n.y / l1);
-    if n.z < 0.0 {
-        (u, v) = ((1.0 - v.abs()).copysign(u), (1.0 - u.abs()).copysign(v));
-    }
-    let at = |w: f32| (((w + 1.0) * 0.5 * CELLS as f32) as usize).min(CELLS - 1);
-    at(v) * CELLS + at(u)
+    octahedral::cell_of(n, CELLS)
 }
 
-/// The unit direction at a cell's centre.
+/// The unit direction at a plane-table cell's centre.
 fn cell_direction(cell: usize) -> Vec3 {
-    let at = |i: usize| (i as f32 + 0.5) / CELLS as f32 * 2.0 - 1.0;
-    let (u, v) = (at(cell % CELLS), at(cell / CELLS));
-    let z = 1.0 - u.abs() - v.abs();
-    let (x, y) = if z < 0.0 {
-        ((1.0 - v.abs()).copysign(u), (1.0 - u.abs()).copysign(v))
-    } else {
-        (u, v)
-    };
-    Vec3::new(x, y, z).normalize()
+    octahedral::cell_direction(cell, CELLS)
 }
 
 /// A half-space holding the whole skin: normal·x ≤ offset for every skin point.

@@ -20,6 +20,7 @@ use std::f32::consts::PI;
 use glam::Vec3;
 
 use super::env::{direction_to_uv, uv_to_direction, Environment};
+use super::octahedral;
 
 /// A cap of directions about `direction` sampled on its own (a sun).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -200,7 +201,7 @@ impl EnvSampler {
                 radiance(d)
             }
         });
-        let mut table = Self::table(width, height, &lum, |_| 1.0);
+        let mut table = Self::table(width, height, &lum, None);
         match (&mut table, sun) {
             (Some(t), _) => {
                 t.sun = sun;
@@ -253,20 +254,21 @@ impl EnvSampler {
         self.density.iter().any(|&d| d > 0.0)
     }
 
-    /// The table of `lum` (`cell_luminance`) times `mask` at each cell's centre:
-    /// each cell's mass is that times its solid angle.
-    fn table(width: usize, height: usize, lum: &[f32], mask: impl Fn(Vec3) -> f32) -> Option<Self> {
+    /// The table of `lum` (`cell_luminance`), times `horizon_mask` about `normal`
+    /// at each cell's centre when one is given: each cell's mass is that times its
+    /// solid angle.
+    fn table(width: usize, height: usize, lum: &[f32], normal: Option<Vec3>) -> Option<Self> {
         let mut mass = vec![0.0f64; width * height];
         for y in 0..height {
             let v = (y as f32 + 0.5) / height as f32;
             let sin_theta = (PI * v).sin() as f64;
             for x in 0..width {
-                let l = lum[y * width + x];
-                if l > 0.0 {
+                let mut l = lum[y * width + x];
+                if let Some(n) = normal.filter(|_| l > 0.0) {
                     let u = (x as f32 + 0.5) / width as f32;
-                    let m = mask(uv_to_direction(u, v));
-                    mass[y * width + x] = (l * m) as f64 * sin_theta;
+                    l *= horizon_mask(n, uv_to_direction(u, v));
                 }
+                mass[y * width + x] = l as f64 * sin_theta;
             }
         }
         let total: f64 = mass.iter().sum();
@@ -332,7 +334,7 @@ impl EnvSampler {
         if self.oriented.is_empty() || !normal.is_finite() || normal == Vec3::ZERO {
             return self;
         }
-        let k = octahedral_cell(normal.normalize());
+        let k = octahedral::cell_of(normal, ORIENTED_SIDE);
         self.oriented
             .get(k)
             .and_then(|t| t.as_ref())
@@ -460,8 +462,8 @@ pub fn find_sun(width: usize, height: usize, radiance: impl Fn(Vec3) -> Vec3) ->
     SunCap::new(centre, (r_deg + cell_deg).to_radians())
 }
 
-/// Normals per side of the octahedral grid of the oriented tables (its cells are
-/// at most ~20° across).
+/// Normals per side of the octahedral grid of the oriented tables (every normal
+/// lies within 30° of its cell's).
 pub const ORIENTED_SIDE: usize = 8;
 
 /// How far below a table's horizon its mask reaches, as a cosine: past half the
@@ -479,36 +481,6 @@ pub fn horizon_mask(normal: Vec3, dir: Vec3) -> f32 {
         + (1.0 - MASK_FLOOR) * ((normal.dot(dir) + HORIZON_REACH) / (1.0 + HORIZON_REACH)).max(0.0)
 }
 
-/// The octahedral map of the unit sphere onto [0, 1]² (upper hemisphere in the
-/// inner diamond, y up).
-fn octahedral_uv(n: Vec3) -> (f32, f32) {
-    let s = n.x.abs() + n.y.abs() + n.z.abs();
-    let (mut x, mut z) = (n.x / s, n.z / s);
-    if n.y < 0.0 {
-        (x, z) = ((1.0 - z.abs()) * x.signum(), (1.0 - x.abs()) * z.signum());
-    }
-    (0.5 * (x + 1.0), 0.5 * (z + 1.0))
-}
-
-/// The unit normal at (u, v) of the octahedral map.
-fn octahedral_normal(u: f32, v: f32) -> Vec3 {
-    let (mut x, mut z) = (2.0 * u - 1.0, 2.0 * v - 1.0);
-    let y = 1.0 - x.abs() - z.abs();
-    if y < 0.0 {
-        (x, z) = ((1.0 - z.abs()) * x.signum(), (1.0 - x.abs()) * z.signum());
-    }
-    Vec3::new(x, y, z).normalize()
-}
-
-/// The grid cell holding a unit normal.
-fn octahedral_cell(n: Vec3) -> usize {
-    let (u, v) = octahedral_uv(n);
-    let side = ORIENTED_SIDE as f32;
-    let i = ((u * side) as usize).min(ORIENTED_SIDE - 1);
-    let j = ((v * side) as usize).min(ORIENTED_SIDE - 1);
-    j * ORIENTED_SIDE + i
-}
-
 /// Every cell's oriented table, at half the table's resolution per axis (each
 /// cell the brightest of the four it covers, so it stays conservative).
 fn oriented_tables(
@@ -518,29 +490,28 @@ fn oriented_tables(
     sun: Option<SunCap>,
     sun_share: f32,
 ) -> Vec<Option<EnvSampler>> {
-    let (w2, h2) = ((width / 2).max(1), (height / 2).max(1));
-    let half: Vec<f32> = if (w2, h2) == (width, height) || width % 2 + height % 2 > 0 {
-        lum.to_vec()
+    // An odd side cannot be halved: such a (test-sized) table keeps its cells.
+    let halve = width.is_multiple_of(2) && height.is_multiple_of(2);
+    let (tw, th) = if halve {
+        (width / 2, height / 2)
     } else {
-        (0..h2)
-            .flat_map(|y| (0..w2).map(move |x| (x, y)))
+        (width, height)
+    };
+    let half: Vec<f32> = if halve {
+        (0..th)
+            .flat_map(|y| (0..tw).map(move |x| (x, y)))
             .map(|(x, y)| {
                 let at = |dx: usize, dy: usize| lum[(2 * y + dy) * width + 2 * x + dx];
                 at(0, 0).max(at(1, 0)).max(at(0, 1)).max(at(1, 1))
             })
             .collect()
-    };
-    let (tw, th) = if half.len() == lum.len() {
-        (width, height)
     } else {
-        (w2, h2)
+        lum.to_vec()
     };
     (0..ORIENTED_SIDE * ORIENTED_SIDE)
         .map(|k| {
-            let (i, j) = (k % ORIENTED_SIDE, k / ORIENTED_SIDE);
-            let side = ORIENTED_SIDE as f32;
-            let n = octahedral_normal((i as f32 + 0.5) / side, (j as f32 + 0.5) / side);
-            EnvSampler::table(tw, th, &half, |d| horizon_mask(n, d)).map(|mut t| {
+            let n = octahedral::cell_direction(k, ORIENTED_SIDE);
+            EnvSampler::table(tw, th, &half, Some(n)).map(|mut t| {
                 t.sun = sun;
                 t.sun_share = sun_share;
                 t
@@ -816,22 +787,17 @@ mod tests {
         }
     }
 
-    /// Every normal lands in a grid cell whose own normal is within the cell's
-    /// reach (a cell spans at most ~25° on the octahedral map of 8×8), and the
-    /// map is a bijection: a cell's normal lands back in that cell.
+    /// Every normal lies within 30° of its grid cell's own normal (cells of an 8×8
+    /// octahedral grid), which the mask's reach below the horizon covers.
     #[test]
-    fn octahedral_cells_hold_their_normals() {
+    fn oriented_grid_cells_hold_their_normals() {
         let mut rng = Rng::new(21);
-        let side = ORIENTED_SIDE as f32;
         for _ in 0..10_000 {
             let n = crate::testing::random_unit(&mut rng);
-            let k = octahedral_cell(n);
-            let (i, j) = (k % ORIENTED_SIDE, k / ORIENTED_SIDE);
-            let c = octahedral_normal((i as f32 + 0.5) / side, (j as f32 + 0.5) / side);
+            let c =
+                octahedral::cell_direction(octahedral::cell_of(n, ORIENTED_SIDE), ORIENTED_SIDE);
             assert!(n.dot(c) > 30f32.to_radians().cos(), "{n} vs {c}");
-            assert_eq!(octahedral_cell(c), k);
         }
-        // HORIZON_REACH must cover the farthest a normal lies from its cell's.
         assert!(HORIZON_REACH >= 30f32.to_radians().sin());
     }
 

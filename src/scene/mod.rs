@@ -9,6 +9,7 @@ pub mod env_sampling;
 pub mod fur;
 pub mod hair_file;
 pub mod mesh;
+pub mod octahedral;
 pub mod usd;
 
 use glam::Vec3;
