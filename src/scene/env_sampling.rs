@@ -1,11 +1,21 @@
 //! Importance sampling of the environment (MODEL.md §2, light sampling): a
-//! piecewise-constant density over the lat-long square, each cell's mass its
+//! piecewise-bilinear density over the lat-long square, each cell's mass its
 //! luminance times its solid angle, so a small bright sun is found by a few rays
 //! that the cone-shell alone would almost never send its way.
 //!
-//! The table is built from `Environment::radiance` at cell centres, in world space
-//! (rotation and intensity included), so any environment kind works; the density
-//! it defines is exact for its own samples whatever the map's resolution.
+//! The table is built from `Environment::radiance` at cell corners and centres, in
+//! the map's own frame (intensity included, the rotation applied to its samples),
+//! so any environment kind works; the density it defines is exact for its own
+//! samples whatever the map's resolution. A map is looked up bilinearly between
+//! texel centres, so its luminance is bilinear on every cell of a grid twice the
+//! map's resolution, and a cell's density is bilinear between its four corners'
+//! luminance: there the density is the luminance itself, up to the variation of
+//! sin θ across a cell, and a sample's L/p is the same everywhere (a table of flat
+//! cells left L/p varying across each cell by as much as neighbouring texels
+//! differ, which was a third of a forest map's gather variance). A cell whose
+//! centre is brighter than its corners say (the sky's gradient, a feature smaller
+//! than a cell) or that a sun cap cuts is flat at the brightest of its five points,
+//! so no direction's density falls below its luminance.
 //!
 //! A compact bright region (a sun: the sky's disc, or a map's few cells that hold
 //! a large share of its energy) is split off as a [`SunCap`]: the light arriving
@@ -19,7 +29,7 @@ use std::f32::consts::PI;
 
 use glam::Vec3;
 
-use super::env::{direction_to_uv, uv_to_direction, Environment};
+use super::env::{direction_to_uv, uv_to_direction, EnvKind, Environment};
 use super::octahedral;
 
 /// A cap of directions about `direction` sampled on its own (a sun).
@@ -82,14 +92,24 @@ pub struct EnvSampler {
     /// The share of the environment's light (luminance over the sphere) inside
     /// the cap.
     sun_share: f32,
+    /// Where the cells lie on the lat-long square.
+    grid: Grid,
+    /// Columns of cells (`grid.cells().0`).
     width: usize,
-    height: usize,
     /// Row CDF (height + 1 entries, from 0 to 1).
     rows: Vec<f32>,
     /// Per-row column CDFs (width + 1 entries each).
     columns: Vec<f32>,
-    /// Density over the unit (u, v) square of each cell.
-    density: Vec<f32>,
+    /// Per cell: its corners' luminance (top left, top right, bottom left,
+    /// bottom right) in 255ths of the brightest, which shape its density
+    /// bilinearly; the density's level is the cell's probability, read off the
+    /// CDFs. Four bytes a cell keep the table about as large as one of flat
+    /// cells (a sample's or a density's time is mostly the wait for its cell).
+    shapes: Vec<[u8; 4]>,
+    /// Per row: its probability over its area on the lat-long square.
+    row_density: Vec<f32>,
+    /// The environment's rotation about +Y: the table lies in the map's frame.
+    turn: Turn,
     /// Where to start looking in `rows` and in each row of `columns` for ξ in
     /// each of `GUIDE` equal steps of [0, 1] (`Guide`).
     row_guide: Guide,
@@ -100,12 +120,171 @@ pub struct EnvSampler {
     oriented: Vec<Option<EnvSampler>>,
 }
 
-/// Cells of the table; a 512×256 map is sampled at its own texel size.
+/// Cells of the grid that looks for a map's sun and measures its share.
 const WIDTH: usize = 512;
 const HEIGHT: usize = 256;
 
 fn luminance(c: Vec3) -> f32 {
     (0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z).max(0.0)
+}
+
+/// The most cells across a map's table.
+const TABLE_WIDTH: usize = 2048;
+
+/// A rotation about +Y, as `Environment::rotation_rad` turns the map.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Turn {
+    sin: f32,
+    cos: f32,
+}
+
+impl Turn {
+    const NONE: Self = Self { sin: 0.0, cos: 1.0 };
+
+    fn new(rad: f32) -> Self {
+        if rad == 0.0 {
+            return Self::NONE;
+        }
+        let (sin, cos) = rad.sin_cos();
+        Self { sin, cos }
+    }
+
+    /// The map's frame to the world's (`Environment::sun_cap`'s turn).
+    #[inline]
+    fn to_world(self, d: Vec3) -> Vec3 {
+        if self == Self::NONE {
+            return d;
+        }
+        Vec3::new(
+            self.cos * d.x + self.sin * d.z,
+            d.y,
+            -self.sin * d.x + self.cos * d.z,
+        )
+    }
+
+    /// The world's frame to the map's.
+    #[inline]
+    fn to_map(self, d: Vec3) -> Vec3 {
+        if self == Self::NONE {
+            return d;
+        }
+        Vec3::new(
+            self.cos * d.x - self.sin * d.z,
+            d.y,
+            self.sin * d.x + self.cos * d.z,
+        )
+    }
+}
+
+/// The cells of a table on the lat-long square. `Even`: `width` × `height`
+/// equal cells from u = 0 and v = 0. `Texels`: the patches between the texel
+/// centres of a `width` × `height` map, on which its bilinear lookup is
+/// bilinear: `width` columns from u = −½/width (the first wraps across u = 0)
+/// and `height` + 1 rows, the first and last half a texel high (where the
+/// lookup clamps to the edge rows, constant along v).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Grid {
+    width: usize,
+    height: usize,
+    texels: bool,
+    /// 1/width and 1/height, which every sample and density lookup scale by.
+    inv_width: f32,
+    inv_height: f32,
+}
+
+impl Grid {
+    fn even(width: usize, height: usize) -> Self {
+        Self::new(width, height, false)
+    }
+
+    fn texels(width: usize, height: usize) -> Self {
+        Self::new(width, height, true)
+    }
+
+    fn new(width: usize, height: usize, texels: bool) -> Self {
+        let (width, height) = (width.max(1), height.max(1));
+        Self {
+            width,
+            height,
+            texels,
+            inv_width: 1.0 / width as f32,
+            inv_height: 1.0 / height as f32,
+        }
+    }
+
+    /// The table's grid for an environment: a map's own texel patches (up to
+    /// `TABLE_WIDTH` texels across; a wider map gets even cells, on which its
+    /// lookup is only nearly bilinear), even cells for a sky.
+    fn for_env(env: &Environment) -> Self {
+        match &env.kind {
+            EnvKind::Map(m) if m.width <= TABLE_WIDTH => Self::texels(m.width, m.height),
+            EnvKind::Map(m) => Self::even(TABLE_WIDTH, TABLE_WIDTH * m.height / m.width.max(1)),
+            _ => Self::even(WIDTH, HEIGHT),
+        }
+    }
+
+    /// Columns and rows of cells.
+    fn cells(self) -> (usize, usize) {
+        (self.width, self.height + self.texels as usize)
+    }
+
+    /// u of column boundary x (0 ≤ x ≤ columns), unwrapped.
+    #[inline]
+    fn column_u(self, x: f32) -> f32 {
+        if self.texels {
+            (x - 0.5) * self.inv_width
+        } else {
+            x * self.inv_width
+        }
+    }
+
+    /// v of row boundary y (0 ≤ y ≤ rows).
+    #[inline]
+    fn row_v(self, y: usize) -> f32 {
+        if self.texels {
+            ((y as f32 - 0.5) * self.inv_height).clamp(0.0, 1.0)
+        } else {
+            y as f32 * self.inv_height
+        }
+    }
+
+    /// (u, v) ∈ [0, 1)² × [0, 1] at (fx, fy) across cell (x, y).
+    #[inline]
+    fn uv(self, x: usize, y: usize, fx: f32, fy: f32) -> (f32, f32) {
+        let u = self.column_u(x as f32 + fx);
+        let u = if u < 0.0 { u + 1.0 } else { u };
+        let (v0, v1) = (self.row_v(y), self.row_v(y + 1));
+        (u.min(1.0 - f32::EPSILON), (v0 + (v1 - v0) * fy).min(1.0))
+    }
+
+    /// The cell holding (u, v) and the fractions across it.
+    #[inline]
+    fn locate(self, u: f32, v: f32) -> (usize, usize, f32, f32) {
+        let (columns, rows) = self.cells();
+        let (w, h) = (self.width as f32, self.height as f32);
+        let (su, sv) = if self.texels {
+            let su = u * w + 0.5;
+            (if su >= w { su - w } else { su }, v * h + 0.5)
+        } else {
+            (u * w, v * h)
+        };
+        let x = (su.max(0.0) as usize).min(columns - 1);
+        let y = (sv.max(0.0) as usize).min(rows - 1);
+        let fx = (su - x as f32).clamp(0.0, 1.0);
+        // A texel grid's first and last rows are half a texel high.
+        let fy = match (self.texels, y) {
+            (true, 0) => 2.0 * (sv - 0.5),
+            (true, y) if y == self.height => 2.0 * (sv - h),
+            _ => sv - y as f32,
+        };
+        (x, y, fx, fy.clamp(0.0, 1.0))
+    }
+
+    /// The cell's area on the lat-long square.
+    fn area(self, y: usize) -> f64 {
+        let (columns, _) = self.cells();
+        (self.row_v(y + 1) - self.row_v(y)) as f64 / columns as f64
+    }
 }
 
 impl EnvSampler {
@@ -143,7 +322,8 @@ impl EnvSampler {
         } else {
             None
         };
-        Self::from_fn_with(WIDTH, HEIGHT, radiance, sun, corners, oriented)
+        let turn = Turn::new(env.rotation_rad);
+        Self::from_fn_with(Grid::for_env(env), radiance, sun, corners, oriented, turn)
     }
 
     /// A table of the whole of `radiance`, with no cap split off.
@@ -181,33 +361,42 @@ impl EnvSampler {
         oriented: bool,
     ) -> Option<Self> {
         let sun = sun.map(|cap| (cap, cap_share(width, height, &radiance, &cap)));
-        Self::from_fn_with(width, height, radiance, sun, true, oriented)
+        let grid = Grid::even(width, height);
+        Self::from_fn_with(grid, radiance, sun, true, oriented, Turn::NONE)
     }
 
+    /// `radiance` and the cap are the world's; the table is built in the map's
+    /// frame, which `turn` takes to the world's.
     fn from_fn_with(
-        width: usize,
-        height: usize,
+        grid: Grid,
         radiance: impl Fn(Vec3) -> Vec3,
         sun_and_share: Option<(SunCap, f32)>,
         corners: bool,
         oriented: bool,
+        turn: Turn,
     ) -> Option<Self> {
         let sun = sun_and_share.map(|(cap, _)| cap);
         let sun_share = sun_and_share.map_or(0.0, |(_, share)| share);
-        let lum = cell_luminance(width, height, corners, |d| {
-            if sun.is_some_and(|s| s.contains(d)) {
-                Vec3::ZERO
-            } else {
-                radiance(d)
-            }
-        });
-        let mut table = Self::table(width, height, &lum, None);
+        let seen = |d: Vec3| {
+            let world = turn.to_world(d);
+            let in_cap = sun.is_some_and(|s| s.contains(world));
+            (if in_cap { Vec3::ZERO } else { radiance(world) }, in_cap)
+        };
+        let lum = CellLuminance::new(grid, corners, seen);
+        let mut table = Self::table(&lum, None, turn);
         match (&mut table, sun) {
             (Some(t), _) => {
                 t.sun = sun;
                 t.sun_share = sun_share;
                 if oriented {
-                    t.oriented = oriented_tables(width, height, &lum, sun, sun_share);
+                    // Halved from even cells, whatever the table's own grid.
+                    let even = match grid {
+                        Grid { texels: false, .. } => lum,
+                        Grid { texels: true, .. } => {
+                            CellLuminance::new(Grid::even(WIDTH, HEIGHT), corners, seen)
+                        }
+                    };
+                    t.oriented = oriented_tables(&even, sun, sun_share, turn);
                 }
                 table
             }
@@ -215,11 +404,13 @@ impl EnvSampler {
             (None, Some(sun)) => Some(Self {
                 sun: Some(sun),
                 sun_share,
+                grid: Grid::even(1, 1),
                 width: 1,
-                height: 1,
                 rows: vec![0.0, 1.0],
                 columns: vec![0.0, 1.0],
-                density: vec![0.0],
+                shapes: vec![[0; 4]],
+                row_density: vec![0.0],
+                turn,
                 row_guide: Guide::new(&[0.0, 1.0]),
                 column_guides: vec![Guide::new(&[0.0, 1.0])],
                 oriented: Vec::new(),
@@ -251,24 +442,28 @@ impl EnvSampler {
     /// False when the table holds no light (all of it is in the cap): its
     /// strategy is then left out.
     pub fn has_table(&self) -> bool {
-        self.density.iter().any(|&d| d > 0.0)
+        self.row_density.iter().any(|&d| d > 0.0)
     }
 
-    /// The table of `lum` (`cell_luminance`), times `horizon_mask` about `normal`
-    /// at each cell's centre when one is given: each cell's mass is that times its
-    /// solid angle.
-    fn table(width: usize, height: usize, lum: &[f32], normal: Option<Vec3>) -> Option<Self> {
+    /// The table of `lum`'s cells, each flat cell's value times `horizon_mask`
+    /// about `normal` at its centre when one is given: each cell's mass is its
+    /// mean corner value times its solid angle (sin θ at its centre).
+    fn table(lum: &CellLuminance, normal: Option<Vec3>, turn: Turn) -> Option<Self> {
+        let grid = lum.grid;
+        let (width, height) = grid.cells();
         let mut mass = vec![0.0f64; width * height];
+        let mut floor = lum.floor.clone();
         for y in 0..height {
-            let v = (y as f32 + 0.5) / height as f32;
+            let (_, v) = grid.uv(0, y, 0.5, 0.5);
             let sin_theta = (PI * v).sin() as f64;
             for x in 0..width {
-                let mut l = lum[y * width + x];
-                if let Some(n) = normal.filter(|_| l > 0.0) {
-                    let u = (x as f32 + 0.5) / width as f32;
-                    l *= horizon_mask(n, uv_to_direction(u, v));
+                let c = y * width + x;
+                if let Some(n) = normal.filter(|_| floor[c] > 0.0) {
+                    let (u, v) = grid.uv(x, y, 0.5, 0.5);
+                    floor[c] *= horizon_mask(n, uv_to_direction(u, v));
                 }
-                mass[y * width + x] = l as f64 * sin_theta;
+                let mean = lum.corners(x, y, floor[c]).iter().sum::<f64>() / 4.0;
+                mass[c] = mean * sin_theta * grid.area(y);
             }
         }
         let total: f64 = mass.iter().sum();
@@ -277,7 +472,7 @@ impl EnvSampler {
         }
         let mut rows = Vec::with_capacity(height + 1);
         let mut columns = Vec::with_capacity(height * (width + 1));
-        let mut density = Vec::with_capacity(width * height);
+        let mut shapes = Vec::with_capacity(width * height);
         let mut acc_rows = 0.0f64;
         rows.push(0.0);
         for y in 0..height {
@@ -287,7 +482,7 @@ impl EnvSampler {
             rows.push((acc_rows / total) as f32);
             let mut acc = 0.0f64;
             columns.push(0.0);
-            for &m in row {
+            for (x, &m) in row.iter().enumerate() {
                 acc += m;
                 // An empty row is never picked; give it a flat CDF all the same.
                 columns.push(if row_total > 0.0 {
@@ -295,7 +490,13 @@ impl EnvSampler {
                 } else {
                     0.0
                 });
-                density.push((m / total * (width * height) as f64) as f32);
+                let corners = lum.corners(x, y, floor[y * width + x]);
+                let brightest = corners.into_iter().fold(0.0f64, f64::max);
+                shapes.push(if brightest > 0.0 {
+                    corners.map(|c| encode_shape(c / brightest))
+                } else {
+                    [0; 4]
+                });
             }
         }
         // Rounding must not leave the last entries short of 1.
@@ -305,16 +506,21 @@ impl EnvSampler {
         for y in 0..height {
             columns[y * (width + 1) + width] = 1.0;
         }
+        let row_density = (0..height)
+            .map(|y| ((rows[y + 1] - rows[y]) as f64 / grid.area(y)) as f32)
+            .collect();
         let row_guide = Guide::new(&rows);
         let column_guides = columns.chunks(width + 1).map(Guide::new).collect();
         Some(Self {
             sun: None,
             sun_share: 0.0,
+            grid,
             width,
-            height,
             rows,
             columns,
-            density,
+            shapes,
+            row_density,
+            turn,
             row_guide,
             column_guides,
             oriented: Vec::new(),
@@ -334,7 +540,7 @@ impl EnvSampler {
         if self.oriented.is_empty() || !normal.is_finite() || normal == Vec3::ZERO {
             return self;
         }
-        let k = octahedral::cell_of(normal, ORIENTED_SIDE);
+        let k = octahedral::cell_of(self.turn.to_map(normal), ORIENTED_SIDE);
         self.oriented
             .get(k)
             .and_then(|t| t.as_ref())
@@ -342,32 +548,51 @@ impl EnvSampler {
     }
 
     /// A direction and its solid-angle density from (ξ1, ξ2) in [0, 1)².
+    ///
+    /// The row and the cell are picked by their masses; within the cell, the
+    /// bilinear density of its corners a, b (top), c, d (bottom) is sampled
+    /// exactly: v by its marginal, linear from a + b to c + d, then u given v,
+    /// linear from lerp(a, c, v) to lerp(b, d, v).
     pub fn sample(&self, xi1: f32, xi2: f32) -> (Vec3, f32) {
-        let (y, fy) = pick(&self.rows, &self.row_guide, xi1);
+        let (y, ry) = pick(&self.rows, &self.row_guide, xi1);
         let cdf = &self.columns[y * (self.width + 1)..(y + 1) * (self.width + 1)];
-        let (x, fx) = pick(cdf, &self.column_guides[y], xi2);
-        let u = (x as f32 + fx) / self.width as f32;
-        let v = (y as f32 + fy) / self.height as f32;
-        let dir = uv_to_direction(u.min(1.0 - f32::EPSILON), v);
-        (dir, self.cell_pdf(x, y, v))
+        let (x, rx) = pick(cdf, &self.column_guides[y], xi2);
+        let corners = self.corner_density(y, cdf[x + 1] - cdf[x], x);
+        let [a, b, c, d] = corners;
+        let fy = sample_linear(ry, a + b, c + d);
+        let fx = sample_linear(rx, a + (c - a) * fy, b + (d - b) * fy);
+        let (u, v) = self.grid.uv(x, y, fx, fy);
+        let dir = self.turn.to_world(uv_to_direction(u, v));
+        (dir, solid_angle_pdf(corners, fx, fy, v))
     }
 
     /// Solid-angle density of sampling `dir`.
     pub fn pdf(&self, dir: Vec3) -> f32 {
-        let (u, v) = direction_to_uv(dir);
-        let x = ((u * self.width as f32) as usize).min(self.width - 1);
-        let y = ((v * self.height as f32) as usize).min(self.height - 1);
-        self.cell_pdf(x, y, v)
+        let (u, v) = direction_to_uv(self.turn.to_map(dir));
+        let (x, y, fx, fy) = self.grid.locate(u, v);
+        let at = y * (self.width + 1) + x;
+        let share = self.columns[at + 1] - self.columns[at];
+        solid_angle_pdf(self.corner_density(y, share, x), fx, fy, v)
     }
 
-    /// p(u, v) / (2π² sin θ): the lat-long square maps to the sphere with
-    /// dω = 2π² sin θ du dv.
-    fn cell_pdf(&self, x: usize, y: usize, v: f32) -> f32 {
-        let sin_theta = (PI * v).sin();
-        if sin_theta <= 0.0 {
-            return 0.0;
+    /// The density over the square at cell (x, y)'s corners, for a cell of this
+    /// share of its row: row density × share × shape / mean(shape).
+    #[inline]
+    fn corner_density(&self, y: usize, share: f32, x: usize) -> [f32; 4] {
+        let q = self.shapes[y * self.width + x].map(decode_shape);
+        let sum = q[0] + q[1] + q[2] + q[3];
+        if sum <= 0.0 {
+            return [0.0; 4];
         }
-        self.density[y * self.width + x] / (2.0 * PI * PI * sin_theta)
+        let k = self.row_density[y] * share * 4.0 / sum;
+        q.map(|c| k * c)
+    }
+
+    /// Cell (x, y)'s corner densities (tests).
+    #[cfg(test)]
+    fn cell(&self, x: usize, y: usize) -> [f32; 4] {
+        let at = y * (self.width + 1) + x;
+        self.corner_density(y, self.columns[at + 1] - self.columns[at], x)
     }
 }
 
@@ -481,37 +706,19 @@ pub fn horizon_mask(normal: Vec3, dir: Vec3) -> f32 {
         + (1.0 - MASK_FLOOR) * ((normal.dot(dir) + HORIZON_REACH) / (1.0 + HORIZON_REACH)).max(0.0)
 }
 
-/// Every cell's oriented table, at half the table's resolution per axis (each
-/// cell the brightest of the four it covers, so it stays conservative).
+/// Every cell's oriented table, at half the table's resolution per axis, of flat
+/// cells (each the brightest of the four it covers, so it stays conservative).
 fn oriented_tables(
-    width: usize,
-    height: usize,
-    lum: &[f32],
+    lum: &CellLuminance,
     sun: Option<SunCap>,
     sun_share: f32,
+    turn: Turn,
 ) -> Vec<Option<EnvSampler>> {
-    // An odd side cannot be halved: such a (test-sized) table keeps its cells.
-    let halve = width.is_multiple_of(2) && height.is_multiple_of(2);
-    let (tw, th) = if halve {
-        (width / 2, height / 2)
-    } else {
-        (width, height)
-    };
-    let half: Vec<f32> = if halve {
-        (0..th)
-            .flat_map(|y| (0..tw).map(move |x| (x, y)))
-            .map(|(x, y)| {
-                let at = |dx: usize, dy: usize| lum[(2 * y + dy) * width + 2 * x + dx];
-                at(0, 0).max(at(1, 0)).max(at(0, 1)).max(at(1, 1))
-            })
-            .collect()
-    } else {
-        lum.to_vec()
-    };
+    let half = lum.halved();
     (0..ORIENTED_SIDE * ORIENTED_SIDE)
         .map(|k| {
             let n = octahedral::cell_direction(k, ORIENTED_SIDE);
-            EnvSampler::table(tw, th, &half, Some(n)).map(|mut t| {
+            EnvSampler::table(&half, Some(n), turn).map(|mut t| {
                 t.sun = sun;
                 t.sun_share = sun_share;
                 t
@@ -520,52 +727,205 @@ fn oriented_tables(
         .collect()
 }
 
-/// Each cell's luminance for the table: the largest of its centre and four
-/// corners, so a cell that a small bright feature (or the rest beside a split
-/// cap) lights only in part is still sampled as bright as that part, and the
-/// table's density is never far below the radiance it stands for. Read at the
-/// centre alone (`corners` false, kept to measure what the corners buy), such a
-/// cell got the dim side's density, and the lobe's rays that found its bright
-/// part carried weights hundreds of times the mean: fireflies, and a heavy tail
-/// that made short runs read low.
-fn cell_luminance(
+/// The luminance a table is built from: at every cell corner and, for each cell,
+/// the floor its corners are raised to (the brightest of its five points for a
+/// flat cell, zero for a bilinear one).
+struct CellLuminance {
+    grid: Grid,
     width: usize,
     height: usize,
-    corners: bool,
-    radiance: impl Fn(Vec3) -> Vec3,
-) -> Vec<f32> {
-    let lum = |u: f32, v: f32| {
-        let l = luminance(radiance(uv_to_direction(u, v)));
-        if l.is_finite() {
-            l
-        } else {
-            0.0
-        }
-    };
-    let corner_lum: Vec<f32> = if corners {
-        (0..=height)
-            .flat_map(|y| {
-                let v = y as f32 / height as f32;
-                (0..=width).map(move |x| (x as f32 / width as f32, v))
-            })
-            .map(|(u, v)| lum(u.min(1.0 - f32::EPSILON), v))
-            .collect()
-    } else {
-        vec![0.0; (width + 1) * (height + 1)]
-    };
-    let corner = |x: usize, y: usize| corner_lum[y * (width + 1) + x];
-    (0..height)
-        .flat_map(|y| (0..width).map(move |x| (x, y)))
-        .map(|(x, y)| {
-            let u = (x as f32 + 0.5) / width as f32;
-            let v = (y as f32 + 0.5) / height as f32;
+    /// (width + 1) × (height + 1) corner values; empty when every cell is flat.
+    vertices: Vec<f32>,
+    floor: Vec<f32>,
+}
+
+/// How much brighter than its corners' mean a cell's centre may be and still
+/// count as bilinear (f32 rounding of the map's own interpolation is far less).
+const BILINEAR_SLACK: f32 = 1e-3;
+
+/// How far off a pole (in v) its cells' corners are read.
+const POLE_OFFSET: f32 = 1e-5;
+
+impl CellLuminance {
+    /// `radiance(d)` (in the table's frame) and whether d lies in the sun's cap.
+    /// Read at the centre alone (`corners` false, kept to measure what the
+    /// corners buy), every cell is flat at its centre's value: a cell that a
+    /// small bright feature (or the rest beside a split cap) lights only in part
+    /// then gets the dim side's density, and the lobe's rays that find its bright
+    /// part carry weights hundreds of times the mean: fireflies, and a heavy tail
+    /// that makes short runs read low.
+    fn new(grid: Grid, corners: bool, radiance: impl Fn(Vec3) -> (Vec3, bool)) -> Self {
+        let (width, height) = grid.cells();
+        let lum = |u: f32, v: f32| {
+            let (c, in_cap) = radiance(uv_to_direction(u, v));
+            let l = luminance(c);
+            (if l.is_finite() { l } else { 0.0 }, in_cap)
+        };
+        let centre = |x: usize, y: usize| {
+            let (u, v) = grid.uv(x, y, 0.5, 0.5);
             lum(u, v)
-                .max(corner(x, y))
-                .max(corner(x + 1, y))
-                .max(corner(x, y + 1))
-                .max(corner(x + 1, y + 1))
-        })
-        .collect()
+        };
+        if !corners {
+            let floor = (0..height)
+                .flat_map(|y| (0..width).map(move |x| (x, y)))
+                .map(|(x, y)| centre(x, y).0)
+                .collect();
+            return Self {
+                grid,
+                width,
+                height,
+                vertices: Vec::new(),
+                floor,
+            };
+        }
+        let points: Vec<(f32, bool)> = (0..=height)
+            .flat_map(|y| (0..=width).map(move |x| (x, y)))
+            .map(|(x, y)| {
+                // A pole's corners are read just off it, each at its own φ: the
+                // lat-long square's top and bottom edges are single directions,
+                // but the map's rows next to them vary along u.
+                let (u, _) = grid.uv(x.min(width - 1), 0, if x == width { 1.0 } else { 0.0 }, 0.0);
+                lum(u, grid.row_v(y).clamp(POLE_OFFSET, 1.0 - POLE_OFFSET))
+            })
+            .collect();
+        let vertices: Vec<f32> = points.iter().map(|p| p.0).collect();
+        let floor = (0..height)
+            .flat_map(|y| (0..width).map(move |x| (x, y)))
+            .map(|(x, y)| {
+                let at = |dx: usize, dy: usize| points[(y + dy) * (width + 1) + x + dx];
+                let four = [at(0, 0), at(1, 0), at(0, 1), at(1, 1)];
+                let (mid, mid_in_cap) = centre(x, y);
+                let mean = four.iter().map(|p| p.0).sum::<f32>() / 4.0;
+                let brightest = four.iter().map(|p| p.0).fold(mid, f32::max);
+                let cut = four.iter().any(|p| p.1 != mid_in_cap);
+                if cut || mid > mean * (1.0 + BILINEAR_SLACK) + f32::MIN_POSITIVE {
+                    brightest
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        Self {
+            grid,
+            width,
+            height,
+            vertices,
+            floor,
+        }
+    }
+
+    fn corners(&self, x: usize, y: usize, floor: f32) -> [f64; 4] {
+        corner_values(&self.vertices, self.width, x, y, floor).map(f64::from)
+    }
+
+    /// Half the resolution per axis, every cell flat at the brightest of the four
+    /// it covers (an odd side keeps its cells, flat at their brightest).
+    fn halved(&self) -> Self {
+        let brightest = |x: usize, y: usize| {
+            let c = corner_values(
+                &self.vertices,
+                self.width,
+                x,
+                y,
+                self.floor[y * self.width + x],
+            );
+            c.into_iter().fold(0.0f32, f32::max)
+        };
+        let (w, h) = (self.width, self.height);
+        let halve = w.is_multiple_of(2) && h.is_multiple_of(2);
+        let (tw, th) = if halve { (w / 2, h / 2) } else { (w, h) };
+        let floor = (0..th)
+            .flat_map(|y| (0..tw).map(move |x| (x, y)))
+            .map(|(x, y)| {
+                if halve {
+                    let at = |dx: usize, dy: usize| brightest(2 * x + dx, 2 * y + dy);
+                    at(0, 0).max(at(1, 0)).max(at(0, 1)).max(at(1, 1))
+                } else {
+                    brightest(x, y)
+                }
+            })
+            .collect();
+        Self {
+            grid: Grid::even(tw, th),
+            width: tw,
+            height: th,
+            vertices: Vec::new(),
+            floor,
+        }
+    }
+}
+
+/// The corners of cell (x, y) of a grid `width` cells wide, none below `floor`
+/// (all at `floor` without vertices).
+#[inline]
+fn corner_values(vertices: &[f32], width: usize, x: usize, y: usize, floor: f32) -> [f32; 4] {
+    if vertices.is_empty() {
+        return [floor; 4];
+    }
+    let top = y * (width + 1) + x;
+    let bottom = top + width + 1;
+    [
+        vertices[top].max(floor),
+        vertices[top + 1].max(floor),
+        vertices[bottom].max(floor),
+        vertices[bottom + 1].max(floor),
+    ]
+}
+
+/// A corner's luminance over its cell's brightest, t ∈ [0, 1], in a byte: the
+/// cube root, so a dim corner keeps its digits as well as a bright one (t down
+/// to 10⁻³ within 6%, 0.1 within 1.3%, the brightest exactly).
+#[inline]
+fn encode_shape(t: f64) -> u8 {
+    (255.0 * t.clamp(0.0, 1.0).cbrt()).round() as u8
+}
+
+/// The byte's shape value, (q/255)³: what sampling and density both read, so
+/// the table is exact for its own samples whatever the rounding.
+#[inline]
+fn decode_shape(q: u8) -> f32 {
+    SHAPES[q as usize]
+}
+
+const SHAPES: [f32; 256] = {
+    let mut table = [0.0f32; 256];
+    let mut q = 0;
+    while q < 256 {
+        let t = q as f32 / 255.0;
+        table[q] = t * t * t;
+        q += 1;
+    }
+    table
+};
+
+/// p(u, v) / (2π² sin θ) at (fx, fy) within a cell of these corner densities:
+/// the lat-long square maps to the sphere with dω = 2π² sin θ du dv.
+#[inline]
+fn solid_angle_pdf([a, b, c, d]: [f32; 4], fx: f32, fy: f32, v: f32) -> f32 {
+    let sin_theta = (PI * v).sin();
+    if sin_theta <= 0.0 {
+        return 0.0;
+    }
+    let top = a + (b - a) * fx;
+    let bottom = c + (d - c) * fx;
+    (top + (bottom - top) * fy) / (2.0 * PI * PI * sin_theta)
+}
+
+/// t ∈ [0, 1] from ξ ∈ [0, 1) for the density ∝ (1 − t)·p0 + t·p1 (p0, p1 ≥ 0,
+/// not both 0): the root of the CDF's quadratic, t = ξ(p0 + p1) / (p0 +
+/// sqrt(lerp(p0², p1², ξ))), which keeps its digits when p0 ≈ p1 (pbrt-v4's
+/// SampleLinear).
+#[inline]
+fn sample_linear(xi: f32, p0: f32, p1: f32) -> f32 {
+    if p0 == p1 {
+        return xi;
+    }
+    let den = p0 + (p0 * p0 + (p1 * p1 - p0 * p0) * xi).max(0.0).sqrt();
+    if den > 0.0 {
+        (xi * (p0 + p1) / den).min(1.0)
+    } else {
+        xi
+    }
 }
 
 /// Steps of [0, 1] a `Guide` indexes.
@@ -645,10 +1005,95 @@ mod tests {
         assert_samples_follow_the_density(&s, 4, 3);
     }
 
+    /// A map of random texels spanning three decades of luminance (and colour),
+    /// turned by `rotation_deg`.
+    fn random_map(width: usize, height: usize, seed: u64, rotation_deg: f32) -> Environment {
+        let mut rng = Rng::new(seed);
+        let texels = (0..width * height)
+            .map(|_| {
+                let l = 10f32.powf(3.0 * rng.next_f32() - 1.0);
+                Vec3::new(rng.next_f32() + 0.2, 1.0, rng.next_f32() + 0.2) * l
+            })
+            .collect();
+        Environment {
+            kind: EnvKind::Map(crate::scene::env::EnvMap {
+                width,
+                height,
+                texels,
+            }),
+            intensity: 1.5,
+            rotation_rad: rotation_deg.to_radians(),
+        }
+    }
+
+    /// A map's table samples each cell's bilinear shape: χ² over every cell's four
+    /// quarters, on the map's texel patches, turned or not.
+    #[test]
+    fn map_tables_follow_their_bilinear_density_chi_squared() {
+        for (i, rotation_deg) in [0.0f32, 121.0].into_iter().enumerate() {
+            let env = random_map(16, 8, 5, rotation_deg);
+            let s = EnvSampler::build_with(&env, false, true).unwrap();
+            assert_eq!(s.grid.cells(), (16, 9));
+            // Every cell is one bilinear patch: none is flat (random texels never
+            // make one so, but for the pole rows' constant v, whose top and
+            // bottom corners agree).
+            let flat = s
+                .shapes
+                .iter()
+                .filter(|c| c.iter().all(|&d| d == c[0]))
+                .count();
+            assert_eq!(flat, 0, "flat cells in a map's table");
+            assert_samples_follow_the_density(&s, 1, 7 + i as u64);
+        }
+    }
+
+    /// On a map's table the density is the luminance itself, up to a constant
+    /// and sin θ's variation across a cell (the cell's mass takes sin θ at its
+    /// middle): every sample's L/p, times sin θ at its cell's middle over its
+    /// own, is the same, turned or not, but for the corners' rounding. Flat
+    /// cells on the texel grid spread it as widely as neighbouring texels
+    /// differ: here up to 1000×.
+    #[test]
+    fn a_map_tables_luminance_over_density_is_constant() {
+        for rotation_deg in [0.0f32, 37.3] {
+            let env = random_map(64, 32, 9, rotation_deg);
+            let s = EnvSampler::build(&env).unwrap();
+            let mut rng = Rng::new(12);
+            let ratios: Vec<f32> = (0..20_000)
+                .filter_map(|_| {
+                    let (d, p) = s.sample(rng.next_f32(), rng.next_f32());
+                    let (u, v) = direction_to_uv(s.turn.to_map(d));
+                    let (x, y, _, _) = s.grid.locate(u, v);
+                    let (_, middle) = s.grid.uv(x, y, 0.5, 0.5);
+                    let sin_ratio = (PI * middle).sin() / (PI * v).sin();
+                    // Off the poles, where sin θ's ratio is 0/0.
+                    (d.y.abs() < 0.99).then(|| luminance(env.radiance(d)) / p * sin_ratio)
+                })
+                .collect();
+            let mean = ratios.iter().sum::<f32>() / ratios.len() as f32;
+            let spread = ratios.iter().map(|r| (r / mean - 1.0).powi(2)).sum::<f32>();
+            let rstd = (spread / ratios.len() as f32).sqrt();
+            let worst = ratios
+                .iter()
+                .map(|r| (r / mean - 1.0).abs())
+                .fold(0.0f32, f32::max);
+            // What is left is the corners' rounding to bytes (`encode_shape`).
+            assert!(
+                rstd < 5e-3 && worst < 0.03,
+                "rotation {rotation_deg}°: L/p spreads by {rstd} about its mean, {worst} at worst"
+            );
+        }
+    }
+
     /// χ² of `s`'s samples against its table, in bins of `bin`×`bin` cells.
+    /// χ² of 200k samples against the table's density, in bins of `bin` × `bin`
+    /// cells; at `bin` 1, each cell is split into 2 × 2 quarters, whose masses are
+    /// the bilinear density's integrals over them (∫₀^½ (1 − t) dt = 3/8,
+    /// ∫₀^½ t dt = 1/8), so the shape within a cell is checked too.
     fn assert_samples_follow_the_density(s: &EnvSampler, bin: usize, seed: u64) {
-        let (w, h) = (s.width, s.height);
-        let (bu, bv) = (w / bin, h / bin);
+        let (w, h) = s.grid.cells();
+        let split = if bin == 1 { 2 } else { 1 };
+        let (bu, bv) = (w * split / bin, h * split / bin);
         let n = 200_000;
         let mut counts = vec![0u32; bu * bv];
         let mut rng = Rng::new(seed);
@@ -661,9 +1106,10 @@ mod tests {
             if (s.pdf(d) / pdf - 1.0).abs() > 1e-3 {
                 mismatched += 1;
             }
-            let (u, v) = direction_to_uv(d);
-            let x = ((u * w as f32) as usize).min(w - 1) / bin;
-            let y = ((v * h as f32) as usize).min(h - 1) / bin;
+            let (u, v) = direction_to_uv(s.turn.to_map(d));
+            let (x, y, fx, fy) = s.grid.locate(u, v);
+            let x = (x * split + (split == 2 && fx >= 0.5) as usize) / bin;
+            let y = (y * split + (split == 2 && fy >= 0.5) as usize) / bin;
             counts[y * bu + x] += 1;
         }
         assert!(
@@ -671,10 +1117,24 @@ mod tests {
             "{mismatched} samples disagree with pdf()"
         );
         let mut expected = vec![0.0f64; bu * bv];
+        let part = |i: usize, t: f64| match (split, i) {
+            (1, _) => 0.5,
+            (_, 0) => 0.375 - 0.25 * t,
+            _ => 0.125 + 0.25 * t,
+        };
         for y in 0..h {
             for x in 0..w {
-                expected[(y / bin) * bu + x / bin] +=
-                    s.density[y * w + x] as f64 / (w * h) as f64 * n as f64;
+                let [a, b, c, d] = s.cell(x, y).map(f64::from);
+                for (j, i) in (0..split).flat_map(|j| (0..split).map(move |i| (j, i))) {
+                    // ∫ over the part of (1−x)(1−y)a + x(1−y)b + (1−x)y c + xy d.
+                    let shape = part(i, 0.0) * part(j, 0.0) * a
+                        + part(i, 1.0) * part(j, 0.0) * b
+                        + part(i, 0.0) * part(j, 1.0) * c
+                        + part(i, 1.0) * part(j, 1.0) * d;
+                    let bx = (x * split + i) / bin;
+                    let by = (y * split + j) / bin;
+                    expected[by * bu + bx] += shape * s.grid.area(y) * n as f64;
+                }
             }
         }
         let total: f64 = expected.iter().sum();
@@ -762,7 +1222,7 @@ mod tests {
         for (i, n) in test_normals().into_iter().enumerate() {
             let t = s.oriented(n);
             assert!(!std::ptr::eq(t, &s), "{n}: no oriented table");
-            assert_eq!((t.width, t.height), (32, 16));
+            assert_eq!(t.grid.cells(), (32, 16));
             assert_samples_follow_the_density(t, 2, 11 + i as u64);
         }
     }
