@@ -229,6 +229,34 @@ fn a_preview_after_a_change_leaves_the_render_bit_identical() {
     );
 }
 
+/// A fresh frame (a regrown groom) previews at a third of the resolution per
+/// axis, enlarged to the camera's; the renderer is then exactly one that never
+/// previewed, camera included.
+#[test]
+fn a_coarse_preview_of_a_fresh_frame_leaves_the_render_bit_identical() {
+    let (scene, look, settings) = small();
+    let camera = scene.camera.clone();
+    let mut plain = Renderer::new(scene.clone(), look.clone(), settings.clone());
+    let expected = plain.render().clone();
+
+    let mut r = Renderer::new(scene, look, settings);
+    let preview = r
+        .preview_coarse(3, 1, [6, 3], None)
+        .expect("a fresh frame is behind");
+    assert_eq!(
+        (preview.width, preview.height),
+        (camera.width, camera.height)
+    );
+    assert!(preview.pixels.iter().all(|p| p.is_finite()));
+    assert!(preview.mean().length() > 0.0, "the preview shows the fur");
+    assert_eq!(r.scene.camera, camera);
+    assert_eq!(r.passes_done(), 0);
+    assert!(
+        r.render().pixels == expected.pixels,
+        "the coarse preview leaked into the render"
+    );
+}
+
 #[test]
 fn only_hits_shaded_at_the_hit_hold_sums_across_relayouts() {
     // A β change resets the sums of the hits shaded at the hit only; that is right

@@ -8,7 +8,7 @@ use super::{ViewerApp, PANE_MODES};
 use crate::preset::Preset;
 
 /// The viewer's responsiveness without a window: on one pane in the preset's mode,
-/// the time from a β_s change to the first updated full-resolution image, over
+/// the time from a β_s change to the first updated image, over
 /// `trials` changes (each after the pane has refined for two passes).
 pub fn bench_beta_change(preset: Preset, trials: u32) -> Result<String, String> {
     let mut report = bench_opening(&preset)?;
@@ -80,8 +80,17 @@ pub fn bench_beta_change(preset: Preset, trials: u32) -> Result<String, String> 
         let (p_med, p_max) = stat(preview);
         let (f_med, f_max) = stat(full);
         let inv = pane.invalidation;
+        // A regrown groom previews a fresh frame, at a coarser resolution.
+        let what = if inv.primary {
+            format!(
+                "one-ray preview at 1/{} resolution, enlarged",
+                super::worker::FRESH_PREVIEW_FACTOR
+            )
+        } else {
+            "one-ray preview at full resolution".to_string()
+        };
         report += &format!(
-            "{name} change -> first updated full-resolution image (one-ray preview): median {p_med:.1} ms, max {p_max:.1} ms\n\
+            "{name} change -> first updated image ({what}): median {p_med:.1} ms, max {p_max:.1} ms\n\
              {name} change -> first full pass: median {f_med:.1} ms, max {f_max:.1} ms, over {} changes \
              (invalidated: specular {}, diffuse {}, primary {})\n",
             trials.max(1),

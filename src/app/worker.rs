@@ -25,6 +25,10 @@ use crate::shading::{Look, Occlusion};
 /// slowly along a strand, specular less so. This keeps the first updated image
 /// after a β change under 100 ms on default.toml (`bench --viewer`).
 const PREVIEW_NODE_STRIDE: [usize; 2] = [6, 3];
+/// How much coarser per axis a fresh frame's preview is (a regrown groom):
+/// primary visibility and the cache layout are redone for it, and both scale
+/// with the pixels (`Renderer::preview_coarse`).
+pub(super) const FRESH_PREVIEW_FACTOR: u32 = 3;
 /// What the preview's gathers (hits and nodes) may take, at the speed the pane's
 /// passes ran: bigger scenes (or a busier machine) widen the strides to keep to it.
 /// With the rest of a preview (save, resolve, publish), this keeps a β change
@@ -137,7 +141,8 @@ pub struct Snapshot {
     pub generation: u64,
     /// Seconds since the last parameter change.
     pub elapsed_secs: f64,
-    /// From the last change to the first updated full-resolution image of pane 0.
+    /// From the last change to the first updated image of pane 0 (a regrown
+    /// groom's is coarser: `FRESH_PREVIEW_FACTOR`).
     pub update_latency_secs: Option<f64>,
     pub plan: String,
     pub error: Option<String>,
@@ -429,7 +434,11 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                 }
                 let pane = &mut panes[i];
                 let strides = preview_strides(&pane.renderer, &pane.invalidation);
-                pane.preview = pane.renderer.preview(1, strides, Some(cancel));
+                // A regrown groom (or any fresh frame) previews at a coarser
+                // resolution: its visibility and cache layout are redone too.
+                pane.preview =
+                    pane.renderer
+                        .preview_coarse(FRESH_PREVIEW_FACTOR, 1, strides, Some(cancel));
                 if cancel.load(Ordering::Relaxed) {
                     break;
                 }
