@@ -93,10 +93,10 @@ impl Renderer {
         node_stride: [usize; 2],
         cancel: Option<&std::sync::atomic::AtomicBool>,
     ) -> Option<Image> {
-        let full = self.scene.camera.clone();
         if factor <= 1 || self.frame.primary.is_some() {
             return self.preview(rays, node_stride, cancel);
         }
+        let full = self.scene.camera.clone();
         let mut coarse = full.clone();
         coarse.width = full.width.div_ceil(factor);
         coarse.height = full.height.div_ceil(factor);
@@ -104,36 +104,6 @@ impl Renderer {
         let image = self.preview(rays, node_stride, cancel);
         self.set_camera(full.clone());
         image.map(|i| i.enlarged(factor, full.width, full.height))
-    }
-}
-
-impl Image {
-    /// Enlarged `factor` times to `width` × `height`, interpolating bilinearly
-    /// between pixel centres (and holding the edge pixels beyond the outer
-    /// centres): a coarse preview reads as a soft image, not as blocks.
-    pub fn enlarged(&self, factor: u32, width: u32, height: u32) -> Image {
-        let mut out = Image::new(width, height);
-        if self.width == 0 || self.height == 0 || factor == 0 {
-            return out;
-        }
-        // Output pixel centre x + ½ lies at (x + ½)/factor in source pixels, so
-        // between source centres i and i + 1 at t = (x + ½)/factor − ½ − i.
-        let axis = |x: u32, n: u32| {
-            let s = ((x as f32 + 0.5) / factor as f32 - 0.5).clamp(0.0, (n - 1) as f32);
-            let i = (s as u32).min(n - 1);
-            (i, (i + 1).min(n - 1), s - i as f32)
-        };
-        for y in 0..height {
-            let (y0, y1, ty) = axis(y, self.height);
-            for x in 0..width {
-                let (x0, x1, tx) = axis(x, self.width);
-                let at = |x: u32, y: u32| self.pixels[(y * self.width + x) as usize];
-                let top = at(x0, y0).lerp(at(x1, y0), tx);
-                let bottom = at(x0, y1).lerp(at(x1, y1), tx);
-                out.pixels[(y * width + x) as usize] = top.lerp(bottom, ty);
-            }
-        }
-        out
     }
 }
 
@@ -224,30 +194,6 @@ impl CoarseHits {
 mod tests {
     use super::*;
     use crate::render::primary::Fragment;
-
-    #[test]
-    fn an_enlarged_image_interpolates_between_pixel_centres() {
-        use glam::Vec3;
-        let small = Image {
-            width: 2,
-            height: 1,
-            pixels: vec![Vec3::ZERO, Vec3::splat(4.0)],
-        };
-        let big = small.enlarged(4, 8, 3);
-        assert_eq!((big.width, big.height), (8, 3));
-        // Source centres at output x = 1.5 and 5.5: held outside, linear between.
-        let row: Vec<f32> = (0..8).map(|x| big.pixels[x].x).collect();
-        assert_eq!(row, [0.0, 0.0, 0.5, 1.5, 2.5, 3.5, 4.0, 4.0]);
-        assert!(big.pixels.chunks(8).all(|r| r == &big.pixels[..8]));
-        // A constant image stays constant, for any factor and crop.
-        let flat = Image {
-            width: 3,
-            height: 2,
-            pixels: vec![Vec3::splat(0.7); 6],
-        };
-        let e = flat.enlarged(3, 8, 5);
-        assert!(e.pixels.iter().all(|&p| p == Vec3::splat(0.7)));
-    }
 
     #[test]
     fn a_coarse_pass_gathers_one_skin_hit_per_block_of_pixels() {

@@ -94,8 +94,6 @@ pub struct EnvSampler {
     sun_share: f32,
     /// Where the cells lie on the lat-long square.
     grid: Grid,
-    /// Columns of cells (`grid.cells().0`).
-    width: usize,
     /// Row CDF (height + 1 entries, from 0 to 1).
     rows: Vec<f32>,
     /// Per-row column CDFs (width + 1 entries each).
@@ -120,7 +118,8 @@ pub struct EnvSampler {
     oriented: Vec<Option<EnvSampler>>,
 }
 
-/// Cells of the grid that looks for a map's sun and measures its share.
+/// Cells of the grid that looks for a map's sun and measures its share, and of
+/// a sky's table.
 const WIDTH: usize = 512;
 const HEIGHT: usize = 256;
 
@@ -176,9 +175,9 @@ impl Turn {
     }
 }
 
-/// The cells of a table on the lat-long square. `Even`: `width` × `height`
-/// equal cells from u = 0 and v = 0. `Texels`: the patches between the texel
-/// centres of a `width` × `height` map, on which its bilinear lookup is
+/// The cells of a table on the lat-long square. Even (`texels` false): `width`
+/// × `height` equal cells from u = 0 and v = 0. Texel patches (`texels` true):
+/// the patches between the texel centres of a `width` × `height` map, on which its bilinear lookup is
 /// bilinear: `width` columns from u = −½/width (the first wraps across u = 0)
 /// and `height` + 1 rows, the first and last half a texel high (where the
 /// lookup clamps to the edge rows, constant along v).
@@ -405,7 +404,6 @@ impl EnvSampler {
                 sun: Some(sun),
                 sun_share,
                 grid: Grid::even(1, 1),
-                width: 1,
                 rows: vec![0.0, 1.0],
                 columns: vec![0.0, 1.0],
                 shapes: vec![[0; 4]],
@@ -452,18 +450,26 @@ impl EnvSampler {
         let grid = lum.grid;
         let (width, height) = grid.cells();
         let mut mass = vec![0.0f64; width * height];
-        let mut floor = lum.floor.clone();
+        let mut shapes = Vec::with_capacity(width * height);
         for y in 0..height {
             let (_, v) = grid.uv(0, y, 0.5, 0.5);
             let sin_theta = (PI * v).sin() as f64;
             for x in 0..width {
                 let c = y * width + x;
-                if let Some(n) = normal.filter(|_| floor[c] > 0.0) {
+                let mut floor = lum.floor[c];
+                if let Some(n) = normal.filter(|_| floor > 0.0) {
                     let (u, v) = grid.uv(x, y, 0.5, 0.5);
-                    floor[c] *= horizon_mask(n, uv_to_direction(u, v));
+                    floor *= horizon_mask(n, uv_to_direction(u, v));
                 }
-                let mean = lum.corners(x, y, floor[c]).iter().sum::<f64>() / 4.0;
+                let corners = lum.corners(x, y, floor).map(f64::from);
+                let mean = corners.iter().sum::<f64>() / 4.0;
                 mass[c] = mean * sin_theta * grid.area(y);
+                let brightest = corners.into_iter().fold(0.0f64, f64::max);
+                shapes.push(if brightest > 0.0 {
+                    corners.map(|c| encode_shape(c / brightest))
+                } else {
+                    [0; 4]
+                });
             }
         }
         let total: f64 = mass.iter().sum();
@@ -472,7 +478,6 @@ impl EnvSampler {
         }
         let mut rows = Vec::with_capacity(height + 1);
         let mut columns = Vec::with_capacity(height * (width + 1));
-        let mut shapes = Vec::with_capacity(width * height);
         let mut acc_rows = 0.0f64;
         rows.push(0.0);
         for y in 0..height {
@@ -482,20 +487,13 @@ impl EnvSampler {
             rows.push((acc_rows / total) as f32);
             let mut acc = 0.0f64;
             columns.push(0.0);
-            for (x, &m) in row.iter().enumerate() {
+            for &m in row {
                 acc += m;
                 // An empty row is never picked; give it a flat CDF all the same.
                 columns.push(if row_total > 0.0 {
                     (acc / row_total) as f32
                 } else {
                     0.0
-                });
-                let corners = lum.corners(x, y, floor[y * width + x]);
-                let brightest = corners.into_iter().fold(0.0f64, f64::max);
-                shapes.push(if brightest > 0.0 {
-                    corners.map(|c| encode_shape(c / brightest))
-                } else {
-                    [0; 4]
                 });
             }
         }
@@ -515,7 +513,6 @@ impl EnvSampler {
             sun: None,
             sun_share: 0.0,
             grid,
-            width,
             rows,
             columns,
             shapes,
@@ -555,9 +552,10 @@ impl EnvSampler {
     /// linear from lerp(a, c, v) to lerp(b, d, v).
     pub fn sample(&self, xi1: f32, xi2: f32) -> (Vec3, f32) {
         let (y, ry) = pick(&self.rows, &self.row_guide, xi1);
-        let cdf = &self.columns[y * (self.width + 1)..(y + 1) * (self.width + 1)];
+        let w = self.grid.width;
+        let cdf = &self.columns[y * (w + 1)..(y + 1) * (w + 1)];
         let (x, rx) = pick(cdf, &self.column_guides[y], xi2);
-        let corners = self.corner_density(y, cdf[x + 1] - cdf[x], x);
+        let corners = self.cell(x, y);
         let [a, b, c, d] = corners;
         let fy = sample_linear(ry, a + b, c + d);
         let fx = sample_linear(rx, a + (c - a) * fy, b + (d - b) * fy);
@@ -570,29 +568,23 @@ impl EnvSampler {
     pub fn pdf(&self, dir: Vec3) -> f32 {
         let (u, v) = direction_to_uv(self.turn.to_map(dir));
         let (x, y, fx, fy) = self.grid.locate(u, v);
-        let at = y * (self.width + 1) + x;
-        let share = self.columns[at + 1] - self.columns[at];
-        solid_angle_pdf(self.corner_density(y, share, x), fx, fy, v)
+        solid_angle_pdf(self.cell(x, y), fx, fy, v)
     }
 
-    /// The density over the square at cell (x, y)'s corners, for a cell of this
-    /// share of its row: row density × share × shape / mean(shape).
+    /// The density over the square at cell (x, y)'s corners: its row's density ×
+    /// its share of the row (off the column CDF) × shape / mean(shape).
     #[inline]
-    fn corner_density(&self, y: usize, share: f32, x: usize) -> [f32; 4] {
-        let q = self.shapes[y * self.width + x].map(decode_shape);
+    fn cell(&self, x: usize, y: usize) -> [f32; 4] {
+        let w = self.grid.width;
+        let at = y * (w + 1) + x;
+        let share = self.columns[at + 1] - self.columns[at];
+        let q = self.shapes[y * w + x].map(decode_shape);
         let sum = q[0] + q[1] + q[2] + q[3];
         if sum <= 0.0 {
             return [0.0; 4];
         }
         let k = self.row_density[y] * share * 4.0 / sum;
         q.map(|c| k * c)
-    }
-
-    /// Cell (x, y)'s corner densities (tests).
-    #[cfg(test)]
-    fn cell(&self, x: usize, y: usize) -> [f32; 4] {
-        let at = y * (self.width + 1) + x;
-        self.corner_density(y, self.columns[at + 1] - self.columns[at], x)
     }
 }
 
@@ -732,9 +724,7 @@ fn oriented_tables(
 /// flat cell, zero for a bilinear one).
 struct CellLuminance {
     grid: Grid,
-    width: usize,
-    height: usize,
-    /// (width + 1) × (height + 1) corner values; empty when every cell is flat.
+    /// (columns + 1) × (rows + 1) corner values; empty when every cell is flat.
     vertices: Vec<f32>,
     floor: Vec<f32>,
 }
@@ -772,8 +762,6 @@ impl CellLuminance {
                 .collect();
             return Self {
                 grid,
-                width,
-                height,
                 vertices: Vec::new(),
                 floor,
             };
@@ -807,31 +795,32 @@ impl CellLuminance {
             .collect();
         Self {
             grid,
-            width,
-            height,
             vertices,
             floor,
         }
     }
 
-    fn corners(&self, x: usize, y: usize, floor: f32) -> [f64; 4] {
-        corner_values(&self.vertices, self.width, x, y, floor).map(f64::from)
+    /// The corners of cell (x, y) (top left, top right, bottom left, bottom
+    /// right), none below `floor` (all at `floor` without vertices).
+    #[inline]
+    fn corners(&self, x: usize, y: usize, floor: f32) -> [f32; 4] {
+        if self.vertices.is_empty() {
+            return [floor; 4];
+        }
+        let top = y * (self.grid.width + 1) + x;
+        let bottom = top + self.grid.width + 1;
+        let v = &self.vertices;
+        [v[top], v[top + 1], v[bottom], v[bottom + 1]].map(|c| c.max(floor))
     }
 
     /// Half the resolution per axis, every cell flat at the brightest of the four
     /// it covers (an odd side keeps its cells, flat at their brightest).
     fn halved(&self) -> Self {
+        let (w, h) = self.grid.cells();
         let brightest = |x: usize, y: usize| {
-            let c = corner_values(
-                &self.vertices,
-                self.width,
-                x,
-                y,
-                self.floor[y * self.width + x],
-            );
+            let c = self.corners(x, y, self.floor[y * w + x]);
             c.into_iter().fold(0.0f32, f32::max)
         };
-        let (w, h) = (self.width, self.height);
         let halve = w.is_multiple_of(2) && h.is_multiple_of(2);
         let (tw, th) = if halve { (w / 2, h / 2) } else { (w, h) };
         let floor = (0..th)
@@ -847,29 +836,10 @@ impl CellLuminance {
             .collect();
         Self {
             grid: Grid::even(tw, th),
-            width: tw,
-            height: th,
             vertices: Vec::new(),
             floor,
         }
     }
-}
-
-/// The corners of cell (x, y) of a grid `width` cells wide, none below `floor`
-/// (all at `floor` without vertices).
-#[inline]
-fn corner_values(vertices: &[f32], width: usize, x: usize, y: usize, floor: f32) -> [f32; 4] {
-    if vertices.is_empty() {
-        return [floor; 4];
-    }
-    let top = y * (width + 1) + x;
-    let bottom = top + width + 1;
-    [
-        vertices[top].max(floor),
-        vertices[top + 1].max(floor),
-        vertices[bottom].max(floor),
-        vertices[bottom + 1].max(floor),
-    ]
 }
 
 /// A corner's luminance over its cell's brightest, t ∈ [0, 1], in a byte: the
