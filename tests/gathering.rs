@@ -192,6 +192,7 @@ fn assert_light_sampling_keeps_the_expected_image(p: &Preset) {
         table_corners: false,
         node_pool: 1,
         oriented_tables: false,
+        env_draws: false,
     };
     let (old, old_se2) = mean_and_variance(p, off);
     let (new, new_se2) = mean_and_variance(p, LightSampling::default());

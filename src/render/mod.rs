@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::accel::SceneAccel;
 use crate::cache::{CacheLayout, CacheLobe, CacheSettings};
+use crate::scene::env_draws::PassDraws;
 use crate::scene::Scene;
 use crate::shading::sampling::Sampler;
 use crate::shading::Look;
@@ -138,6 +139,9 @@ pub struct LightSampling {
     /// Cache nodes, neighbours along one strand, that share every ray they draw
     /// (`shading::pool`); 1 shares none.
     pub node_pool: u32,
+    /// The table's rays of a pass take its shared draws (`scene::env_draws`)
+    /// instead of sampling the table each.
+    pub env_draws: bool,
     /// Each point samples the environment's table for its skin normal
     /// (`EnvSampler::oriented`), not the whole sphere's. Off by default: it lowers
     /// the noise under the sky with a sun, on the bunny and on the default preset,
@@ -156,6 +160,7 @@ impl Default for LightSampling {
             table_corners: true,
             node_pool: NODE_POOL,
             oriented_tables: false,
+            env_draws: true,
         }
     }
 }
@@ -741,6 +746,11 @@ impl Renderer {
             } else {
                 progress.pass_goal + 1
             };
+            let draws = accel
+                .env
+                .as_ref()
+                .filter(|_| settings.env_sampling && settings.light.env_draws)
+                .map(|table| PassDraws::new(table, &scene.environment, settings.gather_seed, goal));
             let ctx = passes::PassContext {
                 scene,
                 look,
@@ -748,6 +758,7 @@ impl Renderer {
                 accel,
                 goal,
                 cancel,
+                draws: draws.as_ref(),
             };
             let t = Instant::now();
             let out = match node_stride {

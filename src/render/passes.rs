@@ -16,6 +16,7 @@ use super::RenderSettings;
 use crate::accel::support::SkinBound;
 use crate::accel::SceneAccel;
 use crate::cache::{CacheLayout, CacheLobe, Node, Taps};
+use crate::scene::env_draws::PassDraws;
 use crate::scene::Scene;
 use crate::shading::cone_shell::{ConeShell, Lobe};
 use crate::shading::gather::{
@@ -67,6 +68,8 @@ struct Lighting<'a> {
     accel: &'a SceneAccel,
     /// Where hair lobes also sample the environment (the plan's choice).
     env: Option<&'a crate::scene::env_sampling::EnvSampler>,
+    /// Each pass's draws from `env`'s table, shared by every point.
+    draws: Option<&'a PassDraws<'a>>,
     /// Where gathers also sample the emitters by area.
     emitters: Option<&'a crate::scene::emitter_sampling::EmitterSampler>,
     occlusion: Occlusion,
@@ -87,9 +90,10 @@ struct CoatPoint {
 
 impl<'a> Lighting<'a> {
     /// V·L along `dir` from `origin`, and where the ray meets an emitter first
-    /// with the emitter strategy's density of `dir` (for MIS).
+    /// with the emitter strategy's density of `dir` (for MIS); `env` is the
+    /// environment's radiance along `dir` where a draw already holds it.
     #[inline]
-    fn incident(&self, origin: Vec3, dir: Vec3, coat: CoatPoint) -> Incident {
+    fn incident(&self, origin: Vec3, dir: Vec3, coat: CoatPoint, env: Option<Vec3>) -> Incident {
         let emitted = self
             .accel
             .objects
@@ -115,7 +119,7 @@ impl<'a> Lighting<'a> {
         }
         let l = match emitted {
             Some(h) => self.scene.emitters[h.emitter as usize].radiance,
-            None => self.scene.environment.radiance(dir),
+            None => env.unwrap_or_else(|| self.scene.environment.radiance(dir)),
         };
         Incident {
             radiance: l * v,
@@ -161,12 +165,19 @@ impl<'a> Lighting<'a> {
         }
     }
 
-    /// The light sampled from `origin` above a skin of this `normal`: the
-    /// environment's table for that normal (`EnvSampler::oriented`) and its sun,
-    /// and the emitters as seen from there.
-    fn lights(&self, origin: Vec3, normal: Vec3) -> Lights<'a> {
+    /// The light sampled from `origin` above a skin of this `normal` in the
+    /// point's pass `pass`: the environment's table for that normal
+    /// (`EnvSampler::oriented`) and its sun, the pass's draws where they are of
+    /// that table, and the emitters as seen from there.
+    fn lights(&self, origin: Vec3, normal: Vec3, pass: u32) -> Lights<'a> {
+        let env = self.env.map(|e| e.oriented(normal));
+        let draws = self
+            .draws
+            .filter(|d| env.is_some_and(|t| std::ptr::eq(t, d.table())))
+            .and_then(|d| d.pass(pass));
         Lights {
-            env: self.env.map(|e| e.oriented(normal)),
+            env,
+            draws,
             emitters: self.emitters.map(|e| (e, origin)),
         }
     }
@@ -224,6 +235,9 @@ pub struct PassContext<'a> {
     /// Checked between work items: a set flag ends the pass early, leaving every
     /// point either untouched or one pass further (the sums stay consistent).
     pub cancel: Option<&'a AtomicBool>,
+    /// The passes' shared draws from the environment's table (`scene::env_draws`),
+    /// where the settings use them.
+    pub draws: Option<&'a PassDraws<'a>>,
 }
 
 impl PassContext<'_> {
@@ -248,6 +262,7 @@ impl PassContext<'_> {
                 .env
                 .as_ref()
                 .filter(|_| self.settings.env_sampling),
+            draws: self.draws,
             emitters: self
                 .accel
                 .emitters
@@ -560,11 +575,11 @@ impl NodeGather<'_> {
                 shell: &shell,
                 sampler: &self.ctx.settings.sampler,
             },
-            &lighting.lights(origin, coat.normal),
+            &lighting.lights(origin, coat.normal, sum.passes),
             self.n,
             &mut stream,
             points,
-            |d| lighting.incident(origin, d, coat),
+            |d, env| lighting.incident(origin, d, coat, env),
             sum,
         );
         self.book(traced as u64, 1, out);
@@ -609,7 +624,7 @@ impl NodeGather<'_> {
             let shared = gather_pool_mis(
                 &lobes,
                 &mut streams,
-                &lighting.lights(points[0].0, points[0].1.normal),
+                &lighting.lights(points[0].0, points[0].1.normal, sums[active[0]].passes),
                 self.n,
                 &mut scratch.pool,
                 |k, d, env| lighting.open_incident(d, points[k].1, env),
@@ -680,11 +695,11 @@ impl HitPoint<'_> {
                 shell: &shell,
                 sampler: &ctx.settings.sampler,
             },
-            &lighting.lights(origin, coat.normal),
+            &lighting.lights(origin, coat.normal, sum.passes),
             n,
             stream,
             scratch,
-            |d| lighting.incident(origin, d, coat),
+            |d, env| lighting.incident(origin, d, coat, env),
             sum,
         )
     }
@@ -712,7 +727,7 @@ impl HitPoint<'_> {
         };
         let lighting = self.lighting;
         let lights = if ctx.settings.light.skin {
-            lighting.lights(origin, normal)
+            lighting.lights(origin, normal, sum.passes)
         } else {
             Lights::default()
         };
@@ -722,7 +737,7 @@ impl HitPoint<'_> {
             n,
             stream,
             scratch,
-            |d| lighting.incident(origin, d, coat),
+            |d, env| lighting.incident(origin, d, coat, env),
             sum,
         )
     }

@@ -142,11 +142,12 @@ fn term_image(renderer: &Renderer, look: &Look, term: Term) -> Image {
 /// none (the table of the whole environment, read at cell centres, for hair
 /// only; independent points), the table read at cell corners too, the sun split
 /// off, the skin's gather sampling the light, emitters sampled by area,
-/// low-discrepancy points (which make the default); then each part left out of
+/// low-discrepancy points, the pass's shared table draws (which make the
+/// default); then each part left out of
 /// the default, alone; then the default with tables oriented by the skin's normal
 /// (`EnvSampler::oriented`) and with rays shared between neighbouring cache nodes
 /// (`shading::pool`), neither on by default.
-pub fn ablation_steps() -> [(&'static str, LightSampling); 13] {
+pub fn ablation_steps() -> [(&'static str, LightSampling); 15] {
     let none = LightSampling {
         sun_split: false,
         skin: false,
@@ -155,6 +156,7 @@ pub fn ablation_steps() -> [(&'static str, LightSampling); 13] {
         table_corners: false,
         node_pool: 1,
         oriented_tables: false,
+        env_draws: false,
     };
     let corners = LightSampling {
         table_corners: true,
@@ -173,6 +175,10 @@ pub fn ablation_steps() -> [(&'static str, LightSampling); 13] {
         low_discrepancy: true,
         ..emitters
     };
+    let draws = LightSampling {
+        env_draws: true,
+        ..low_discrepancy
+    };
     let all = LightSampling::default();
     [
         ("hair env MIS only", none),
@@ -181,6 +187,7 @@ pub fn ablation_steps() -> [(&'static str, LightSampling); 13] {
         ("+ skin MIS", skin),
         ("+ emitters by area", emitters),
         ("+ low discrepancy", low_discrepancy),
+        ("+ shared table draws", draws),
         (
             "all but table corners",
             LightSampling {
@@ -207,6 +214,13 @@ pub fn ablation_steps() -> [(&'static str, LightSampling); 13] {
             "all but low discrepancy",
             LightSampling {
                 low_discrepancy: false,
+                ..all
+            },
+        ),
+        (
+            "all but shared table draws",
+            LightSampling {
+                env_draws: false,
                 ..all
             },
         ),

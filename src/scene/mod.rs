@@ -5,6 +5,7 @@ pub mod camera;
 pub mod closest;
 pub mod emitter_sampling;
 pub mod env;
+pub mod env_draws;
 pub mod env_sampling;
 pub mod fur;
 pub mod hair_file;

@@ -17,6 +17,7 @@ use super::cone_shell::{ConeShell, ShellSample};
 use super::sampling::Sampler;
 use crate::rng::Rng;
 use crate::scene::emitter_sampling::EmitterSampler;
+use crate::scene::env_draws::EnvDraws;
 use crate::scene::env_sampling::{EnvSampler, SunCap};
 
 /// Running sums of one lobe at one shading point.
@@ -194,6 +195,9 @@ fn unit_f32(x: f64) -> f32 {
 pub struct Lights<'a> {
     /// The environment's table and its sun.
     pub env: Option<&'a EnvSampler>,
+    /// This pass's draws from `env`'s table (`scene::env_draws`): where present,
+    /// the table's rays take them instead of sampling the table themselves.
+    pub draws: Option<&'a EnvDraws>,
     /// The emitters' area sampler and the point the rays leave from.
     pub emitters: Option<(&'a EmitterSampler, Vec3)>,
 }
@@ -203,6 +207,7 @@ impl<'a> Lights<'a> {
     pub fn env(env: Option<&'a EnvSampler>) -> Self {
         Self {
             env,
+            draws: None,
             emitters: None,
         }
     }
@@ -244,14 +249,19 @@ pub fn gather_lobe(
     sum: &mut LobeSum,
 ) -> u32 {
     crate::rng::stratified_2d(n, rng, scratch);
-    self_normalised(&ShellLobe { shell, sampler }, scratch, &mut incident, sum)
+    self_normalised(
+        &ShellLobe { shell, sampler },
+        scratch,
+        &mut |d, _| incident(d),
+        sum,
+    )
 }
 
 /// The plain estimator: Σ (w/q)·L / Σ w/q over `points`.
 fn self_normalised<R: Into<Incident>>(
     lobe: &impl GatherLobe,
     points: &[(f32, f32)],
-    incident: &mut impl FnMut(Vec3) -> R,
+    incident: &mut impl FnMut(Vec3, Option<Vec3>) -> R,
     sum: &mut LobeSum,
 ) -> u32 {
     let mut traced = 0;
@@ -261,7 +271,7 @@ fn self_normalised<R: Into<Incident>>(
             // The ray carries no weight: the estimate is the same without tracing it.
             continue;
         }
-        sum.add(s.weight / s.q, incident(s.dir).into().radiance);
+        sum.add(s.weight / s.q, incident(s.dir, None).into().radiance);
         traced += 1;
     }
     sum.passes += 1;
@@ -332,14 +342,15 @@ pub(super) const WIDE_LOBE_SR: f64 = 1.5;
 /// own rays, self-normalised; so does every lobe with no light to sample (no
 /// environment table, no emitters).
 /// A point sees the same split every pass: n, the lobe and the environment are
-/// fixed per point.
+/// fixed per point. `incident(dir, env)` returns V·L along dir, where `env`, when
+/// given, is the environment's radiance along dir (a draw's, looked up already).
 pub fn gather_lobe_mis<R: Into<Incident>>(
     lobe: &impl GatherLobe,
     lights: &Lights,
     n: u32,
     stream: &mut Stream,
     scratch: &mut Vec<(f32, f32)>,
-    mut incident: impl FnMut(Vec3) -> R,
+    mut incident: impl FnMut(Vec3, Option<Vec3>) -> R,
     sum: &mut LobeSum,
 ) -> u32 {
     let sampled = lights.env.is_some() || lights.emitters.is_some();
@@ -391,7 +402,7 @@ pub fn gather_lobe_mis<R: Into<Incident>>(
                 let dir = cap.sample(x1, x2);
                 let w = lobe.weight(dir);
                 if w > 0.0 {
-                    sum.radiance += (w * each) * incident(dir).into().radiance;
+                    sum.radiance += (w * each) * incident(dir, None).into().radiance;
                     traced += 1;
                 }
             }
@@ -404,7 +415,7 @@ pub fn gather_lobe_mis<R: Into<Incident>>(
             if s.weight <= 0.0 || !(s.pdf > 0.0 && s.pdf.is_finite()) || in_cap(s.dir) {
                 continue;
             }
-            let hit = incident(s.dir).into();
+            let hit = incident(s.dir, None).into();
             let w =
                 scale.1 * s.weight / (nl * s.pdf + ne * env_pdf(s.dir) + nm * emitter_pdf(&hit));
             sum.radiance += w * hit.radiance;
@@ -414,13 +425,22 @@ pub fn gather_lobe_mis<R: Into<Incident>>(
     if let Some(e) = env.filter(|_| plan.env > 0) {
         stream.points(DIM_ENV, plan.env, scratch);
         for &(x1, x2) in scratch.iter() {
-            let (dir, pe) = e.sample(x1, x2);
+            let (dir, pe, known) = match lights.draws {
+                Some(draws) => {
+                    let d = draws.get(x1, x2);
+                    (d.dir, d.pdf, Some(d.radiance))
+                }
+                None => {
+                    let (dir, pe) = e.sample(x1, x2);
+                    (dir, pe, None)
+                }
+            };
             let weight = lobe.weight(dir);
             if weight <= 0.0 || in_cap(dir) {
                 // No weight here (or the cap's part): no ray.
                 continue;
             }
-            let hit = incident(dir).into();
+            let hit = incident(dir, known).into();
             let w = scale.1 * weight / (nl * lobe.pdf(dir) + ne * pe + nm * emitter_pdf(&hit));
             if w.is_finite() && w > 0.0 {
                 sum.radiance += w * hit.radiance;
@@ -438,7 +458,7 @@ pub fn gather_lobe_mis<R: Into<Incident>>(
             if weight <= 0.0 || in_cap(smp.dir) {
                 continue;
             }
-            let hit = incident(smp.dir).into();
+            let hit = incident(smp.dir, None).into();
             // Only a point on the first emitter surface along its ray counts, so
             // the strategy's density is the one every other ray reads off its hit.
             let first = hit
@@ -649,7 +669,7 @@ mod tests {
                             n,
                             &mut fresh(&mut rng),
                             &mut scratch,
-                            |_| Vec3::ONE,
+                            |_, _| Vec3::ONE,
                             &mut sum,
                         );
                         sum.mean()
@@ -723,7 +743,7 @@ mod tests {
         let n_quad = eu.cross(ev).normalize();
         let origin = Vec3::ZERO;
         // V·L along a direction, and the emitter strategy's density there.
-        let incident = |dir: Vec3| -> Incident {
+        let incident = |dir: Vec3, _: Option<Vec3>| -> Incident {
             let denom = dir.dot(n_quad);
             if denom.abs() < 1e-9 {
                 return Incident::default();
@@ -782,6 +802,7 @@ mod tests {
             let mut scratch = Vec::new();
             let lights = Lights {
                 env: None,
+                draws: None,
                 emitters: Some((&sampler, origin)),
             };
             let mut run = |lights: &Lights, low_discrepancy: bool| {
@@ -918,7 +939,7 @@ mod tests {
                             n,
                             &mut stream,
                             &mut scratch,
-                            sunny,
+                            |d, _| sunny(d),
                             &mut sum,
                         );
                         sum.mean()
@@ -947,6 +968,53 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    /// A pass's shared draws keep MIS unbiased (quadrature, 5 standard errors),
+    /// wide and narrow lobes: every batch gathers 8 rays with draws of its own
+    /// (16² strata, fewer than a render's, so what points share weighs more),
+    /// and the radiance a draw carries stands in for the lookup.
+    #[test]
+    fn shared_draws_keep_env_sampling_unbiased() {
+        use crate::scene::env_draws::EnvDraws;
+        let split = EnvSampler::from_fn_split(256, 128, sunny, Some(sunny_cap())).unwrap();
+        let mut rng = Rng::new(78);
+        let mut scratch = Vec::new();
+        let t = Vec3::new(0.9, 0.1, -0.3).normalize();
+        let e = Vec3::new(-0.2, 0.1, 0.97).normalize();
+        let sampler = Sampler::RaisedTriangle { raise: TALK_RAISE };
+        for (lobe, beta_deg) in [(Lobe::Diffuse, 90f32), (Lobe::Specular, 30.0)] {
+            let shell = ConeShell::new(lobe, t, e, beta_deg.to_radians());
+            let exact = sunny_quadrature(&shell, t);
+            let (mean, se, _) = batch_stats(3000, || {
+                let draws = EnvDraws::with_side(&split, sunny, rng.next_u32() as u64, 16);
+                let mut sum = LobeSum::default();
+                let lights = Lights {
+                    draws: Some(&draws),
+                    ..Lights::env(Some(&split))
+                };
+                gather_lobe_mis(
+                    &ShellLobe {
+                        shell: &shell,
+                        sampler: &sampler,
+                    },
+                    &lights,
+                    8,
+                    &mut fresh_low_discrepancy(&mut rng),
+                    &mut scratch,
+                    |d, known| known.unwrap_or_else(|| sunny(d)),
+                    &mut sum,
+                );
+                sum.mean()
+            });
+            assert!(
+                (mean - exact)
+                    .abs()
+                    .cmple(5.0 * se + Vec3::splat(1e-4))
+                    .all(),
+                "{lobe:?} β {beta_deg}: {mean} vs {exact} (se {se})"
+            );
         }
     }
 
@@ -1009,7 +1077,7 @@ mod tests {
                         4,
                         &mut stream,
                         &mut scratch,
-                        sunny,
+                        |d, _| sunny(d),
                         &mut sum,
                     );
                     sum.mean()

@@ -44,8 +44,9 @@ pub struct PoolScratch {
     /// Each ray's direction, and for a cap ray its point and scale Ω/n_c (a
     /// shared ray's scale, 1/density, is found once every ray is drawn).
     rays: Vec<(Vec3, Option<usize>, f32)>,
-    /// The table's density of each non-cap ray, when its strategy already knows it.
-    env_pdf: Vec<f32>,
+    /// The table's density of each non-cap ray, when its strategy already knows
+    /// it, and the environment's radiance along it, when a draw holds it.
+    env: Vec<(f32, Option<Vec3>)>,
     /// Every point's weight of the ray at hand.
     weights: Vec<f32>,
     /// Every (point, ray) pair of nonzero weight, before traced visibility.
@@ -98,14 +99,14 @@ pub fn gather_pool_mis<L: GatherLobe>(
     let in_cap = |d: Vec3| sun.is_some_and(|c| c.contains(d));
 
     scratch.rays.clear();
-    scratch.env_pdf.clear();
+    scratch.env.clear();
     let cap_scale = sun.map_or(0.0, |c| c.solid_angle() / plan.sun as f32);
     for (k, (lobe, stream)) in lobes.iter().zip(streams.iter_mut()).enumerate() {
         if let Some(cap) = sun {
             stream.points(DIM_SUN, plan.sun, &mut scratch.points);
             for &(x1, x2) in &scratch.points {
                 scratch.rays.push((cap.sample(x1, x2), Some(k), cap_scale));
-                scratch.env_pdf.push(f32::NAN);
+                scratch.env.push((f32::NAN, None));
             }
         }
         stream.points(DIM_LOBE, plan.lobe, &mut scratch.points);
@@ -116,17 +117,26 @@ pub fn gather_pool_mis<L: GatherLobe>(
                 continue;
             }
             scratch.rays.push((s.dir, None, 0.0));
-            scratch.env_pdf.push(f32::NAN);
+            scratch.env.push((f32::NAN, None));
         }
         if plan.env > 0 {
             stream.points(DIM_ENV, plan.env, &mut scratch.points);
             for &(x1, x2) in &scratch.points {
-                let (dir, pe) = env.sample(x1, x2);
+                let (dir, pe, known) = match lights.draws {
+                    Some(draws) => {
+                        let d = draws.get(x1, x2);
+                        (d.dir, d.pdf, Some(d.radiance))
+                    }
+                    None => {
+                        let (dir, pe) = env.sample(x1, x2);
+                        (dir, pe, None)
+                    }
+                };
                 if in_cap(dir) {
                     continue;
                 }
                 scratch.rays.push((dir, None, 0.0));
-                scratch.env_pdf.push(pe);
+                scratch.env.push((pe, known));
             }
         }
     }
@@ -137,7 +147,7 @@ pub fn gather_pool_mis<L: GatherLobe>(
     scratch.radiance.resize(g, Vec3::ZERO);
     scratch.weights.resize(g, 0.0);
     scratch.pairs.clear();
-    for (&(dir, owner, cap_scale), &pe) in scratch.rays.iter().zip(&scratch.env_pdf) {
+    for (&(dir, owner, cap_scale), &(pe, known)) in scratch.rays.iter().zip(&scratch.env) {
         if let Some(k) = owner {
             let w = lobes[k].weight(dir);
             if w > 0.0 {
@@ -163,7 +173,7 @@ pub fn gather_pool_mis<L: GatherLobe>(
         if !(scale.is_finite() && scale > 0.0) {
             continue;
         }
-        let mut env_radiance = None;
+        let mut env_radiance = known;
         for (j, &w) in scratch.weights.iter().enumerate() {
             if w > 0.0 {
                 let c = (w * scale) * open(j, dir, &mut env_radiance);
@@ -391,7 +401,7 @@ mod tests {
                     n,
                     stream,
                     &mut scratch,
-                    |d| sunny(d) * visibility(p, d),
+                    |d, _| sunny(d) * visibility(p, d),
                     &mut sum,
                 );
                 sum.mean()
@@ -542,6 +552,7 @@ mod tests {
             .unwrap();
         let with_emitters = Lights {
             env: Some(&split),
+            draws: None,
             emitters: Some((&quad, Vec3::ZERO)),
         };
         assert!(try_pool(&lobes, &with_emitters, 4).is_none());
