@@ -181,8 +181,8 @@ impl Default for RenderSettings {
             overlap: coverage::Overlap::Masks,
             samples_per_pixel: 4,
             passes: 4,
-            diffuse_rays: 4,
-            specular_rays: 4,
+            diffuse_rays: 8,
+            specular_rays: 8,
             skin_rays: 4,
             sampler: Sampler::RaisedTriangle {
                 raise: crate::shading::sampling::TALK_RAISE,

@@ -290,9 +290,12 @@ pub(super) struct Split {
 /// Half the rays to the sun where it reaches the lobe (it carries most of the
 /// light where there is one, and its samples never miss it). Of the rest, a third
 /// (at least one) to the emitters where there are some; of what remains, the
-/// environment's table takes three quarters for a wide lobe and half for a narrow
-/// one (whose table rays mostly fall outside it and are not traced), the lobe the
-/// others, at least one. A single ray goes to the sun or to the rest by a fair coin.
+/// environment's table takes all but one for a wide lobe (under a wide lobe the
+/// light's variation is most of the integrand's, so the table's rays are the
+/// better strategy; the lobe's one ray covers what the table gives little
+/// density) and half for a narrow one (whose table rays mostly fall outside it
+/// and are not traced), the lobe the others, at least one. A single ray goes to
+/// the sun or to the rest by a fair coin.
 pub(super) fn split(n: u32, sun: bool, table: bool, emitters: bool, wide: bool) -> Split {
     let sun_rays = match (sun, n) {
         (false, _) => 0,
@@ -308,7 +311,7 @@ pub(super) fn split(n: u32, sun: bool, table: bool, emitters: bool, wide: bool) 
     let shared = rest - emitter_rays;
     let env = match (table, wide) {
         (false, _) => 0,
-        (true, true) => (3 * shared / 4).max(1),
+        (true, true) => shared.saturating_sub(1).max(1),
         (true, false) => shared / 2,
     };
     let env = env.min(shared.saturating_sub(1));
