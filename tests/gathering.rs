@@ -309,3 +309,42 @@ fn oriented_tables_keep_the_expected_image() {
         assert_same_expectation(&small_scene(name), oriented, "oriented tables");
     }
 }
+
+/// `kajiya_kay.toml`'s two panes compare like for like, term by term: the
+/// image sum of point-lit Kajiya-Kay over the cone-shell's under the emitter
+/// calibrated to the distant light (L·Ω = π²·r), with the other terms black,
+/// agree within 15%. What is left between them is the models' own difference
+/// (the emitter's extent, a cos^p lobe against a tapered ring), a few percent;
+/// a point-lit skin without the π of Lambert's (albedo/π)·E reads 0.33, and a
+/// ring not normalised by its integral 0.14.
+#[test]
+fn kajiya_kay_panes_compare_like_for_like() {
+    let mut p = common::preset("kajiya_kay.toml");
+    common::shrink(&mut p, 80, 2);
+    p.file.fur.strands = Some(8000);
+    p.file.render.passes = 4;
+    let base = p.file.look.clone();
+    let sum = |p: &Preset, model| {
+        let mut p = p.clone();
+        p.file.look.model = model;
+        let (img, _) = common::render(&p, Aov::Beauty);
+        img.pixels.iter().map(|c| c.x as f64).sum::<f64>()
+    };
+    let terms = [
+        ("skin", [0.0, 0.0, base.skin_color[0]]),
+        ("hair diffuse", [base.hair_color[0], 0.0, 0.0]),
+        ("specular", [0.0, base.specular, 0.0]),
+    ];
+    for (name, [hair, spec, skin]) in terms {
+        let mut q = p.clone();
+        q.file.look.hair_color = [hair; 3];
+        q.file.look.specular = spec;
+        q.file.look.skin_color = [skin; 3];
+        let kk = sum(&q, furgather::shading::Model::KajiyaKay);
+        let cs = sum(&q, furgather::shading::Model::ConeShell);
+        assert!(
+            kk > 0.0 && (kk / cs - 1.0).abs() < 0.15,
+            "{name}: point-lit {kk} against gathered {cs}"
+        );
+    }
+}

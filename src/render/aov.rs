@@ -145,6 +145,7 @@ pub fn open_directions(
 pub fn point_lit_beauty(scene: &Scene, look: &Look, frame: &PrimaryFrame, ambient: Vec3) -> Image {
     let lights = &scene.lights;
     let eye = scene.camera.position;
+    let norm = crate::shading::kajiya_kay::SpecularNorm::new(look.specular_exponent);
     per_pixel(frame, |frags| {
         frags
             .iter()
@@ -156,6 +157,7 @@ pub fn point_lit_beauty(scene: &Scene, look: &Look, frame: &PrimaryFrame, ambien
                         let tint = scene.fur.colors[f.surface.strand as usize];
                         point_lit::hair(
                             look,
+                            &norm,
                             tint,
                             f.surface.tangent,
                             -f.view_dir(eye),

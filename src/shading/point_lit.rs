@@ -5,12 +5,16 @@
 
 use glam::Vec3;
 
-use super::{kajiya_kay, Look};
+use super::kajiya_kay::{self, SpecularNorm};
+use super::Look;
 use crate::scene::DirectionalLight;
 
-/// Hair radiance toward `eye` (unit, toward the eye) at tangent `t`.
+/// Hair radiance toward `eye` (unit, toward the eye) at tangent `t`, in the
+/// gathered model's terms (`kajiya_kay::SpecularNorm`): the specular lobe
+/// normalised by its integral, `norm` of this look's exponent.
 pub fn hair(
     look: &Look,
+    norm: &SpecularNorm,
     tint: Vec3,
     t: Vec3,
     eye: Vec3,
@@ -26,14 +30,19 @@ pub fn hair(
             spec += l.radiance * kajiya_kay::specular(t, l.direction, eye, look.specular_exponent);
         }
     }
+    if look.specular > 0.0 {
+        spec *= norm.at(t.dot(eye));
+    }
     kd * diffuse + look.specular * spec
 }
 
-/// Lambert skin with normal `n`.
+/// Lambert skin with normal `n`: (albedo/π)·E, with each light's E = π²·r·cos
+/// (the light stands for an emitter of L·Ω = π²·r, as for the hair), and
+/// `ambient` the radiance of a uniform surround (E = π·ambient).
 pub fn skin(look: &Look, n: Vec3, lights: &[DirectionalLight], ambient: Vec3) -> Vec3 {
     let mut e = ambient;
     for l in lights {
-        e += l.radiance * n.dot(l.direction).max(0.0);
+        e += std::f32::consts::PI * l.radiance * n.dot(l.direction).max(0.0);
     }
     look.skin_color * e
 }
