@@ -13,11 +13,12 @@
 //! shares is the draws' own quadrature error, whose variance is about a
 //! table ray's over `SIDE`² (4096), far below a point's own few rays.
 //!
-//! Why: a table ray's cost was mostly memory (the CDF searches, the cell's
-//! shape and the map's four texels, scattered over ~3 MB); the draws are 112 KB
-//! in stratum order, so a point's ray reads one entry, and its radiance needs no
-//! lookup. The strata follow the point's own (low-discrepancy) (ξ1, ξ2), so its
-//! rays still spread over the table from pass to pass.
+//! Why: sampling the table costs mostly memory (the CDF searches, the cell's
+//! shape and the map's four texels, scattered over ~3 MB), paid by every ray;
+//! the draws are 112 KB in stratum order, so a point's ray reads one entry, and
+//! its radiance needs no lookup. The strata follow the point's own
+//! (low-discrepancy) (ξ1, ξ2), so its rays still spread over the table from
+//! pass to pass.
 
 use std::sync::OnceLock;
 

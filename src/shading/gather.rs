@@ -211,6 +211,22 @@ impl<'a> Lights<'a> {
             emitters: None,
         }
     }
+
+    /// The table `table`'s ray at (ξ1, ξ2): the pass's draw of that stratum where
+    /// there are draws (with the radiance along it), else the table's own sample.
+    #[inline]
+    pub fn table_ray(&self, table: &EnvSampler, xi1: f32, xi2: f32) -> (Vec3, f32, Option<Vec3>) {
+        match self.draws {
+            Some(draws) => {
+                let d = draws.get(xi1, xi2);
+                (d.dir, d.pdf, Some(d.radiance))
+            }
+            None => {
+                let (dir, pdf) = table.sample(xi1, xi2);
+                (dir, pdf, None)
+            }
+        }
+    }
 }
 
 /// What one gather ray brings back: V·L, and where it meets an emitter first
@@ -428,16 +444,7 @@ pub fn gather_lobe_mis<R: Into<Incident>>(
     if let Some(e) = env.filter(|_| plan.env > 0) {
         stream.points(DIM_ENV, plan.env, scratch);
         for &(x1, x2) in scratch.iter() {
-            let (dir, pe, known) = match lights.draws {
-                Some(draws) => {
-                    let d = draws.get(x1, x2);
-                    (d.dir, d.pdf, Some(d.radiance))
-                }
-                None => {
-                    let (dir, pe) = e.sample(x1, x2);
-                    (dir, pe, None)
-                }
-            };
+            let (dir, pe, known) = lights.table_ray(e, x1, x2);
             let weight = lobe.weight(dir);
             if weight <= 0.0 || in_cap(dir) {
                 // No weight here (or the cap's part): no ray.

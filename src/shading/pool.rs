@@ -122,16 +122,7 @@ pub fn gather_pool_mis<L: GatherLobe>(
         if plan.env > 0 {
             stream.points(DIM_ENV, plan.env, &mut scratch.points);
             for &(x1, x2) in &scratch.points {
-                let (dir, pe, known) = match lights.draws {
-                    Some(draws) => {
-                        let d = draws.get(x1, x2);
-                        (d.dir, d.pdf, Some(d.radiance))
-                    }
-                    None => {
-                        let (dir, pe) = env.sample(x1, x2);
-                        (dir, pe, None)
-                    }
-                };
+                let (dir, pe, known) = lights.table_ray(env, x1, x2);
                 if in_cap(dir) {
                     continue;
                 }
