@@ -309,16 +309,34 @@ fn node(fur: &Fur, strand: usize, set: &NodeSet, slot: u32, camera: Vec3) -> Nod
 /// depends on the thread count.
 const LAYOUT_CHUNK: usize = 256;
 
-/// One chunk's strands with their nodes, first indices local to the chunk.
+/// One chunk's strands with the lattice slots of their nodes, first indices
+/// local to the chunk.
 #[derive(Default)]
 struct LayoutChunk {
     strands: Vec<StrandCache>,
-    lobes: [LobeCache; 2],
+    slots: [Vec<u32>; 2],
 }
+
+/// What a node slot holds before it is made (every one is overwritten).
+const UNMADE: Node = Node {
+    strand: 0,
+    key: 0,
+    t: 0.0,
+    position: Vec3::ZERO,
+    normal: Vec3::ZERO,
+    tangent: Vec3::ZERO,
+    eye: Vec3::ZERO,
+    radius: 0.0,
+};
 
 impl CacheLayout {
     /// Lays out nodes for the `visible` strands. No settings or `enabled = false`
     /// gives an empty cache that shades every hit directly.
+    ///
+    /// Two steps, so the frame's largest arrays (the nodes) are written once, in
+    /// place: the chunks find their strands' slots, then every node is made
+    /// straight into its final index. (Growing per-chunk node lists and joining
+    /// them touched the nodes' memory three times over, and a fresh page is dear.)
     pub fn build(
         fur: &Fur,
         rays: &CameraRays,
@@ -361,37 +379,49 @@ impl CacheLayout {
                         }
                         needed.sort_unstable();
                         needed.dedup();
-                        let cache = &mut chunk.lobes[lobe.index()];
+                        let slots = &mut chunk.slots[lobe.index()];
                         // First within the chunk; offset by the chunks before it below.
                         entry.lobes[lobe.index()] = Some(LobeNodes {
-                            first: cache.nodes.len() as u32,
+                            first: slots.len() as u32,
                             count: needed.len() as u32,
                             set,
                         });
-                        for &slot in &needed {
-                            cache
-                                .nodes
-                                .push(node(fur, s as usize, &set, slot, rays.origin));
-                            cache.slots.push(slot);
-                        }
+                        slots.extend_from_slice(&needed);
                     }
                     chunk.strands.push(entry);
                 }
                 chunk
             })
             .collect();
-        layout.strands.reserve(visible.strands.len());
         for lobe in CacheLobe::BOTH {
-            let total = chunks
-                .iter()
-                .map(|c| c.lobes[lobe.index()].nodes.len())
-                .sum();
-            let cache = &mut layout.lobes[lobe.index()];
-            cache.nodes.reserve_exact(total);
+            let l = lobe.index();
+            let total = chunks.iter().map(|c| c.slots[l].len()).sum();
+            let mut nodes = vec![UNMADE; total];
+            let mut parts = Vec::with_capacity(chunks.len());
+            let mut rest = nodes.as_mut_slice();
+            for chunk in &chunks {
+                let (part, tail) = rest.split_at_mut(chunk.slots[l].len());
+                parts.push((chunk, part));
+                rest = tail;
+            }
+            parts.into_par_iter().for_each(|(chunk, part)| {
+                for entry in &chunk.strands {
+                    let Some(ln) = entry.lobes[l] else {
+                        continue;
+                    };
+                    let range = ln.first as usize..(ln.first + ln.count) as usize;
+                    for (out, &slot) in part[range.clone()].iter_mut().zip(&chunk.slots[l][range]) {
+                        *out = node(fur, entry.strand as usize, &ln.set, slot, rays.origin);
+                    }
+                }
+            });
+            let cache = &mut layout.lobes[l];
+            cache.nodes = nodes;
             cache.slots.reserve_exact(total);
         }
+        layout.strands.reserve(visible.strands.len());
         for chunk in chunks {
-            let base = [0, 1].map(|l| layout.lobes[l].nodes.len() as u32);
+            let base = [0, 1].map(|l| layout.lobes[l].slots.len() as u32);
             for mut entry in chunk.strands {
                 for (l, lobe) in entry.lobes.iter_mut().enumerate() {
                     if let Some(nodes) = lobe {
@@ -401,9 +431,8 @@ impl CacheLayout {
                 layout.index[entry.strand as usize] = layout.strands.len() as u32;
                 layout.strands.push(entry);
             }
-            for (cache, part) in layout.lobes.iter_mut().zip(chunk.lobes) {
-                cache.nodes.extend(part.nodes);
-                cache.slots.extend(part.slots);
+            for (cache, part) in layout.lobes.iter_mut().zip(chunk.slots) {
+                cache.slots.extend(part);
             }
         }
         for cache in &mut layout.lobes {
