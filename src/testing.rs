@@ -1,6 +1,7 @@
-//! Statistics the tests share: a uniform direction, the χ² statistic of binned
-//! samples against their expected counts, its quantile, and the normal tail
-//! (for Bonferroni-corrected thresholds). Test builds only.
+//! Statistics the tests share: a uniform direction, a polar quadrature over a
+//! cap of directions, the χ² statistic of binned samples against their
+//! expected counts, its quantile, and the normal tail (for Bonferroni-corrected
+//! thresholds). Test builds only.
 
 use crate::rng::Rng;
 
@@ -10,6 +11,32 @@ pub fn random_unit(rng: &mut Rng) -> glam::Vec3 {
     let r = (1.0 - z * z).max(0.0).sqrt();
     let p = std::f32::consts::TAU * rng.next_f32();
     glam::Vec3::new(r * p.cos(), r * p.sin(), z)
+}
+
+/// ∫ f(ω) dω over the directions within `theta_max` of the unit `axis` (π: the
+/// whole sphere), by the midpoint rule on an `nt` × `np` grid of polar angle
+/// and azimuth about it, in f64.
+pub fn polar_quadrature<T>(
+    axis: glam::Vec3,
+    theta_max: f64,
+    (nt, np): (usize, usize),
+    mut f: impl FnMut(glam::Vec3) -> T,
+) -> T
+where
+    T: Default + std::ops::AddAssign + std::ops::Mul<f64, Output = T>,
+{
+    let (u, v) = axis.any_orthonormal_pair();
+    let (a, u, v) = (axis.as_dvec3(), u.as_dvec3(), v.as_dvec3());
+    let mut sum = T::default();
+    for i in 0..nt {
+        let th = theta_max * (i as f64 + 0.5) / nt as f64;
+        for j in 0..np {
+            let ph = std::f64::consts::TAU * (j as f64 + 0.5) / np as f64;
+            let d = (a * th.cos() + (u * ph.cos() + v * ph.sin()) * th.sin()).as_vec3();
+            sum += f(d) * th.sin();
+        }
+    }
+    sum * (theta_max / nt as f64 * std::f64::consts::TAU / np as f64)
 }
 
 /// Upper quantile of χ² with k degrees of freedom at tail probability p (Wilson–

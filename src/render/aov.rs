@@ -145,7 +145,10 @@ pub fn open_directions(
 pub fn point_lit_beauty(scene: &Scene, look: &Look, frame: &PrimaryFrame, ambient: Vec3) -> Image {
     let lights = &scene.lights;
     let eye = scene.camera.position;
-    let norm = crate::shading::kajiya_kay::SpecularNorm::new(look.specular_exponent);
+    // The normaliser's table is a quadrature per entry: made only for a look
+    // with a specular (`point_lit::hair` reads it only then).
+    let norm = (look.specular > 0.0)
+        .then(|| crate::shading::kajiya_kay::SpecularNorm::new(look.specular_exponent));
     per_pixel(frame, |frags| {
         frags
             .iter()
@@ -157,7 +160,7 @@ pub fn point_lit_beauty(scene: &Scene, look: &Look, frame: &PrimaryFrame, ambien
                         let tint = scene.fur.colors[f.surface.strand as usize];
                         point_lit::hair(
                             look,
-                            &norm,
+                            norm.as_ref(),
                             tint,
                             f.surface.tangent,
                             -f.view_dir(eye),

@@ -146,9 +146,7 @@ impl Image {
         let sum: glam::DVec3 = self.pixels.iter().map(|p| p.as_dvec3()).sum();
         (sum / self.pixels.len().max(1) as f64).as_vec3()
     }
-}
 
-impl Image {
     /// Enlarged `factor` times to `width` × `height`, interpolating bilinearly
     /// between pixel centres (and holding the edge pixels beyond the outer
     /// centres): a coarse preview reads as a soft image, not as blocks.

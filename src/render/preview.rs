@@ -76,11 +76,9 @@ impl Renderer {
         self.settings = settings;
         Some(preview)
     }
-}
 
-impl Renderer {
     /// As `preview`, on a frame `factor` times coarser per axis, enlarged to the
-    /// camera's resolution (each coarse pixel repeated). For a fresh frame (a
+    /// camera's resolution (bilinearly, `Image::enlarged`). For a fresh frame (a
     /// regrown groom), where the preview's own primary visibility and cache
     /// layout dominate its time and both scale with the pixels: the artist sees
     /// the new groom at once, and the first full pass replaces it. The coarse
@@ -97,13 +95,14 @@ impl Renderer {
             return self.preview(rays, node_stride, cancel);
         }
         let full = self.scene.camera.clone();
+        let (width, height) = (full.width, full.height);
         let mut coarse = full.clone();
-        coarse.width = full.width.div_ceil(factor);
-        coarse.height = full.height.div_ceil(factor);
+        coarse.width = width.div_ceil(factor);
+        coarse.height = height.div_ceil(factor);
         self.set_camera(coarse);
         let image = self.preview(rays, node_stride, cancel);
-        self.set_camera(full.clone());
-        image.map(|i| i.enlarged(factor, full.width, full.height))
+        self.set_camera(full);
+        image.map(|i| i.enlarged(factor, width, height))
     }
 }
 

@@ -122,10 +122,12 @@ impl<'a> PassDraws<'a> {
 
     /// Pass `pass`'s draws (None past the passes this was made for).
     pub fn pass(&self, pass: u32) -> Option<&EnvDraws> {
-        let seed = crate::rng::stream_id(self.seed, 0x0e17_d4a5, pass as u64, 0);
-        self.passes
-            .get(pass as usize)
-            .map(|cell| cell.get_or_init(|| EnvDraws::new(self.table, self.env, seed)))
+        self.passes.get(pass as usize).map(|cell| {
+            cell.get_or_init(|| {
+                let seed = crate::rng::stream_id(self.seed, 0x0e17_d4a5, pass as u64, 0);
+                EnvDraws::new(self.table, self.env, seed)
+            })
+        })
     }
 }
 

@@ -1048,20 +1048,12 @@ mod tests {
             Vec3::new(-0.3, -0.8, -0.5),
         ] {
             let n_dir = normal.normalize();
-            let (u, v) = n_dir.any_orthonormal_pair();
-            let (nt, np) = (1000, 1000);
-            let mut quad = glam::DVec3::ZERO;
-            for i in 0..nt {
-                let th = std::f64::consts::FRAC_PI_2 * (i as f64 + 0.5) / nt as f64;
-                for j in 0..np {
-                    let ph = std::f64::consts::TAU * (j as f64 + 0.5) / np as f64;
-                    let d = (n_dir.as_dvec3() * th.cos()
-                        + (u.as_dvec3() * ph.cos() + v.as_dvec3() * ph.sin()) * th.sin())
-                    .as_vec3();
-                    quad += base(d).as_dvec3() * (th.cos() * th.sin());
-                }
-            }
-            quad *= std::f64::consts::FRAC_PI_2 / nt as f64 * std::f64::consts::TAU / np as f64;
+            let mut quad = crate::testing::polar_quadrature(
+                n_dir,
+                std::f64::consts::FRAC_PI_2,
+                (1000, 1000),
+                |d| base(d).as_dvec3() * d.dot(n_dir).max(0.0) as f64,
+            );
             let cos_s = n_dir.dot(cap.direction) as f64;
             if cos_s > sin2_r.sqrt() {
                 quad += glam::DVec3::splat(200.0 * cos_s * std::f64::consts::PI * sin2_r);

@@ -125,7 +125,7 @@ mod tests {
     #[test]
     fn the_normalised_specular_integrates_to_pi_squared() {
         let t = Vec3::new(0.3, 0.9, -0.2).normalize();
-        let (u, v) = t.any_orthonormal_pair();
+        let u = t.any_orthonormal_vector();
         for (k, cos_te) in [-0.95f32, -0.5, 0.0, 0.3, 0.8, 0.97]
             .into_iter()
             .enumerate()
@@ -134,19 +134,9 @@ mod tests {
             let e = t * cos_te + u * sin_te;
             let p = [20.0f32, 100.0, 300.0][k % 3];
             let norm = SpecularNorm::new(p);
-            let (nt, np) = (4000, 256);
-            let mut sum = 0.0f64;
-            for i in 0..nt {
-                let th = std::f64::consts::PI * (i as f64 + 0.5) / nt as f64;
-                for j in 0..np {
-                    let ph = std::f64::consts::TAU * (j as f64 + 0.5) / np as f64;
-                    let d = (t.as_dvec3() * th.cos()
-                        + (u.as_dvec3() * ph.cos() + v.as_dvec3() * ph.sin()) * th.sin())
-                    .as_vec3();
-                    sum += specular(t, d, e, p) as f64 * th.sin();
-                }
-            }
-            sum *= std::f64::consts::PI / nt as f64 * std::f64::consts::TAU / np as f64;
+            let sum = crate::testing::polar_quadrature(t, std::f64::consts::PI, (4000, 256), |d| {
+                specular(t, d, e, p) as f64
+            });
             let got = sum * norm.at(t.dot(e)) as f64;
             let pi2 = std::f64::consts::PI * std::f64::consts::PI;
             assert!(

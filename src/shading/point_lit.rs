@@ -11,10 +11,11 @@ use crate::scene::DirectionalLight;
 
 /// Hair radiance toward `eye` (unit, toward the eye) at tangent `t`, in the
 /// gathered model's terms (`kajiya_kay::SpecularNorm`): the specular lobe
-/// normalised by its integral, `norm` of this look's exponent.
+/// normalised by its integral, `norm` of this look's exponent (needed only
+/// where the look has a specular; without it there is none).
 pub fn hair(
     look: &Look,
-    norm: &SpecularNorm,
+    norm: Option<&SpecularNorm>,
     tint: Vec3,
     t: Vec3,
     eye: Vec3,
@@ -24,13 +25,14 @@ pub fn hair(
     let kd = look.hair_color * tint;
     let mut diffuse = ambient;
     let mut spec = Vec3::ZERO;
+    let norm = norm.filter(|_| look.specular > 0.0);
     for l in lights {
         diffuse += l.radiance * kajiya_kay::diffuse(t, l.direction);
-        if look.specular > 0.0 {
+        if norm.is_some() {
             spec += l.radiance * kajiya_kay::specular(t, l.direction, eye, look.specular_exponent);
         }
     }
-    if look.specular > 0.0 {
+    if let Some(norm) = norm {
         spec *= norm.at(t.dot(eye));
     }
     kd * diffuse + look.specular * spec
