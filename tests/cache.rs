@@ -241,7 +241,7 @@ fn a_coarse_preview_of_a_fresh_frame_leaves_the_render_bit_identical() {
 
     let mut r = Renderer::new(scene, look, settings);
     let preview = r
-        .preview_coarse(3, 1, [6, 3], None)
+        .preview_coarse(3, 2, 1, [6, 3], None)
         .expect("a fresh frame is behind");
     assert_eq!(
         (preview.width, preview.height),
@@ -254,6 +254,96 @@ fn a_coarse_preview_of_a_fresh_frame_leaves_the_render_bit_identical() {
     assert!(
         r.render().pixels == expected.pixels,
         "the coarse preview leaked into the render"
+    );
+}
+
+/// A fresh frame's preview of one strand in two, twice as wide (coverage
+/// visibility: nothing traces hair, so the fur may be simplified): the renderer
+/// gets its whole fur back and renders exactly as one that never previewed.
+#[test]
+fn a_simplified_coarse_preview_leaves_the_render_bit_identical() {
+    let mut p = common::preset("default.toml");
+    common::shrink(&mut p, 192, 2);
+    p.file.render.passes = 1;
+    let scene = p.scene().unwrap();
+    let (look, settings) = (p.look(), p.render_settings());
+    assert_eq!(settings.primary, furgather::render::PrimaryMethod::Coverage);
+    let expected = Renderer::new(scene.clone(), look.clone(), settings.clone())
+        .render()
+        .clone();
+    let mut r = Renderer::new(scene.clone(), look, settings);
+    let preview = r
+        .preview_coarse(3, 2, 1, [6, 3], None)
+        .expect("fresh frame");
+    assert!(preview.pixels.iter().all(|c| c.is_finite()));
+    assert!(preview.mean().length() > 0.0, "the preview shows the fur");
+    assert!(r.scene.fur == scene.fur, "the whole fur is back");
+    assert!(
+        r.render().pixels == expected.pixels,
+        "the simplified preview leaked into the render"
+    );
+}
+
+/// The simplified preview shows what the whole fur's preview shows, at the
+/// viewer's size (default.toml, 480 px, previewed at 160): the hair's mean
+/// coverage of the coarse frame (raster, no noise: only the simplification
+/// differs; 1.3% more here, as two strands drawn as one overlap a little less)
+/// within 2%, and the previews' mean luminance within that 2% plus four standard
+/// errors of their one-ray noise, over three gather seeds each.
+#[test]
+fn a_simplified_coarse_preview_keeps_the_furs_coverage_and_brightness() {
+    use furgather::render::primary::FragmentKind;
+    let p = common::preset("default.toml");
+    let scene = p.scene().unwrap();
+    let (look, settings) = (p.look(), p.render_settings());
+    let hair = |stride: usize| {
+        let mut s = scene.clone();
+        s.fur = s.fur.simplified(stride);
+        s.camera.width = s.camera.width.div_ceil(3);
+        s.camera.height = s.camera.height.div_ceil(3);
+        let mut r = Renderer::new(s, look.clone(), settings.clone());
+        let frame = r.primary();
+        let pixels = (frame.width * frame.height) as f64;
+        frame
+            .fragments
+            .iter()
+            .filter(|f| f.kind == FragmentKind::Strand)
+            .map(|f| f.weight as f64)
+            .sum::<f64>()
+            / pixels
+    };
+    let (whole, simplified) = (hair(1), hair(2));
+    assert!(whole > 0.3, "the fur covers the frame: {whole}");
+    assert!(
+        (simplified / whole - 1.0).abs() < 0.02,
+        "hair coverage {simplified} simplified vs {whole} whole"
+    );
+
+    let seeds = 3u64;
+    let mean = |stride: usize| {
+        let means: Vec<f64> = (0..seeds)
+            .map(|seed| {
+                let mut s = settings.clone();
+                s.gather_seed = 100 + seed;
+                let mut r = Renderer::new(scene.clone(), look.clone(), s);
+                let img = r.preview_coarse(3, stride, 1, [6, 3], None).unwrap();
+                img.pixels
+                    .iter()
+                    .map(|&c| furgather::render::metrics::luminance(c))
+                    .sum::<f64>()
+                    / img.pixels.len() as f64
+            })
+            .collect();
+        let n = seeds as f64;
+        let m = means.iter().sum::<f64>() / n;
+        let var = means.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0);
+        (m, var / n)
+    };
+    let ((mw, vw), (ms, vs)) = (mean(1), mean(2));
+    let tolerance = 0.02 * mw + 4.0 * (vw + vs).sqrt();
+    assert!(
+        (ms - mw).abs() < tolerance,
+        "preview mean {ms} simplified vs {mw} whole (tolerance {tolerance})"
     );
 }
 

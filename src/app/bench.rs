@@ -83,8 +83,9 @@ pub fn bench_beta_change(preset: Preset, trials: u32) -> Result<String, String> 
         // A regrown groom previews a fresh frame, at a coarser resolution.
         let what = if inv.primary {
             format!(
-                "one-ray preview at 1/{} resolution, enlarged",
-                super::worker::FRESH_PREVIEW_FACTOR
+                "one-ray preview at 1/{} resolution of one strand in {}, enlarged",
+                super::worker::FRESH_PREVIEW_FACTOR,
+                super::worker::FRESH_PREVIEW_STRAND_STRIDE
             )
         } else {
             "one-ray preview at full resolution".to_string()

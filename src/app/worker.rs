@@ -29,6 +29,11 @@ const PREVIEW_NODE_STRIDE: [usize; 2] = [6, 3];
 /// primary visibility and the cache layout are redone for it, and both scale
 /// with the pixels (`Renderer::preview_coarse`).
 pub(super) const FRESH_PREVIEW_FACTOR: u32 = 3;
+/// A fresh frame's preview draws one strand in this many, as many times as wide
+/// (`Fur::simplified`): its visibility, layout and per-node setup scale with the
+/// strands, and at a third of the resolution a strand of default.toml is a third
+/// of a pixel wide, so two drawn as one still sit inside a pixel.
+pub(super) const FRESH_PREVIEW_STRAND_STRIDE: usize = 2;
 /// What the preview's gathers (hits and nodes) may take, at the speed the pane's
 /// passes ran: bigger scenes (or a busier machine) widen the strides to keep to it.
 /// With the rest of a preview (save, resolve, publish), this keeps a β change
@@ -355,6 +360,9 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
             grower = Some(*preset);
         }
         let mut regrown = false;
+        // The panes hold only the strands a fresh preview draws (`Fur::simplified`):
+        // the whole groom is grown once the previews are shown.
+        let mut whole_fur_pending = false;
         if let (Some(base), Some(g)) = (scene.as_mut(), grower.as_mut()) {
             // The preset as the UI now has it. A save moves its folder and rebases
             // its paths: the same files under new names are no change.
@@ -373,7 +381,19 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
             *g = next;
             if fur_changed {
                 regrown = true;
-                match g.fur(base.skin.as_ref()) {
+                // A grown groom in panes that draw it by coverage alone (no hair
+                // BVH to build twice): grow first only the strands their fresh
+                // previews draw, and the whole groom once those are shown.
+                let quick = g.grows_fur()
+                    && !panes.is_empty()
+                    && panes.iter().all(|pane| !pane.renderer.plan().hair_bvh)
+                    && p.modes.iter().all(|m| panes.iter().any(|x| x.mode == *m));
+                let stride = if quick {
+                    FRESH_PREVIEW_STRAND_STRIDE
+                } else {
+                    1
+                };
+                match g.fur_every(base.skin.as_ref(), stride) {
                     Ok(fur) => {
                         error = None;
                         for pane in &mut panes {
@@ -382,6 +402,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                             pane.coverage.clear();
                         }
                         base.fur = fur;
+                        whole_fur_pending = quick;
                     }
                     Err(e) => error = Some(e.to_string()),
                 }
@@ -436,9 +457,18 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                 let strides = preview_strides(&pane.renderer, &pane.invalidation);
                 // A regrown groom (or any fresh frame) previews at a coarser
                 // resolution: its visibility and cache layout are redone too.
-                pane.preview =
-                    pane.renderer
-                        .preview_coarse(FRESH_PREVIEW_FACTOR, 1, strides, Some(cancel));
+                let strand_stride = if whole_fur_pending {
+                    1
+                } else {
+                    FRESH_PREVIEW_STRAND_STRIDE
+                };
+                pane.preview = pane.renderer.preview_coarse(
+                    FRESH_PREVIEW_FACTOR,
+                    strand_stride,
+                    1,
+                    strides,
+                    Some(cancel),
+                );
                 if cancel.load(Ordering::Relaxed) {
                     break;
                 }
@@ -468,6 +498,19 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                         error.clone(),
                     );
                     repaint();
+                }
+            }
+        }
+        if whole_fur_pending {
+            if let (Some(base), Some(g)) = (scene.as_mut(), grower.as_ref()) {
+                match g.fur(base.skin.as_ref()) {
+                    Ok(fur) => {
+                        for pane in &mut panes {
+                            pane.renderer.set_fur(fur.clone());
+                        }
+                        base.fur = fur;
+                    }
+                    Err(e) => error = Some(e.to_string()),
                 }
             }
         }

@@ -88,7 +88,21 @@ impl Preset {
     }
 
     pub fn fur(&self, skin: Option<&TriMesh>) -> Result<Fur, PresetError> {
+        self.fur_every(skin, 1)
+    }
+
+    /// Whether the fur is grown from the groom's parameters (not read from a file).
+    pub fn grows_fur(&self) -> bool {
+        self.file.fur.hair_file.is_none() && self.file.fur.usd.is_none()
+    }
+
+    /// `fur(skin)?.simplified(stride)` (`Fur::simplified`); a grown groom grows
+    /// only the strands it keeps (`Fur::grow_every`).
+    pub fn fur_every(&self, skin: Option<&TriMesh>, stride: usize) -> Result<Fur, PresetError> {
         let f = &self.file.fur;
+        if !self.grows_fur() && stride > 1 {
+            return Ok(self.fur(skin)?.simplified(stride));
+        }
         if let Some(rel) = &f.hair_file {
             return Ok(crate::scene::hair_file::read(&self.resolve(rel))?);
         }
@@ -126,7 +140,7 @@ impl Preset {
             }
             (None, None) => 0,
         };
-        Ok(Fur::grow(
+        Ok(Fur::grow_every(
             skin,
             &GrowParams {
                 strands,
@@ -143,6 +157,7 @@ impl Preset {
                 color_variation: f.color_variation,
                 seed: f.seed,
             },
+            stride,
         ))
     }
 

@@ -78,15 +78,19 @@ impl Renderer {
     }
 
     /// As `preview`, on a frame `factor` times coarser per axis, enlarged to the
-    /// camera's resolution (bilinearly, `Image::enlarged`). For a fresh frame (a
-    /// regrown groom), where the preview's own primary visibility and cache
-    /// layout dominate its time and both scale with the pixels: the artist sees
-    /// the new groom at once, and the first full pass replaces it. The coarse
-    /// frame is thrown away, so the passes that follow are exactly those of a
-    /// render that never previewed.
+    /// camera's resolution (bilinearly, `Image::enlarged`), of every
+    /// `strand_stride`-th strand drawn that many times as wide (`Fur::simplified`).
+    /// For a fresh frame (a regrown groom), where the preview's own primary
+    /// visibility, cache layout and per-node setup dominate its time: the first
+    /// two scale with the pixels, and all three with the strands. The artist sees
+    /// the new groom at once, and the first full pass replaces it. The fur is
+    /// drawn whole where the plan traces hair (the hair BVH is the full fur's).
+    /// The coarse frame is thrown away, so the passes that follow are exactly
+    /// those of a render that never previewed.
     pub fn preview_coarse(
         &mut self,
         factor: u32,
+        strand_stride: usize,
         rays: u32,
         node_stride: [usize; 2],
         cancel: Option<&std::sync::atomic::AtomicBool>,
@@ -99,8 +103,16 @@ impl Renderer {
         let mut coarse = full.clone();
         coarse.width = width.div_ceil(factor);
         coarse.height = height.div_ceil(factor);
+        let simplify = strand_stride > 1 && !self.stats.plan.hair_bvh && self.accel.hair.is_none();
+        let whole = simplify.then(|| {
+            let simplified = self.scene.fur.simplified(strand_stride);
+            std::mem::replace(&mut self.scene.fur, simplified)
+        });
         self.set_camera(coarse);
         let image = self.preview(rays, node_stride, cancel);
+        if let Some(fur) = whole {
+            self.scene.fur = fur;
+        }
         self.set_camera(full);
         image.map(|i| i.enlarged(factor, width, height))
     }

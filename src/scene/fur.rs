@@ -63,6 +63,38 @@ impl Fur {
         self.first_point[strand] as usize..self.first_point[strand + 1] as usize
     }
 
+    /// Every `stride`-th strand, each `stride` times as wide: the same fur with
+    /// 1/stride of the work of drawing and shading it (stochastic simplification,
+    /// Cook, Halstead, Planck and Ryu 2007). A pixel meets 1/stride of the strands,
+    /// each covering `stride` times the area, so the summed coverage of its strands
+    /// is kept in expectation; roots are stratified in strand order (`grow`), so the
+    /// kept ones still cover the skin evenly. Arc lengths, root normals and tints are
+    /// the kept strands' own, so what the volumetric model reads is unchanged.
+    pub fn simplified(&self, stride: usize) -> Fur {
+        let stride = stride.max(1);
+        let kept: Vec<usize> = (0..self.strand_count()).step_by(stride).collect();
+        let points = kept.iter().map(|&s| self.point_range(s).len()).sum();
+        let mut fur = Fur {
+            first_point: Vec::with_capacity(kept.len() + 1),
+            points: Vec::with_capacity(points),
+            radii: Vec::with_capacity(points),
+            arc_t: Vec::with_capacity(points),
+            root_normals: kept.iter().map(|&s| self.root_normals[s]).collect(),
+            colors: kept.iter().map(|&s| self.colors[s]).collect(),
+        };
+        fur.first_point.push(0);
+        let widen = stride as f32;
+        for &s in &kept {
+            let range = self.point_range(s);
+            fur.points.extend_from_slice(&self.points[range.clone()]);
+            fur.radii
+                .extend(self.radii[range.clone()].iter().map(|r| r * widen));
+            fur.arc_t.extend_from_slice(&self.arc_t[range]);
+            fur.first_point.push(fur.points.len() as u32);
+        }
+        fur
+    }
+
     /// Builds fur from polylines, computing arc lengths. Strands with fewer than two
     /// points are kept out by the caller (the .hair reader refuses them).
     pub fn from_polylines(strands: Vec<(Vec<Vec3>, Vec<f32>, Vec3, Vec3)>) -> Self {
@@ -82,7 +114,16 @@ impl Fur {
     /// Grows `params.strands` strands on `skin`, deterministic for a seed and
     /// independent of the thread count: each strand draws from its own stream.
     pub fn grow(skin: &TriMesh, params: &GrowParams) -> Self {
+        Self::grow_every(skin, params, 1)
+    }
+
+    /// `grow(skin, params).simplified(stride)`, growing only the strands it keeps:
+    /// strand i's root and shape depend only on (seed, i, strand count), so the
+    /// kept strands are the whole groom's, bit for bit, for 1/stride of the work.
+    pub fn grow_every(skin: &TriMesh, params: &GrowParams, stride: usize) -> Self {
         let n = params.strands as usize;
+        let stride = stride.max(1);
+        let kept = n.div_ceil(stride);
         let per_strand = params.segments as usize + 1;
         if n == 0 || skin.indices.is_empty() {
             return Fur {
@@ -90,12 +131,13 @@ impl Fur {
                 ..Default::default()
             };
         }
+        let widen = stride as f32;
         let cdf = area_cdf(skin);
-        let mut points = vec![Vec3::ZERO; n * per_strand];
-        let mut radii = vec![0.0f32; n * per_strand];
-        let mut arc_t = vec![0.0f32; n * per_strand];
-        let mut root_normals = vec![Vec3::Y; n];
-        let mut colors = vec![Vec3::ZERO; n];
+        let mut points = vec![Vec3::ZERO; kept * per_strand];
+        let mut radii = vec![0.0f32; kept * per_strand];
+        let mut arc_t = vec![0.0f32; kept * per_strand];
+        let mut root_normals = vec![Vec3::Y; kept];
+        let mut colors = vec![Vec3::ZERO; kept];
         points
             .par_chunks_mut(per_strand)
             .zip(radii.par_chunks_mut(per_strand))
@@ -103,7 +145,8 @@ impl Fur {
             .zip(root_normals.par_iter_mut())
             .zip(colors.par_iter_mut())
             .enumerate()
-            .for_each(|(i, ((((p, r), t), normal), color))| {
+            .for_each(|(j, ((((p, r), t), normal), color))| {
+                let i = j * stride;
                 let mut rng = Rng::for_item(params.seed, i as u64, 0x5f0_7a11, 0);
                 let (root, n) = place_root(skin, &cdf, i, n, &mut rng);
                 *normal = n;
@@ -112,11 +155,12 @@ impl Fur {
                 let arc = normalised_arc_length(p);
                 t.copy_from_slice(&arc);
                 for (ri, ti) in r.iter_mut().zip(t.iter()) {
-                    *ri = params.root_radius + (params.tip_radius - params.root_radius) * ti;
+                    *ri = (params.root_radius + (params.tip_radius - params.root_radius) * ti)
+                        * widen;
                 }
             });
         Fur {
-            first_point: (0..=n).map(|s| (s * per_strand) as u32).collect(),
+            first_point: (0..=kept).map(|s| (s * per_strand) as u32).collect(),
             points,
             radii,
             arc_t,
@@ -276,6 +320,58 @@ pub(crate) mod tests {
         assert_eq!(a, b);
         let c = Fur::grow(&skin, &GrowParams { seed: 12, ..p });
         assert_ne!(a.points, c.points);
+    }
+
+    /// One strand in k, k times as wide: the kept strands are the originals', and
+    /// the summed area of strands (length times mean width) is the whole fur's
+    /// within five standard errors of the difference (Σ kept·k − Σ all, over
+    /// roughly independent strand areas).
+    #[test]
+    fn simplified_fur_keeps_every_kth_strand_and_the_summed_area() {
+        let skin = TriMesh::sphere(Vec3::ZERO, 1.0, 32);
+        let fur = Fur::grow(&skin, &params(3001));
+        let area = |f: &Fur, s: usize| {
+            let r = f.point_range(s);
+            (r.start..r.end - 1)
+                .map(|i| {
+                    (f.points[i + 1] - f.points[i]).length() as f64
+                        * (f.radii[i] + f.radii[i + 1]) as f64
+                })
+                .sum::<f64>()
+        };
+        for k in [2usize, 3] {
+            let simple = fur.simplified(k);
+            assert_eq!(simple.strand_count(), fur.strand_count().div_ceil(k));
+            for (j, s) in (0..fur.strand_count()).step_by(k).enumerate() {
+                let (a, b) = (simple.point_range(j), fur.point_range(s));
+                assert_eq!(simple.points[a.clone()], fur.points[b.clone()]);
+                assert_eq!(simple.arc_t[a.clone()], fur.arc_t[b.clone()]);
+                assert_eq!(simple.root_normals[j], fur.root_normals[s]);
+                assert_eq!(simple.colors[j], fur.colors[s]);
+                for (x, y) in simple.radii[a].iter().zip(&fur.radii[b]) {
+                    assert_eq!(*x, y * k as f32);
+                }
+            }
+            let areas: Vec<f64> = (0..fur.strand_count()).map(|s| area(&fur, s)).collect();
+            let whole: f64 = areas.iter().sum();
+            let kept: f64 = (0..simple.strand_count()).map(|s| area(&simple, s)).sum();
+            let n = areas.len() as f64;
+            let mean = whole / n;
+            let var = areas.iter().map(|a| (a - mean) * (a - mean)).sum::<f64>() / (n - 1.0);
+            // Σ kept·k − Σ all = (k − 1)·Σ kept − Σ dropped: n/k kept, n(k−1)/k dropped.
+            let sd = (var
+                * ((k - 1) as f64 * (k - 1) as f64 * n / k as f64 + n * (k - 1) as f64 / k as f64))
+                .sqrt();
+            assert!(
+                (kept - whole).abs() < 5.0 * sd,
+                "k {k}: summed area {kept} simplified vs {whole} (sd {sd})"
+            );
+            assert!((kept / whole - 1.0).abs() < 0.05);
+        }
+        assert_eq!(fur.simplified(1), fur);
+        for k in [2usize, 3, 7] {
+            assert_eq!(Fur::grow_every(&skin, &params(3001), k), fur.simplified(k));
+        }
     }
 
     #[test]
