@@ -456,7 +456,9 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                 let pane = &mut panes[i];
                 let strides = preview_strides(&pane.renderer, &pane.invalidation);
                 // A regrown groom (or any fresh frame) previews at a coarser
-                // resolution: its visibility and cache layout are redone too.
+                // resolution, of one strand in FRESH_PREVIEW_STRAND_STRIDE: its
+                // visibility and cache layout are redone too. Panes that hold
+                // only those strands already draw them as they are.
                 let strand_stride = if whole_fur_pending {
                     1
                 } else {
