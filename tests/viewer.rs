@@ -314,6 +314,55 @@ fn a_density_change_regrows_the_fur_and_matches_the_headless_render() {
     );
 }
 
+/// "ρ follows the groom": off, a groom edit leaves ρ alone; on, twice the strands
+/// scale ρ by 2^0.6 and 1.5 times the length by 1.5^0.35 (the fit's law, written
+/// out here rather than read from the code), and one undo takes back an edit
+/// together with the ρ it brought.
+#[test]
+fn rho_follows_the_groom_when_asked_and_undoes_with_it() {
+    let mut h = harness(false);
+    let rho = |h: &Harness<'static, ViewerApp>| h.state().preset.file.look.density_rho;
+    let start = rho(&h);
+    h.get_by_role_and_label(Role::Slider, "strands")
+        .set_value_accesskit(16000.0);
+    h.run_steps(2);
+    assert_eq!(h.state().preset.file.fur.strands, Some(16000));
+    assert_eq!(rho(&h), start, "off: a groom edit leaves ρ");
+
+    h.get_by_role_and_label(Role::CheckBox, "ρ follows the groom")
+        .click_accesskit();
+    h.run_steps(2);
+    assert!(h.state().rho_follows_groom);
+    h.get_by_role_and_label(Role::Slider, "strands")
+        .set_value_accesskit(32000.0);
+    h.run_steps(2);
+    let doubled = start * 2f32.powf(0.6);
+    assert!(
+        (rho(&h) - doubled).abs() < 1e-4 * doubled,
+        "twice the strands: ρ {} against {doubled}",
+        rho(&h)
+    );
+
+    let length = h.state().preset.file.fur.length;
+    h.get_by_role_and_label(Role::Slider, "length")
+        .set_value_accesskit(1.5 * length as f64);
+    h.run_steps(2);
+    let ratio = h.state().preset.file.fur.length / length;
+    assert!((ratio - 1.5).abs() < 1e-3, "length ratio {ratio}");
+    let longer = doubled * ratio.powf(0.35);
+    assert!(
+        (rho(&h) - longer).abs() < 1e-4 * longer,
+        "1.5 times the length: ρ {} against {longer}",
+        rho(&h)
+    );
+
+    h.get_by_role_and_label(Role::Button, "undo")
+        .click_accesskit();
+    h.run_steps(2);
+    assert_eq!(h.state().preset.file.fur.length, length);
+    assert!((rho(&h) - doubled).abs() < 1e-4 * doubled);
+}
+
 #[test]
 fn the_groom_panel_lists_every_groom_control() {
     let h = harness(false);
@@ -334,6 +383,7 @@ fn the_groom_panel_lists_every_groom_control() {
     }
     h.get_by_label("bend direction");
     h.get_by_label("seed");
+    h.get_by_role_and_label(Role::CheckBox, "ρ follows the groom");
 }
 
 #[test]

@@ -36,6 +36,7 @@ pub struct ScreenshotRequest {
 const LAST_PRESET_KEY: &str = "last_preset";
 const PANES_KEY: &str = "panes";
 const RECENT_KEY: &str = "recent";
+const RHO_FOLLOWS_KEY: &str = "rho_follows_groom";
 
 /// Opens the viewer on `preset`; with `restore_last`, on the preset open when the
 /// viewer last closed instead, where it still loads.
@@ -75,6 +76,11 @@ pub fn run(
                 storage.and_then(|s| eframe::get_value::<Vec<PathBuf>>(s, RECENT_KEY))
             {
                 app.recent = recent;
+            }
+            if let Some(follows) =
+                storage.and_then(|s| eframe::get_value::<bool>(s, RHO_FOLLOWS_KEY))
+            {
+                app.rho_follows_groom = follows;
             }
             if let Some((compare, modes)) =
                 storage.and_then(|s| eframe::get_value::<(bool, [bool; 5])>(s, PANES_KEY))
@@ -157,6 +163,8 @@ pub struct ViewerApp {
     pub dialog: Option<file_dialog::FileDialog>,
     /// Presets opened or saved, most recent first.
     pub recent: Vec<PathBuf>,
+    /// "ρ follows the groom": a groom edit scales ρ with the coat's depth.
+    pub rho_follows_groom: bool,
 }
 
 /// Recent presets kept.
@@ -261,6 +269,7 @@ impl ViewerApp {
             allow_close: false,
             dialog: None,
             recent: Vec::new(),
+            rho_follows_groom: false,
         };
         app.post();
         app
@@ -648,7 +657,7 @@ impl ViewerApp {
                     ui.separator();
                     panels::look_ui(ui, &mut self.preset);
                     ui.separator();
-                    panels::groom_ui(ui, &mut self.preset);
+                    panels::groom_ui(ui, &mut self.preset, &mut self.rho_follows_groom);
                     ui.separator();
                     panels::view_ui(ui, self);
                     ui.separator();
@@ -771,6 +780,7 @@ impl eframe::App for ViewerApp {
         }
         eframe::set_value(storage, PANES_KEY, &(self.compare, self.compare_modes));
         eframe::set_value(storage, RECENT_KEY, &self.recent);
+        eframe::set_value(storage, RHO_FOLLOWS_KEY, &self.rho_follows_groom);
     }
 
     fn on_exit(&mut self) {

@@ -116,7 +116,7 @@ pub fn look_ui(ui: &mut egui::Ui, preset: &mut Preset) {
     ui.add(egui::Slider::new(&mut l.blur_specular_deg, 0.0..=90.0).text("β_s specular blur °"));
     ui.add(egui::Slider::new(&mut l.blur_diffuse_deg, 0.0..=90.0).text("β_d diffuse blur °"));
     ui.add(
-        egui::Slider::new(&mut l.density_rho, 0.0..=32.0)
+        egui::Slider::new(&mut l.density_rho, 0.0..=RHO_MAX)
             .logarithmic(true)
             .text("ρ density exponent"),
     );
@@ -301,13 +301,36 @@ fn sibling_maps(preset: &Preset) -> Vec<String> {
 }
 
 /// The groom: how many strands and how they grow. A change regrows the fur.
-pub fn groom_ui(ui: &mut egui::Ui, preset: &mut Preset) {
+/// The largest ρ the look panel's slider offers (and "ρ follows the groom" sets).
+pub const RHO_MAX: f32 = 32.0;
+
+/// The groom, and "ρ follows the groom": while on, a change to the strand count
+/// or density, length or radii scales ρ as `fit-rho`'s fits do
+/// (`FurSection::fitted_rho_scale`), so a ρ fitted to one groom stays near the
+/// fit as the groom changes; the same edit (and undo step) carries both.
+pub fn groom_ui(ui: &mut egui::Ui, preset: &mut Preset, rho_follows: &mut bool) {
     ui.strong("groom");
-    let f = &mut preset.file.fur;
-    if let Some(file) = f.strand_file() {
+    if let Some(file) = preset.file.fur.strand_file() {
         ui.label(format!("strands read from {file}: not grown here"));
         return;
     }
+    let depth_before = preset.file.fur.fitted_rho_scale();
+    fur_controls_ui(ui, &mut preset.file.fur);
+    ui.checkbox(rho_follows, "ρ follows the groom")
+        .on_hover_text("scale ρ with the strands, their width and length as fit-rho's fits do");
+    if *rho_follows {
+        if let (Some(before), Some(after)) = (depth_before, preset.file.fur.fitted_rho_scale()) {
+            let look = &mut preset.file.look;
+            if after != before {
+                let rho = look.density_rho as f64 * after / before;
+                look.density_rho = (rho as f32).clamp(0.0, RHO_MAX);
+            }
+        }
+    }
+}
+
+/// Every control of a grown groom.
+fn fur_controls_ui(ui: &mut egui::Ui, f: &mut crate::preset::FurSection) {
     match (&mut f.strands, &mut f.density) {
         (_, Some(d)) => {
             ui.add(

@@ -93,7 +93,7 @@ impl Preset {
 
     /// Whether the fur is grown from the groom's parameters (not read from a file).
     pub fn grows_fur(&self) -> bool {
-        self.file.fur.hair_file.is_none() && self.file.fur.usd.is_none()
+        self.file.fur.strand_file().is_none()
     }
 
     /// `fur(skin)?.simplified(stride)` (`Fur::simplified`); a grown groom grows

@@ -204,6 +204,32 @@ impl FurSection {
     pub fn strand_file(&self) -> Option<&str> {
         self.hair_file.as_deref().or(self.usd.as_deref())
     }
+
+    /// How the ρ that `fit-rho` finds scales with the groom: as (n·w̄)^0.6·L^0.35,
+    /// for n strands per unit² (or the count, on one skin), mean width w̄ = root
+    /// plus tip radius and length L. n and w̄ enter as their product, as in the
+    /// coat's optical depth n·w̄·L, but the image-space fit grows slower than that
+    /// depth. Fitted on default.toml at 160 px (`fit-rho --rho-max 16 --steps 41`,
+    /// grid steps of 15%): ρ 1.24, 1.90, 2.90 at half, once and twice the strands;
+    /// 2.90 at twice the radii; 2.19 at 1.5 times the length. None for strands read
+    /// from a file, or a groom with no strands, width or length.
+    pub fn fitted_rho_scale(&self) -> Option<f64> {
+        if self.strand_file().is_some() {
+            return None;
+        }
+        let count = match (self.strands, self.density) {
+            (Some(n), _) => n as f64,
+            (None, Some(d)) => d as f64,
+            (None, None) => return None,
+        };
+        let width = (self.root_radius + self.tip_radius) as f64;
+        let length = self.length as f64;
+        if !(count > 0.0 && width > 0.0 && length > 0.0) {
+            return None;
+        }
+        let scale = (count * width).powf(0.6) * length.powf(0.35);
+        scale.is_finite().then_some(scale)
+    }
 }
 
 impl Default for FurSection {
