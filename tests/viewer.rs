@@ -315,7 +315,7 @@ fn a_density_change_regrows_the_fur_and_matches_the_headless_render() {
 }
 
 /// "ρ follows the groom": off, a groom edit leaves ρ alone; on, twice the strands
-/// scale ρ by 2^0.6 and 1.5 times the length by 1.5^0.35 (the fit's law, written
+/// scale ρ by 2^0.57 and 1.5 times the length by 1.5^0.21 (the fit's law, written
 /// out here rather than read from the code), and one undo takes back an edit
 /// together with the ρ it brought.
 #[test]
@@ -336,7 +336,7 @@ fn rho_follows_the_groom_when_asked_and_undoes_with_it() {
     h.get_by_role_and_label(Role::Slider, "strands")
         .set_value_accesskit(32000.0);
     h.run_steps(2);
-    let doubled = start * 2f32.powf(0.6);
+    let doubled = start * 2f32.powf(0.57);
     assert!(
         (rho(&h) - doubled).abs() < 1e-4 * doubled,
         "twice the strands: ρ {} against {doubled}",
@@ -349,7 +349,7 @@ fn rho_follows_the_groom_when_asked_and_undoes_with_it() {
     h.run_steps(2);
     let ratio = h.state().preset.file.fur.length / length;
     assert!((ratio - 1.5).abs() < 1e-3, "length ratio {ratio}");
-    let longer = doubled * ratio.powf(0.35);
+    let longer = doubled * ratio.powf(0.21);
     assert!(
         (rho(&h) - longer).abs() < 1e-4 * longer,
         "1.5 times the length: ρ {} against {longer}",

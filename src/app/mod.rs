@@ -163,7 +163,7 @@ pub struct ViewerApp {
     pub dialog: Option<file_dialog::FileDialog>,
     /// Presets opened or saved, most recent first.
     pub recent: Vec<PathBuf>,
-    /// "ρ follows the groom": a groom edit scales ρ with the coat's depth.
+    /// "ρ follows the groom": a groom edit scales ρ as fit-rho's fits scale.
     pub rho_follows_groom: bool,
 }
 

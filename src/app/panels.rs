@@ -300,11 +300,11 @@ fn sibling_maps(preset: &Preset) -> Vec<String> {
     v
 }
 
-/// The groom: how many strands and how they grow. A change regrows the fur.
 /// The largest ρ the look panel's slider offers (and "ρ follows the groom" sets).
 pub const RHO_MAX: f32 = 32.0;
 
-/// The groom, and "ρ follows the groom": while on, a change to the strand count
+/// The groom: how many strands and how they grow. A change regrows the fur.
+/// With "ρ follows the groom" on, a change to the strand count
 /// or density, length or radii scales ρ as `fit-rho`'s fits do
 /// (`FurSection::fitted_rho_scale`), so a ρ fitted to one groom stays near the
 /// fit as the groom changes; the same edit (and undo step) carries both.
@@ -314,12 +314,12 @@ pub fn groom_ui(ui: &mut egui::Ui, preset: &mut Preset, rho_follows: &mut bool) 
         ui.label(format!("strands read from {file}: not grown here"));
         return;
     }
-    let depth_before = preset.file.fur.fitted_rho_scale();
+    let scale_before = preset.file.fur.fitted_rho_scale();
     fur_controls_ui(ui, &mut preset.file.fur);
     ui.checkbox(rho_follows, "ρ follows the groom")
         .on_hover_text("scale ρ with the strands, their width and length as fit-rho's fits do");
     if *rho_follows {
-        if let (Some(before), Some(after)) = (depth_before, preset.file.fur.fitted_rho_scale()) {
+        if let (Some(before), Some(after)) = (scale_before, preset.file.fur.fitted_rho_scale()) {
             let look = &mut preset.file.look;
             if after != before {
                 let rho = look.density_rho as f64 * after / before;

@@ -205,13 +205,16 @@ impl FurSection {
         self.hair_file.as_deref().or(self.usd.as_deref())
     }
 
-    /// How the ρ that `fit-rho` finds scales with the groom: as (n·w̄)^0.6·L^0.35,
+    /// How the ρ that `fit-rho` finds scales with the groom: as (n·w̄)^0.57·L^0.21,
     /// for n strands per unit² (or the count, on one skin), mean width w̄ = root
-    /// plus tip radius and length L. n and w̄ enter as their product, as in the
-    /// coat's optical depth n·w̄·L, but the image-space fit grows slower than that
-    /// depth. Fitted on default.toml at 160 px (`fit-rho --rho-max 16 --steps 41`,
-    /// grid steps of 15%): ρ 1.24, 1.90, 2.90 at half, once and twice the strands;
-    /// 2.90 at twice the radii; 2.19 at 1.5 times the length. None for strands read
+    /// plus tip radius and length L. n and w̄ enter alike, as in the coat's optical
+    /// depth n·w̄·L, but the image-space fit grows slower than that depth. The
+    /// exponents are the least-squares fit of the minima (parabolic between grid
+    /// points) of `fit-rho --width 160 --rho-max 16 --steps 41` on default.toml
+    /// at half and twice the strands, twice the radii, 1.5 times the length, and
+    /// twice the strands with 1.5 times the length, and on bunny.toml at twice the
+    /// density: ρ 1.23, 2.01, 2.83, 2.80, 2.28, 3.10 and 1.48 → 2.21, which the law
+    /// predicts within 6% but at half the strands (10%). None for strands read
     /// from a file, or a groom with no strands, width or length.
     pub fn fitted_rho_scale(&self) -> Option<f64> {
         if self.strand_file().is_some() {
@@ -227,7 +230,7 @@ impl FurSection {
         if !(count > 0.0 && width > 0.0 && length > 0.0) {
             return None;
         }
-        let scale = (count * width).powf(0.6) * length.powf(0.35);
+        let scale = (count * width).powf(0.57) * length.powf(0.21);
         scale.is_finite().then_some(scale)
     }
 }
