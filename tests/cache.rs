@@ -10,10 +10,7 @@ use furgather::shading::{Look, Occlusion};
 use furgather::Renderer;
 
 fn small() -> (furgather::Scene, Look, RenderSettings) {
-    let mut p = common::preset("default.toml");
-    common::shrink(&mut p, 96, 2);
-    p.file.fur.strands = Some(6000);
-    p.file.render.passes = 2;
+    let p = common::small("default.toml", 96, 6000, 2);
     let mut settings = p.render_settings();
     // Long enough strands at 96 px to be cached at these densities.
     settings.cache.min_pixel_length = 1.0;

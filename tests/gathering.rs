@@ -213,11 +213,7 @@ fn assert_light_sampling_keeps_the_expected_image(p: &Preset) {
 /// the noise, not the expectation, on the sunlit preset, small.
 #[test]
 fn light_sampling_keeps_the_expected_image_under_a_sun() {
-    let mut p = common::preset("sunlit.toml");
-    common::shrink(&mut p, 64, 2);
-    p.file.fur.strands = Some(6000);
-    p.file.render.passes = 2;
-    assert_light_sampling_keeps_the_expected_image(&p);
+    assert_light_sampling_keeps_the_expected_image(&small_scene("sunlit.toml"));
 }
 
 /// And with an emissive quad close to the fur, under a dim constant sky: the
@@ -275,11 +271,7 @@ fn shared_node_rays_keep_the_expected_image_under_a_sun() {
 /// A preset shrunk to 64 px, 6,000 strands and 2 passes, for comparing
 /// expectations over many replicas.
 fn small_scene(name: &str) -> Preset {
-    let mut p = common::preset(name);
-    common::shrink(&mut p, 64, 2);
-    p.file.fur.strands = Some(6000);
-    p.file.render.passes = 2;
-    p
+    common::small(name, 64, 6000, 2)
 }
 
 /// The default's image and `light`'s have the same expectation, within 5
@@ -319,10 +311,7 @@ fn oriented_tables_keep_the_expected_image() {
 /// ring not normalised by its integral 0.14.
 #[test]
 fn kajiya_kay_panes_compare_like_for_like() {
-    let mut p = common::preset("kajiya_kay.toml");
-    common::shrink(&mut p, 80, 2);
-    p.file.fur.strands = Some(8000);
-    p.file.render.passes = 4;
+    let p = common::small("kajiya_kay.toml", 80, 8000, 4);
     let base = p.file.look.clone();
     let sum = |p: &Preset, model| {
         let mut p = p.clone();

@@ -193,10 +193,7 @@ fn skin_bounds_are_built_only_for_frames_whose_gather_rays_meet_the_skin() {
 /// built on the new scene: nothing the old one gathered survives.
 #[test]
 fn replacing_the_environment_or_the_fur_renders_as_a_fresh_renderer() {
-    let mut p = common::preset("default.toml");
-    common::shrink(&mut p, 96, 2);
-    p.file.fur.strands = Some(5000);
-    p.file.render.passes = 2;
+    let p = common::small("default.toml", 96, 5000, 2);
     let mut r = Renderer::new(p.scene().unwrap(), p.look(), p.render_settings());
     r.render();
     let mut q = p.clone();

@@ -396,12 +396,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                 match g.fur_every(base.skin.as_ref(), stride) {
                     Ok(fur) => {
                         error = None;
-                        for pane in &mut panes {
-                            pane.invalidation = pane.renderer.set_fur(fur.clone());
-                            pane.variance.reset();
-                            pane.coverage.clear();
-                        }
-                        base.fur = fur;
+                        set_fur(&mut panes, base, fur);
                         whole_fur_pending = quick;
                     }
                     Err(e) => error = Some(e.to_string()),
@@ -506,12 +501,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
         if whole_fur_pending {
             if let (Some(base), Some(g)) = (scene.as_mut(), grower.as_ref()) {
                 match g.fur(base.skin.as_ref()) {
-                    Ok(fur) => {
-                        for pane in &mut panes {
-                            pane.renderer.set_fur(fur.clone());
-                        }
-                        base.fur = fur;
-                    }
+                    Ok(fur) => set_fur(&mut panes, base, fur),
                     Err(e) => error = Some(e.to_string()),
                 }
             }
@@ -557,6 +547,17 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
             repaint();
         }
     }
+}
+
+/// Gives every pane and the scene new panes are made from `fur`: each pane's
+/// frame, sums and pass-to-pass variance start over.
+fn set_fur(panes: &mut [Pane], base: &mut Scene, fur: crate::scene::Fur) {
+    for pane in panes {
+        pane.invalidation = pane.renderer.set_fur(fur.clone());
+        pane.variance.reset();
+        pane.coverage.clear();
+    }
+    base.fur = fur;
 }
 
 /// Do two presets grow different fur (a different groom, or another .hair file)?

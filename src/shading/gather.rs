@@ -327,9 +327,10 @@ pub(super) fn split(n: u32, sun: bool, table: bool, emitters: bool, wide: bool) 
     let shared = rest - emitter_rays;
     let env = match (table, wide) {
         (false, _) => 0,
-        (true, true) => shared.saturating_sub(1).max(1),
+        (true, true) => shared,
         (true, false) => shared / 2,
     };
+    // The lobe keeps at least one.
     let env = env.min(shared.saturating_sub(1));
     Split {
         sun: sun_rays,

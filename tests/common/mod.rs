@@ -27,6 +27,16 @@ pub fn shrink(p: &mut Preset, width: u32, spp: u32) {
     p.validate().unwrap();
 }
 
+/// `name` shrunk to `width` px at 2 spp (`shrink`), with `strands` strands and
+/// `passes` passes: the small scene most tests render.
+pub fn small(name: &str, width: u32, strands: u32, passes: u32) -> Preset {
+    let mut p = preset(name);
+    shrink(&mut p, width, 2);
+    p.file.fur.strands = Some(strands);
+    p.file.render.passes = passes;
+    p
+}
+
 pub fn render(p: &Preset, aov: Aov) -> (Image, furgather::Stats) {
     let scene = p.scene().unwrap();
     let mut settings = p.render_settings();
