@@ -1,6 +1,6 @@
 //! furgather: fur look development after Neulander's "Fast Furry Ray Gathering".
 //!
-//! Pipeline (DESIGN.md): `scene` (what is rendered) → `accel` (BVHs, ray–strand
+//! Pipeline (docs/design.md): `scene` (what is rendered) → `accel` (BVHs, ray–strand
 //! intersection) → `shading` (models) → `cache` (the reflection cache) → `render`
 //! (plan, primary pass, gather passes, resolve, outputs) → `preset` (files to
 //! scenes) → `study`, `report`, `bench` (measurements on the renderer) → `app`
@@ -11,6 +11,7 @@
 pub mod accel;
 pub mod bench;
 pub mod cache;
+pub mod density;
 pub mod io;
 pub mod preset;
 pub mod render;

@@ -407,7 +407,7 @@ fn compare_modes_writes_a_sheet_and_a_table_and_fit_rho_prints_a_curve() {
         .args([
             "compare",
             "--modes",
-            "skin,combined,true-hair",
+            "skin,combined,true-hair,density-field",
             "--width",
             "32",
             "--spp",
@@ -424,12 +424,20 @@ fn compare_modes_writes_a_sheet_and_a_table_and_fit_rho_prints_a_curve() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert_eq!(image::open(&sheet).unwrap().width(), 3 * 32 + 2 * 4);
+    assert_eq!(image::open(&sheet).unwrap().width(), 4 * 32 + 3 * 4);
     let table = std::fs::read_to_string(sheet.with_extension("md")).unwrap();
     assert!(
-        table.contains("| combined |") && table.contains("| true-hair |"),
+        table.contains("| combined |")
+            && table.contains("| true-hair |")
+            && table.contains("| density-field |")
+            && table.contains("bias 8×8 px"),
         "{table}"
     );
+    // One ratio map per mode against true hair, of the sheet's pane size.
+    for mode in ["skin", "combined", "density-field"] {
+        let map = dir.path().join(format!("modes-ratio-{mode}.png"));
+        assert_eq!(image::open(&map).unwrap().width(), 32, "{}", map.display());
+    }
     let out = furgather()
         .args([
             "fit-rho", "--width", "24", "--spp", "1", "--passes", "1", "--steps", "4",

@@ -1,5 +1,5 @@
 //! The library's modules follow the frame pipeline, and each may only use the
-//! stages before it (DESIGN.md): scene ← accel ← shading ← cache ← render ←
+//! stages before it (docs/design.md): scene ← accel ← shading ← cache ← render ←
 //! preset ← study, report, bench ← app, with `rng`, `io` and the tests' `testing`
 //! open to all. This reads every source file under `src/` and fails on any
 //! `crate::` path into a later stage, tests included.
@@ -15,6 +15,7 @@ const STAGES: &[(&str, u32)] = &[
     ("testing", 0),
     ("scene", 1),
     ("accel", 2),
+    ("density", 2),
     ("shading", 3),
     ("cache", 4),
     ("render", 5),

@@ -41,6 +41,7 @@ fn each_mode_only_removes_light() {
     let combined = img(Occlusion::Combined);
     let volumetric = img(Occlusion::Volumetric);
     let truth = img(Occlusion::TrueHair);
+    let field = img(Occlusion::DensityField);
     let le = |a: &furgather::Image, b: &furgather::Image| {
         a.pixels
             .iter()
@@ -54,9 +55,14 @@ fn each_mode_only_removes_light() {
             && le(&combined, &volumetric)
     );
     assert!(le(&truth, &skin));
+    assert!(le(&field, &skin));
     assert!(
         truth.mean().x < 0.9 * skin.mean().x,
         "fur must shadow itself under true-hair occlusion"
+    );
+    assert!(
+        field.mean().x < 0.9 * skin.mean().x,
+        "fur must shadow itself under density-field occlusion"
     );
 }
 
@@ -68,11 +74,16 @@ fn plan_traces_hair_only_for_true_hair_and_skin_never_in_volumetric_mode() {
         ("volumetric", false, false),
         ("combined", true, false),
         ("true-hair", true, true),
+        ("density-field", true, false),
     ] {
         let p = small(mode, 2.0);
         let r = Renderer::new(p.scene().unwrap(), p.look(), p.render_settings());
         assert_eq!(r.plan().skin_occlusion_rays, skin_rays, "{mode}");
         assert_eq!(r.plan().hair_occlusion_rays, hair_rays, "{mode}");
+        // The field is built for its own mode only, and no hair BVH for it.
+        assert_eq!(r.plan().density_field, mode == "density-field", "{mode}");
+        assert_eq!(r.accel().density.is_some(), mode == "density-field");
+        assert_eq!(r.accel().hair.is_some(), mode == "true-hair", "{mode}");
     }
 }
 
@@ -115,7 +126,17 @@ fn an_isolated_strand_reads_one_in_a_white_furnace_in_every_mode() {
         glam::Vec3::Y,
         glam::Vec3::ONE,
     )]);
-    for mode in ["none", "skin", "volumetric", "combined", "true-hair"] {
+    // The density field takes the strand's own smear out with a Gaussian
+    // stand-in for the splat kernel, which leaves a part of it (docs/model.md
+    // §7.3): a few percent of the light, where the other modes are exact.
+    for (mode, tolerance) in [
+        ("none", 1e-4),
+        ("skin", 1e-4),
+        ("volumetric", 1e-4),
+        ("combined", 1e-4),
+        ("true-hair", 1e-4),
+        ("density-field", 0.08),
+    ] {
         let mut look = p.look();
         look.occlusion = Occlusion::parse(mode).unwrap();
         // ρ = 0: the volumetric model's coat is not there (one strand, no fur).
@@ -125,7 +146,7 @@ fn an_isolated_strand_reads_one_in_a_white_furnace_in_every_mode() {
         let covered = r.coverage().pixels.iter().filter(|c| c.x > 0.5).count();
         assert!(covered > 20, "{mode}: the strand covers {covered} pixels");
         for c in &img.pixels {
-            assert!((c.x - 1.0).abs() < 1e-4, "{mode}: {c}");
+            assert!((c.x - 1.0).abs() < tolerance, "{mode}: {c}");
         }
     }
 }
@@ -209,4 +230,23 @@ fn two_parallel_strands_shadow_each_other_by_the_angle_they_subtend() {
         "pixels on the strands read {:.4} on average, the quadrature {reference:.4} (σ {se:.4})",
         reference + mean
     );
+}
+
+#[test]
+fn density_field_renders_the_same_bits_for_any_thread_count() {
+    let p = small("density-field", 2.0);
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| common::render(&p, Aov::Beauty).0)
+    };
+    let (a, b) = (run(1), run(3));
+    assert!(a
+        .pixels
+        .iter()
+        .zip(&b.pixels)
+        .all(|(x, y)| x.to_array().map(f32::to_bits) == y.to_array().map(f32::to_bits)));
+    assert!(a.pixels.iter().all(|c| c.is_finite()));
 }

@@ -75,8 +75,18 @@ fn panes_toggle_and_share_one_camera() {
     let modes: Vec<Occlusion> = h.state().snapshot.panes.iter().map(|p| p.mode).collect();
     assert_eq!(
         modes,
-        vec![Occlusion::Skin, Occlusion::Volumetric, Occlusion::Combined]
+        vec![
+            Occlusion::Skin,
+            Occlusion::Volumetric,
+            Occlusion::Combined,
+            Occlusion::DensityField
+        ]
     );
+    h.get_by_role_and_label(Role::CheckBox, "density-field pane")
+        .click_accesskit();
+    h.run_steps(2);
+    settle(&mut h, 1);
+    assert_eq!(h.state().snapshot.panes.len(), 3);
     h.get_by_role_and_label(Role::CheckBox, "none pane")
         .click_accesskit();
     h.run_steps(2);

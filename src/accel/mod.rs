@@ -162,6 +162,8 @@ pub struct SceneAccel {
     pub env: Option<crate::scene::env_sampling::EnvSampler>,
     /// The emitters' area sampler, built with the object BVH.
     pub emitters: Option<crate::scene::emitter_sampling::EmitterSampler>,
+    /// The groom's density field, for density-field occlusion only.
+    pub density: Option<crate::density::DensityField>,
     pub hair_build_secs: f64,
     pub skin_build_secs: f64,
 }

@@ -83,7 +83,7 @@ pub fn run(
                 app.rho_follows_groom = follows;
             }
             if let Some((compare, modes)) =
-                storage.and_then(|s| eframe::get_value::<(bool, [bool; 5])>(s, PANES_KEY))
+                storage.and_then(|s| eframe::get_value::<(bool, [bool; 6])>(s, PANES_KEY))
             {
                 let on = modes.iter().filter(|m| **m).count();
                 if (2..=4).contains(&on) {
@@ -116,10 +116,11 @@ struct ScreenshotState {
 }
 
 /// The modes a pane can show, in the order the panel lists them.
-pub const PANE_MODES: [Occlusion; 5] = [
+pub const PANE_MODES: [Occlusion; 6] = [
     Occlusion::Skin,
     Occlusion::Volumetric,
     Occlusion::Combined,
+    Occlusion::DensityField,
     Occlusion::None,
     Occlusion::TrueHair,
 ];
@@ -134,7 +135,7 @@ pub struct ViewerApp {
     pub save_as_path: String,
     /// Several occlusion modes side by side, or one pane in the preset's mode.
     pub compare: bool,
-    pub compare_modes: [bool; 5],
+    pub compare_modes: [bool; 6],
     pub max_passes: u32,
     /// Stop refining under this estimated error, in percent (None: only the pass limit).
     pub target_error_pct: Option<f64>,
@@ -227,7 +228,7 @@ impl History {
 
 impl ViewerApp {
     /// The panes the viewer opens with: skin, volumetric and combined.
-    pub const DEFAULT_COMPARE: [bool; 5] = [true, true, true, false, false];
+    pub const DEFAULT_COMPARE: [bool; 6] = [true, true, true, true, false, false];
 
     pub fn new(ctx: &egui::Context, preset: Preset) -> Self {
         let path = preset

@@ -120,6 +120,11 @@ pub fn look_ui(ui: &mut egui::Ui, preset: &mut Preset) {
             .logarithmic(true)
             .text("ρ density exponent"),
     );
+    ui.add(
+        egui::Slider::new(&mut l.field_rho, 0.0..=RHO_MAX)
+            .logarithmic(true)
+            .text("ρ_f density-field scale"),
+    );
     colour_ui(ui, &mut l.hair_color, "k_d hair colour");
     ui.add(egui::Slider::new(&mut l.specular, 0.0..=1.0).text("k_s specular"));
     colour_ui(ui, &mut l.skin_color, "skin colour");

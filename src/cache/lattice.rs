@@ -1,4 +1,4 @@
-//! Where along a strand shading is cached (MODEL.md §5), and how a hit reads it.
+//! Where along a strand shading is cached (docs/model.md §5), and how a hit reads it.
 //!
 //! Level n of the lattice holds the 2^n − 1 interior nodes t = i / 2^n; levels nest,
 //! so the nodes of level n2 include those of n1 and only level n2 is stored. With

@@ -1,4 +1,4 @@
-//! The per-strand reflection cache (MODEL.md §5, DESIGN.md step 3). Irradiance jumps
+//! The per-strand reflection cache (docs/model.md §5, docs/design.md step 3). Irradiance jumps
 //! between neighbouring strands but varies smoothly along one, so diffuse and
 //! specular radiance are gathered at a few nodes along each visible strand and read
 //! back at every hit by interpolation in t.
@@ -96,7 +96,7 @@ pub struct Node {
     /// Radial normal of that side.
     pub normal: Vec3,
     pub tangent: Vec3,
-    /// Unit direction from the node to the camera (MODEL.md §5).
+    /// Unit direction from the node to the camera (docs/model.md §5).
     pub eye: Vec3,
     pub radius: f32,
 }

@@ -18,8 +18,9 @@ pub struct Args {
           conflicts_with_all = ["modes", "cache", "visibility"])]
     pub models: String,
     /// Comma-separated occlusion modes instead (none, skin, volumetric, combined,
-    /// true-hair), cone-shell gathering over one shared primary pass; rRMSE is
-    /// reported against true-hair when it is among them.
+    /// true-hair, density-field), cone-shell gathering over one shared primary
+    /// pass, each rendered twice (independent seeds, --passes each) and scored
+    /// against true hair with both noises removed; ratio maps beside the sheet.
     #[arg(long)]
     pub modes: Option<String>,
     /// Instead: cache off against cache on at the preset's passes, both scored
@@ -152,8 +153,10 @@ fn compare_cache(p: &Preset, reference_passes: u32, output: &std::path::Path) ->
     write_labelled_sheet(panes, p, output)
 }
 
-/// One pane per occlusion mode, all from one primary pass, with a table of wall
-/// time, gather rays and rRMSE against true-hair.
+/// One pane per occlusion mode, all from one primary pass, each rendered twice
+/// with independent gather seeds so its bias against true hair is measured with
+/// both noises taken out (`study::fidelity`): per pixel, over 8- and 16-pixel
+/// blocks, the mean ratio, a ratio map per mode, and the time to 5%.
 fn compare_modes(p: &Preset, modes: &str, output: &std::path::Path) -> Result<(), Error> {
     use furgather::shading::Occlusion;
     let modes: Vec<Occlusion> = modes
@@ -168,63 +171,72 @@ fn compare_modes(p: &Preset, modes: &str, output: &std::path::Path) -> Result<()
         })
         .collect::<Result<_, _>>()?;
     let (scene, _) = load_scene(p)?;
-    let mut look = p.look();
-    look.model = furgather::shading::Model::ConeShell;
-    let mut renderer = Renderer::new(scene, look.clone(), p.render_settings());
     let t = Instant::now();
-    renderer.primary();
+    let study = furgather::study::fidelity::fidelity_study(
+        &scene,
+        &p.look(),
+        &p.render_settings(),
+        &modes,
+        p.file.render.passes,
+    );
     println!(
-        "shared: BVHs and primary pass in {:.3} s (built once for every mode)",
+        "{} passes a half, two halves a mode, against true hair with both noises removed ({:.1} s in all)",
+        study.passes,
         t.elapsed().as_secs_f64()
     );
-    let mut results = Vec::new();
-    for mode in &modes {
-        let mut l = look.clone();
-        l.occlusion = *mode;
-        renderer.set_look(l);
-        let before = renderer.stats().rays.gather();
-        let t = Instant::now();
-        let img = renderer.render().clone();
-        results.push((
-            *mode,
-            t.elapsed().as_secs_f64(),
-            renderer.stats().rays.gather() - before,
-            img,
-        ));
-    }
-    let reference = results
-        .iter()
-        .find(|r| r.0 == Occlusion::TrueHair)
-        .map(|r| r.3.clone());
-    let coverage = renderer.coverage();
-    println!(
-        "{:<12} {:>9} {:>13} {:>12} {:>10}",
-        "mode", "wall s", "gather rays", "ns/ray", "rRMSE"
+    let header = format!(
+        "{:<14} {:>9} {:>11} {:>11} {:>11} {:>10} {:>12}",
+        "mode", "s/pass", "bias pixel", "bias 8px", "bias 16px", "mean", "s to 5%"
     );
+    println!("{header}");
     let mut table = String::from(
-        "| mode | wall s | gather rays | ns/ray | rRMSE vs true-hair |\n|---|---|---|---|---|\n",
+        "| mode | s/pass | bias per pixel | bias 8×8 px | bias 16×16 px | mean / true hair | s to 5% vs true hair |\n|---|---|---|---|---|---|---|\n",
     );
-    for (mode, secs, rays, img) in &results {
-        let err = reference
-            .as_ref()
-            .map(|r| {
-                furgather::render::metrics::relative_rmse(img, r, |i| coverage.pixels[i].x > 0.999)
-            })
-            .map_or("-".to_string(), |e| format!("{e:.4}"));
-        let ns_per_ray = secs * 1e9 / (*rays).max(1) as f64;
+    for r in &study.rows {
+        let to5 = r
+            .secs_to(0.05)
+            .map_or("never".to_string(), |s| format!("{s:.2}"));
+        let f = &r.fidelity;
         println!(
-            "{:<12} {secs:>9.3} {rays:>13} {ns_per_ray:>12.1} {err:>10}",
-            mode.name()
+            "{:<14} {:>9.3} {:>11.4} {:>11.4} {:>11.4} {:>10.4} {:>12}",
+            r.mode.name(),
+            r.secs_per_pass,
+            f.pixel,
+            f.block8,
+            f.block16,
+            f.mean_ratio,
+            to5
         );
         table += &format!(
-            "| {} | {secs:.3} | {rays} | {ns_per_ray:.1} | {err} |\n",
-            mode.name()
+            "| {} | {:.3} | {:.4} | {:.4} | {:.4} | {:.4} | {} |\n",
+            r.mode.name(),
+            r.secs_per_pass,
+            f.pixel,
+            f.block8,
+            f.block16,
+            f.mean_ratio,
+            to5
         );
     }
     write_table(output, &table)?;
-    let panes = results
-        .into_iter()
-        .map(|(mode, _, _, img)| (mode.name(), img))
+    let stem = output.with_extension("");
+    for r in study.rows.iter().filter(|r| r.mode != Occlusion::TrueHair) {
+        if let Some(map) = study.ratio_map(r.mode) {
+            let path =
+                std::path::PathBuf::from(format!("{}-ratio-{}.png", stem.display(), r.mode.name()));
+            map.save_png(&path, 0.0, false)?;
+            println!(
+                "wrote {} (8×8-px blocks of {} / true hair: white 1, red +30%, blue −30%)",
+                path.display(),
+                r.mode.name()
+            );
+        }
+    }
+    let panes = study
+        .rows
+        .iter()
+        .filter(|r| modes.contains(&r.mode))
+        .map(|r| (r.mode.name(), r.image.clone()))
         .collect();
     write_labelled_sheet(panes, p, output)?;
     Ok(())

@@ -39,6 +39,7 @@ impl Preset {
             blur_specular_rad: l.blur_specular_deg.to_radians(),
             occlusion: l.occlusion,
             density_rho: l.density_rho,
+            field_rho: l.field_rho,
             model: l.model,
         }
     }

@@ -341,6 +341,9 @@ pub struct LookSection {
     pub occlusion: Occlusion,
     /// ρ: apparent fur density of the volumetric model (≥ 0).
     pub density_rho: f32,
+    /// ρ_f: scale of the density-field occlusion (≥ 0); 1 is the groom's
+    /// physical density.
+    pub field_rho: f32,
     /// Area-lit cone-shell gathering, or point-lit Kajiya-Kay (the reference).
     #[serde(with = "named")]
     pub model: Model,
@@ -358,6 +361,7 @@ impl Default for LookSection {
             blur_specular_deg: l.blur_specular_rad.to_degrees(),
             occlusion: l.occlusion,
             density_rho: l.density_rho,
+            field_rho: l.field_rho,
             model: l.model,
         }
     }

@@ -203,6 +203,7 @@ impl Preset {
         self.check_range("look.blur_diffuse_deg", l.blur_diffuse_deg, 0.0, 90.0)?;
         self.check_range("look.blur_specular_deg", l.blur_specular_deg, 0.0, 90.0)?;
         self.check_range("look.density_rho", l.density_rho, 0.0, f32::MAX)?;
+        self.check_range("look.field_rho", l.field_rho, 0.0, f32::MAX)?;
         for (i, e) in f.emissive.iter().enumerate() {
             let key = |k: &str| format!("emissive[{i}].{k}");
             if e.shape == EmitterShape::Mesh && e.mesh.is_none() {

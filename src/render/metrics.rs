@@ -26,6 +26,130 @@ pub fn relative_rmse(image: &Image, reference: &Image, mask: impl Fn(usize) -> b
     }
 }
 
+/// How far a mode's converged image lies from a reference's, with both images'
+/// noise taken out: from two independent renders of each (a₁, a₂ and b₁, b₂),
+/// E[(a₁ − b₁)(a₂ − b₂)] = (a − b)², the squared bias alone, and E[b₁ b₂] = b².
+/// Each figure is sqrt(Σ (a₁ − b₁)(a₂ − b₂) / Σ b₁ b₂) of luminance, over
+/// covered pixels, or over the means of blocks of k × k pixels (those with at
+/// least half their pixels covered), so strand-scale error and regional error
+/// are told apart.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Fidelity {
+    pub pixel: f64,
+    pub block8: f64,
+    pub block16: f64,
+    /// Σ(a₁ + a₂) / Σ(b₁ + b₂) over covered pixels.
+    pub mean_ratio: f64,
+}
+
+impl Fidelity {
+    pub fn measure(a: [&Image; 2], b: [&Image; 2], mask: impl Fn(usize) -> bool) -> Self {
+        let lum = |img: &Image| -> Vec<f64> { img.pixels.iter().map(|p| luminance(*p)).collect() };
+        let (a1, a2, b1, b2) = (lum(a[0]), lum(a[1]), lum(b[0]), lum(b[1]));
+        let covered: Vec<bool> = (0..a1.len()).map(&mask).collect();
+        let (w, h) = (a[0].width as usize, a[0].height as usize);
+        let at = |k: usize| debiased_block_rmse([&a1, &a2, &b1, &b2], &covered, w, h, k);
+        let (mut sa, mut sb) = (0.0f64, 0.0f64);
+        for i in (0..a1.len()).filter(|&i| covered[i]) {
+            sa += a1[i] + a2[i];
+            sb += b1[i] + b2[i];
+        }
+        Self {
+            pixel: at(1),
+            block8: at(8),
+            block16: at(16),
+            mean_ratio: if sb > 0.0 { sa / sb } else { 0.0 },
+        }
+    }
+}
+
+/// sqrt(Σ (a₁ − b₁)(a₂ − b₂) / Σ b₁ b₂) over k × k block means (0 where the
+/// noise outweighs the bias so the sum goes negative).
+fn debiased_block_rmse(
+    [a1, a2, b1, b2]: [&[f64]; 4],
+    covered: &[bool],
+    width: usize,
+    height: usize,
+    k: usize,
+) -> f64 {
+    let (mut num, mut den) = (0.0f64, 0.0f64);
+    for by in (0..height).step_by(k) {
+        for bx in (0..width).step_by(k) {
+            let (mut m, mut n, mut total) = ([0.0f64; 4], 0usize, 0usize);
+            for y in by..(by + k).min(height) {
+                for x in bx..(bx + k).min(width) {
+                    total += 1;
+                    let i = y * width + x;
+                    if covered[i] {
+                        n += 1;
+                        for (s, img) in m.iter_mut().zip([a1, a2, b1, b2]) {
+                            *s += img[i];
+                        }
+                    }
+                }
+            }
+            if n == 0 || 2 * n < total {
+                continue;
+            }
+            let m = m.map(|s| s / n as f64);
+            num += (m[0] - m[2]) * (m[1] - m[3]);
+            den += m[2] * m[3];
+        }
+    }
+    if den > 0.0 {
+        (num.max(0.0) / den).sqrt()
+    } else {
+        0.0
+    }
+}
+
+/// The ratio a / b of block means (each image the mean of its two halves) as a
+/// picture: white where they agree, red where `a` is brighter, blue where
+/// darker, full colour at ±`full_scale` (e.g. 0.3 for ±30%); black where a block
+/// is not covered.
+pub fn ratio_map(
+    a: &Image,
+    b: &Image,
+    mask: impl Fn(usize) -> bool,
+    k: usize,
+    full_scale: f64,
+) -> Image {
+    let (w, h) = (a.width as usize, a.height as usize);
+    let mut out = Image::new(a.width, a.height);
+    for by in (0..h).step_by(k) {
+        for bx in (0..w).step_by(k) {
+            let (mut sa, mut sb, mut n, mut total) = (0.0f64, 0.0f64, 0usize, 0usize);
+            for y in by..(by + k).min(h) {
+                for x in bx..(bx + k).min(w) {
+                    total += 1;
+                    let i = y * w + x;
+                    if mask(i) {
+                        n += 1;
+                        sa += luminance(a.pixels[i]);
+                        sb += luminance(b.pixels[i]);
+                    }
+                }
+            }
+            let colour = if n == 0 || 2 * n < total || !(sb > 0.0) {
+                glam::Vec3::ZERO
+            } else {
+                let f = ((sa / sb - 1.0) / full_scale).clamp(-1.0, 1.0) as f32;
+                if f >= 0.0 {
+                    glam::Vec3::new(1.0, 1.0 - f, 1.0 - f)
+                } else {
+                    glam::Vec3::new(1.0 + f, 1.0 + f, 1.0)
+                }
+            };
+            for y in by..(by + k).min(h) {
+                for x in bx..(bx + k).min(w) {
+                    out.pixels[y * w + x] = colour;
+                }
+            }
+        }
+    }
+    out
+}
+
 /// Relative MSE of luminance over `mask`: the mean of (x − r)² / (r² + ε), with
 /// ε = 0.01 so dark pixels do not dominate (the usual relMSE of the denoising
 /// literature).
@@ -140,6 +264,42 @@ mod tests {
             / 4.0;
         assert!((relative_mse(&x, &r, |_| true) - expected).abs() < 1e-6);
         assert_eq!(relative_mse(&r, &r, |_| true), 0.0);
+    }
+
+    /// Independent noise on both sides must not show as bias: a mode equal to
+    /// the reference reads ~0 however noisy, and a mode 10% brighter reads 0.1
+    /// at every scale with a mean ratio of 1.1.
+    #[test]
+    fn fidelity_takes_the_noise_out_and_keeps_the_bias() {
+        let (w, h) = (64u32, 48u32);
+        let mut rng = crate::rng::Rng::for_item(3, 1, 4, 1);
+        let truth: Vec<f32> = (0..w * h)
+            .map(|i| 0.5 + 0.4 * ((i % 97) as f32 / 97.0))
+            .collect();
+        let mut noisy = |scale: f32| {
+            let mut img = Image::new(w, h);
+            for (p, t) in img.pixels.iter_mut().zip(&truth) {
+                // Noise of 20% per pixel.
+                let n = 1.0 + 0.2 * 3f32.sqrt() * (2.0 * rng.next_f32() - 1.0);
+                *p = Vec3::splat(t * scale * n);
+            }
+            img
+        };
+        let (b1, b2, a1, a2) = (noisy(1.0), noisy(1.0), noisy(1.0), noisy(1.0));
+        let same = Fidelity::measure([&a1, &a2], [&b1, &b2], |_| true);
+        // Σ of 3072 products of independent 20%-noises about 0: its spread,
+        // relative to Σ b², is about 0.2²·sqrt(2/3072) ≈ 1e-3, so the rRMSE
+        // estimate stays below sqrt(5e-3) ≈ 0.07 at 5σ.
+        assert!(same.pixel < 0.07, "{same:?}");
+        assert!((same.mean_ratio - 1.0).abs() < 0.01);
+        let (c1, c2) = (noisy(1.1), noisy(1.1));
+        let bright = Fidelity::measure([&c1, &c2], [&b1, &b2], |_| true);
+        for e in [bright.pixel, bright.block8, bright.block16] {
+            assert!((e - 0.1).abs() < 0.02, "{bright:?}");
+        }
+        assert!((bright.mean_ratio - 1.1).abs() < 0.01);
+        // Against the plain rRMSE, which keeps the noise of both.
+        assert!(relative_rmse(&c1, &b1, |_| true) > 0.25);
     }
 
     /// Passes whose pixels are i.i.d. with known variance: the estimate must match

@@ -1,4 +1,4 @@
-//! The frame pipeline (DESIGN.md): plan, primary pass, shading/outputs, stats. The
+//! The frame pipeline (docs/design.md): plan, primary pass, shading/outputs, stats. The
 //! CLI and the viewer drive the same `Renderer`.
 
 pub mod aov;
@@ -112,7 +112,7 @@ pub struct RenderSettings {
     pub gather_seed: u64,
     pub exposure_stops: f32,
     pub aov: Aov,
-    /// The reflection cache's densities and lattice mode (DESIGN.md step 3).
+    /// The reflection cache's densities and lattice mode (docs/design.md step 3).
     pub cache: CacheSettings,
     /// Gather half the rays from the environment's own density (MIS with the
     /// cone-shell's), where the environment is not constant.
@@ -267,7 +267,7 @@ impl Progress {
     }
 }
 
-/// Which stages a change threw away (DESIGN.md: invalidation by stage).
+/// Which stages a change threw away (docs/design.md: invalidation by stage).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 pub struct Invalidation {
     /// Primary visibility (and everything after it).
@@ -463,7 +463,7 @@ impl Renderer {
     }
 
     /// Changes look and settings together, throwing away only the stages that
-    /// depend on what changed (DESIGN.md): colours re-resolve; β_d or β_s reset
+    /// depend on what changed (docs/design.md): colours re-resolve; β_d or β_s reset
     /// their lobe; ρ, occlusion mode, sampler or gather seed reset both; cache
     /// densities relay the cache, keeping every surviving node's sums; pixel samples
     /// or the primary seed redo primary visibility.
@@ -478,6 +478,7 @@ impl Renderer {
         };
         let both = look.occlusion != old_look.occlusion
             || look.density_rho != old_look.density_rho
+            || look.field_rho != old_look.field_rho
             || settings.sampler != old_settings.sampler
             || settings.env_sampling != old_settings.env_sampling
             || settings.light != old_settings.light
@@ -543,6 +544,12 @@ impl Renderer {
             self.accel.hair = Some(crate::accel::HairBvh::build(&self.scene.fur));
             self.stats.time("hair bvh", t.elapsed().as_secs_f64());
         }
+        if self.stats.plan.density_field && self.accel.density.is_none() {
+            self.accel.density = crate::density::DensityField::build(&self.scene.fur);
+            if let Some(f) = &self.accel.density {
+                self.stats.time("density field", f.build_secs);
+            }
+        }
         if self.stats.plan.env_sampling && self.accel.env.is_none() {
             let t = Instant::now();
             let env = &self.scene.environment;
@@ -575,6 +582,7 @@ impl Renderer {
     pub fn set_fur(&mut self, fur: crate::scene::Fur) -> Invalidation {
         self.scene.fur = fur;
         self.accel.hair = None;
+        self.accel.density = None;
         self.stats.plan = Plan::new(&self.scene, &self.look, &self.settings);
         self.build_missing_bvhs();
         self.reset_primary();

@@ -1,4 +1,4 @@
-//! Gather passes (DESIGN.md step 4): each pass adds N_d diffuse and N_s specular
+//! Gather passes (docs/design.md step 4): each pass adds N_d diffuse and N_s specular
 //! cone-shell rays to every active cache node and to every hair hit whose strand is
 //! not cached for that lobe, and N skin rays (cosine-weighted) to every skin hit,
 //! refining running sums. Every shading point counts its own passes, so a point that
@@ -16,6 +16,7 @@ use super::RenderSettings;
 use crate::accel::support::SkinBound;
 use crate::accel::SceneAccel;
 use crate::cache::{CacheLayout, CacheLobe, Node, Taps};
+use crate::density::{DensityField, OwnStrand, DEPTH_LIMIT};
 use crate::scene::env_draws::PassDraws;
 use crate::scene::Scene;
 use crate::shading::cone_shell::{ConeShell, Lobe};
@@ -74,6 +75,9 @@ struct Lighting<'a> {
     emitters: Option<&'a crate::scene::emitter_sampling::EmitterSampler>,
     occlusion: Occlusion,
     rho: f32,
+    /// The groom's density field and its scale ρ_f, in density-field mode.
+    field: Option<&'a DensityField>,
+    field_rho: f32,
 }
 
 /// Where a gather ray starts in the fur coat: height h_O and occlusion normal N_O.
@@ -84,8 +88,13 @@ struct CoatPoint {
     /// A plane the skin lies below, for rays that provably miss it.
     skin: SkinBound,
     /// The strand the ray leaves from: true-hair occlusion ignores it, since the
-    /// cone-shell weight already holds the strand's own shadowing (MODEL.md §4).
+    /// cone-shell weight already holds the strand's own shadowing (docs/model.md
+    /// §4); so does the density field, which takes its share out.
     strand: Option<u32>,
+    /// Where rays start, and the strand's own piece there as the density field
+    /// holds it (only in density-field mode, on strands).
+    origin: Vec3,
+    own: Option<OwnStrand>,
 }
 
 impl<'a> Lighting<'a> {
@@ -113,7 +122,7 @@ impl<'a> Lighting<'a> {
         if self.blocked(origin, dir, coat, tmax) {
             return dark;
         }
-        let v = self.volume_visibility(dir, coat);
+        let v = self.volume_visibility(dir, coat, tmax);
         if v == 0.0 {
             return dark;
         }
@@ -132,7 +141,7 @@ impl<'a> Lighting<'a> {
     /// other points of the pool.
     #[inline]
     fn open_incident(&self, dir: Vec3, coat: CoatPoint, env: &mut Option<Vec3>) -> Vec3 {
-        let v = self.volume_visibility(dir, coat);
+        let v = self.volume_visibility(dir, coat, f32::INFINITY);
         if v == 0.0 {
             return Vec3::ZERO;
         }
@@ -154,15 +163,33 @@ impl<'a> Lighting<'a> {
                     .hair_occluded_except(origin, dir, 0.0, tmax, coat.strand))
     }
 
-    /// The volume model's V along `dir` from the coat point (1 where the mode
-    /// has no volume).
+    /// The volume model's V along `dir` from the coat point, or the density
+    /// field's up to `tmax` (1 where the mode has neither).
     #[inline]
-    fn volume_visibility(&self, dir: Vec3, coat: CoatPoint) -> f32 {
+    fn volume_visibility(&self, dir: Vec3, coat: CoatPoint, tmax: f32) -> f32 {
         if self.occlusion.volumetric() {
             occlusion::visibility(self.rho, coat.height, coat.normal, dir)
+        } else if let Some(field) = self.field {
+            if self.field_rho == 0.0 {
+                return 1.0;
+            }
+            let limit = DEPTH_LIMIT / self.field_rho;
+            let tau = field.optical_depth(coat.origin, dir, tmax, coat.own.as_ref(), limit);
+            if tau >= limit {
+                0.0
+            } else {
+                (-(self.field_rho * tau)).exp()
+            }
         } else {
             1.0
         }
+    }
+
+    /// The strand's own piece at a point, where the density field needs it.
+    fn own_strand(&self, strand: u32, t: f32, tangent: Vec3, radius: f32) -> Option<OwnStrand> {
+        let field = self.field?;
+        let length = self.scene.fur.strand_length(strand as usize);
+        Some(OwnStrand::new(field, length, t, tangent, radius))
     }
 
     /// The light sampled from `origin` above a skin of this `normal` in the
@@ -270,6 +297,12 @@ impl PassContext<'_> {
                 .filter(|_| self.settings.light.emitters),
             occlusion: self.look.occlusion,
             rho: self.look.density_rho,
+            field: self
+                .accel
+                .density
+                .as_ref()
+                .filter(|_| self.look.occlusion.density_field()),
+            field_rho: self.look.field_rho,
         }
     }
 }
@@ -543,6 +576,10 @@ impl NodeGather<'_> {
             normal,
             skin: self.ctx.accel.skin_plane(normal),
             strand: Some(node.strand),
+            origin: self.origin(node),
+            own: self
+                .lighting
+                .own_strand(node.strand, node.t, node.tangent, node.radius),
         }
     }
 
@@ -682,6 +719,13 @@ impl HitPoint<'_> {
             normal,
             skin: self.lighting.accel.skin_plane(normal),
             strand: Some(f.surface.strand),
+            origin,
+            own: self.lighting.own_strand(
+                f.surface.strand,
+                f.surface.strand_t,
+                f.surface.tangent,
+                f.surface.radius,
+            ),
         };
         let blur = match lobe {
             Lobe::Diffuse => ctx.look.blur_diffuse_rad,
@@ -724,6 +768,8 @@ impl HitPoint<'_> {
             normal,
             skin: SkinBound::NONE,
             strand: None,
+            origin,
+            own: None,
         };
         let lighting = self.lighting;
         let lights = if ctx.settings.light.skin {

@@ -1,4 +1,4 @@
-//! The frame plan (DESIGN.md step 1): from the scene, look and settings, decide which
+//! The frame plan (docs/design.md step 1): from the scene, look and settings, decide which
 //! structures and passes this frame needs, so nothing else is built or traced. It is
 //! printed by the CLI and written into the stats, so tests assert on it.
 
@@ -54,6 +54,9 @@ pub struct Plan {
     pub skin_occlusion_rays: bool,
     /// Hair-occlusion traversal of gather rays: only for a true-hair image.
     pub hair_occlusion_rays: bool,
+    /// The groom's density field, marched by gather rays: only for a
+    /// density-field image.
+    pub density_field: bool,
     pub density_rho: f32,
     /// The reflection cache as set: "off", or lattice mode and densities.
     pub cache_mode: String,
@@ -120,6 +123,7 @@ impl Plan {
             },
             skin_occlusion_rays: gathering && skin_triangles > 0 && look.occlusion.traces_skin(),
             hair_occlusion_rays: gathering && !scene.fur.is_empty() && look.occlusion.traces_hair(),
+            density_field: gathering && !scene.fur.is_empty() && look.occlusion.density_field(),
             density_rho: look.density_rho,
             cache_mode: match super::effective_cache(look, settings) {
                 None => "off".into(),

@@ -1,4 +1,4 @@
-//! The quick look after a change (DESIGN.md step 4, preview): one pass over every
+//! The quick look after a change (docs/design.md step 4, preview): one pass over every
 //! `stride`-th cache node and one skin hit per block of pixels, into scratch sums
 //! that the renderer restores afterwards, so the passes that follow are exactly
 //! those of a render that never previewed.

@@ -1,4 +1,4 @@
-//! The primary pass (DESIGN.md step 2): per pixel, a short list of weighted fragments.
+//! The primary pass (docs/design.md step 2): per pixel, a short list of weighted fragments.
 //! Ray-traced stratified sub-pixel samples give one fragment per sample with weight
 //! 1/samples; everything downstream reads fragments only, so a coverage rasteriser
 //! can produce fractional weights instead and plug in unchanged.

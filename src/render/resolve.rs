@@ -1,4 +1,4 @@
-//! Resolve (DESIGN.md step 5): the running sums, read through the cache where a
+//! Resolve (docs/design.md step 5): the running sums, read through the cache where a
 //! strand's lobe is cached, become pixels; the environment fills what no surface
 //! covers.
 

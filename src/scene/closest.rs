@@ -1,5 +1,5 @@
 //! Nearest point on a triangle mesh, for giving loaded strands the skin normal at
-//! their roots (N_O of MODEL.md §4) when their file carries none.
+//! their roots (N_O of docs/model.md §4) when their file carries none.
 //!
 //! A uniform grid over the mesh's bounds holds every triangle in each cell its box
 //! touches; a query visits shells of cells around the point's cell outward and

@@ -1,4 +1,4 @@
-//! Sampling emissive objects by area (MODEL.md §6, light sampling): a triangle
+//! Sampling emissive objects by area (docs/model.md §6, light sampling): a triangle
 //! picked in proportion to its power (luminance × area), a point uniform on it,
 //! converted to a solid-angle density from the shading point,
 //!

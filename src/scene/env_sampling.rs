@@ -1,4 +1,4 @@
-//! Importance sampling of the environment (MODEL.md §2, light sampling): a
+//! Importance sampling of the environment (docs/model.md §2, light sampling): a
 //! piecewise-bilinear density over the lat-long square, each cell's mass its
 //! luminance times its solid angle, so a small bright sun is found by a few rays
 //! that the cone-shell alone would almost never send its way.

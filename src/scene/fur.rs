@@ -1,5 +1,5 @@
 //! Fur: strands as polylines with per-point radius, grown on a skin mesh from a seed.
-//! Each strand keeps its root's skin normal (N_O of MODEL.md §4) and the normalised
+//! Each strand keeps its root's skin normal (N_O of docs/model.md §4) and the normalised
 //! arc length of every point (h_O, and the strand parameter t: root 0, tip 1).
 
 use glam::Vec3;
@@ -61,6 +61,15 @@ impl Fur {
 
     pub fn point_range(&self, strand: usize) -> std::ops::Range<usize> {
         self.first_point[strand] as usize..self.first_point[strand + 1] as usize
+    }
+
+    /// Arc length of `strand` (0 for one not in the fur).
+    pub fn strand_length(&self, strand: usize) -> f32 {
+        if strand + 1 >= self.first_point.len() {
+            return 0.0;
+        }
+        let pts = &self.points[self.point_range(strand)];
+        pts.windows(2).map(|w| w[0].distance(w[1])).sum()
     }
 
     /// Every `stride`-th strand, each `stride` times as wide: the same fur with

@@ -1,4 +1,4 @@
-//! Cone-shell lobes (MODEL.md §1): bounds, sampling, weight with taper, pdf.
+//! Cone-shell lobes (docs/model.md §1): bounds, sampling, weight with taper, pdf.
 //! Nothing here knows about rays or scenes. The shell math runs in f64: narrow shells
 //! (β → 0) would otherwise lose the ring's width to f32 rounding.
 

@@ -1,4 +1,4 @@
-//! The gather estimator (MODEL.md §2): reflected radiance of a lobe is the weighted
+//! The gather estimator (docs/model.md §2): reflected radiance of a lobe is the weighted
 //! mean of incident radiance over its cone-shell, self-normalised,
 //!
 //! ```text

@@ -1,5 +1,5 @@
 //! Kajiya-Kay (SIGGRAPH '89) for point and distant lights: the reference that the
-//! area-lit cone-shell model is compared against (MODEL.md §1).
+//! area-lit cone-shell model is compared against (docs/model.md §1).
 //! E points from the shading point toward the eye, L toward the light.
 
 use glam::Vec3;

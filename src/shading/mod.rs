@@ -11,7 +11,7 @@ pub mod sampling;
 
 use glam::Vec3;
 
-/// How gather rays are occluded (MODEL.md §4).
+/// How gather rays are occluded (docs/model.md §4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Occlusion {
     /// V = 1.
@@ -25,15 +25,19 @@ pub enum Occlusion {
     Combined,
     /// Ray traced against every strand and the skin: the reference.
     TrueHair,
+    /// Skin as in combined, hair by the groom's own density field: V = exp(−ρ_f ∫σ)
+    /// along the ray (docs/model.md §7), no strand traced.
+    DensityField,
 }
 
 impl Occlusion {
-    pub const ALL: [Occlusion; 5] = [
+    pub const ALL: [Occlusion; 6] = [
         Occlusion::None,
         Occlusion::Skin,
         Occlusion::Volumetric,
         Occlusion::Combined,
         Occlusion::TrueHair,
+        Occlusion::DensityField,
     ];
 
     pub fn name(self) -> &'static str {
@@ -43,6 +47,7 @@ impl Occlusion {
             Occlusion::Volumetric => "volumetric",
             Occlusion::Combined => "combined",
             Occlusion::TrueHair => "true-hair",
+            Occlusion::DensityField => "density-field",
         }
     }
 
@@ -54,7 +59,7 @@ impl Occlusion {
     pub fn traces_skin(self) -> bool {
         matches!(
             self,
-            Occlusion::Skin | Occlusion::Combined | Occlusion::TrueHair
+            Occlusion::Skin | Occlusion::Combined | Occlusion::TrueHair | Occlusion::DensityField
         )
     }
 
@@ -66,6 +71,11 @@ impl Occlusion {
     /// The volume model attenuates gather rays.
     pub fn volumetric(self) -> bool {
         matches!(self, Occlusion::Volumetric | Occlusion::Combined)
+    }
+
+    /// Gather rays march through the groom's density field.
+    pub fn density_field(self) -> bool {
+        self == Occlusion::DensityField
     }
 }
 
@@ -112,6 +122,8 @@ pub struct Look {
     pub occlusion: Occlusion,
     /// ρ, the volumetric density exponent (≥ 0).
     pub density_rho: f32,
+    /// ρ_f, the density field's scale (≥ 0): 1 is the groom's physical density.
+    pub field_rho: f32,
     pub model: Model,
 }
 
@@ -122,6 +134,7 @@ impl Default for Look {
             blur_specular_rad: 12f32.to_radians(),
             occlusion: Occlusion::Combined,
             density_rho: 2.0,
+            field_rho: 1.0,
             model: Model::ConeShell,
             hair_color: Vec3::new(0.55, 0.38, 0.22),
             specular: 0.12,

@@ -1,4 +1,4 @@
-//! Volumetric occlusion (MODEL.md §4, after Neulander's SIGGRAPH 2004 sketch): the
+//! Volumetric occlusion (docs/model.md §4, after Neulander's SIGGRAPH 2004 sketch): the
 //! shading point sits in a virtual unit sphere at height h ∈ [0, 1] along the
 //! occlusion normal N_O; a gather ray L leaves it after
 //!

@@ -1,4 +1,4 @@
-//! Samplers of ξ1 ∈ [0, 1] for the cone-shell (MODEL.md §3): uniform, the talk's
+//! Samplers of ξ1 ∈ [0, 1] for the cone-shell (docs/model.md §3): uniform, the talk's
 //! raised triangle with a raise a ∈ (0, 1], and the Wigner semicircle (the ideal
 //! density for the diffuse lobe under uniform light). Each gives its density, CDF
 //! and inverse CDF, so estimators can weight by 1/q and tests can check them.

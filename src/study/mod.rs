@@ -4,6 +4,7 @@
 //! a camera move (`flicker`). Nothing in the frame pipeline depends on them.
 
 pub mod cache;
+pub mod fidelity;
 pub mod fit_rho;
 pub mod flicker;
 pub mod visibility;

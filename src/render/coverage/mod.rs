@@ -1,4 +1,4 @@
-//! Primary visibility by analytic strand coverage (DESIGN.md step 2, the second
+//! Primary visibility by analytic strand coverage (docs/design.md step 2, the second
 //! method). Every strand segment is projected to a tapered quad (`footprint`), the
 //! exact area it covers of each pixel is computed by clipping, and a pixel's
 //! fragments are composited front to back into the same weighted fragments the ray
