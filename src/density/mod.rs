@@ -154,7 +154,7 @@ impl DensityField {
             .filter(|l| l.is_finite())
             .map(|&l| l as f64)
             .sum();
-        if !(total > 0.0) || !(lo.cmple(hi).all()) {
+        if total.is_nan() || total <= 0.0 || !lo.cmple(hi).all() {
             return None;
         }
         let mean_length = (total / strands as f64) as f32;
@@ -464,7 +464,7 @@ const CORNERS: [(usize, usize, usize); 8] = [
 #[inline]
 pub fn extinction_of(s: &[f32; 6], w: Vec3) -> f32 {
     let tr = s[0] + s[1] + s[2];
-    if !(tr > 0.0) {
+    if tr.is_nan() || tr <= 0.0 {
         return 0.0;
     }
     let q = s[0] * w.x * w.x

@@ -58,10 +58,11 @@ fn slab_of_parallel_strands_gives_area_density_times_path_times_sine() {
             field.optical_depth(o, dir, f32::INFINITY, None, f32::INFINITY)
         });
         let exact = a * height * th.tan();
-        // The grid is coarse against the slab's edges only in how a sample meets
-        // them; 2% holds the residual of the quadrature (one voxel a step).
+        // 4%: past 8 voxels the march reads the 2h and 4h levels, whose wider
+        // blur of the slab's top is not all crossed where the level changes
+        // (docs/model.md §7.2); the finest level alone is within 2%.
         assert!(
-            (tau - exact).abs() <= 0.02 * exact + 1e-3,
+            (tau - exact).abs() <= 0.04 * exact + 1e-3,
             "θ {theta_deg}°: τ {tau} against a H tan θ = {exact}"
         );
     }
@@ -201,8 +202,8 @@ fn extinction_is_exact_for_parallel_strands_and_close_for_isotropic_ones() {
 fn normal_cdf_matches_its_values() {
     for (x, p) in [
         (0.0f32, 0.5f32),
-        (1.0, 0.841_344_75),
-        (-1.0, 0.158_655_25),
+        (1.0, 0.841_344_7),
+        (-1.0, 0.158_655_3),
         (2.5, 0.993_790_3),
         (-4.0, 3.167e-5),
     ] {

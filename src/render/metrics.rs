@@ -130,7 +130,7 @@ pub fn ratio_map(
                     }
                 }
             }
-            let colour = if n == 0 || 2 * n < total || !(sb > 0.0) {
+            let colour = if n == 0 || 2 * n < total || sb.is_nan() || sb <= 0.0 {
                 glam::Vec3::ZERO
             } else {
                 let f = ((sa / sb - 1.0) / full_scale).clamp(-1.0, 1.0) as f32;
