@@ -248,24 +248,16 @@ fn shared_node_rays_keep_the_expected_image_under_a_sun() {
     };
     assert_same_expectation(&p, pooled, "shared node rays");
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
         let mut settings = p.render_settings();
         settings.light = pooled;
-        pool.install(|| {
+        common::on_threads(threads, || {
             Renderer::new(p.scene().unwrap(), p.look(), settings)
                 .render()
                 .clone()
         })
     };
     let (a, b) = (run(1), run(3));
-    assert!(a
-        .pixels
-        .iter()
-        .zip(&b.pixels)
-        .all(|(x, y)| x.to_array().map(f32::to_bits) == y.to_array().map(f32::to_bits)));
+    assert!(common::same_bits(&a, &b));
 }
 
 /// A preset shrunk to 64 px, 6,000 strands and 2 passes, for comparing

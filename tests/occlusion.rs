@@ -235,18 +235,8 @@ fn two_parallel_strands_shadow_each_other_by_the_angle_they_subtend() {
 #[test]
 fn density_field_renders_the_same_bits_for_any_thread_count() {
     let p = small("density-field", 2.0);
-    let run = |threads: usize| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| common::render(&p, Aov::Beauty).0)
-    };
+    let run = |threads: usize| common::on_threads(threads, || common::render(&p, Aov::Beauty).0);
     let (a, b) = (run(1), run(3));
-    assert!(a
-        .pixels
-        .iter()
-        .zip(&b.pixels)
-        .all(|(x, y)| x.to_array().map(f32::to_bits) == y.to_array().map(f32::to_bits)));
+    assert!(common::same_bits(&a, &b));
     assert!(a.pixels.iter().all(|c| c.is_finite()));
 }

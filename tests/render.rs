@@ -96,23 +96,11 @@ fn render_is_bit_identical_for_any_thread_count() {
         common::shrink(&mut p, 64, 4);
         p.file.fur.strands = Some(8000);
         p.file.render.ao_samples = 2;
-        let run = |threads: usize, aov: Aov| {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            pool.install(|| common::render(&p, aov).0)
-        };
+        let run =
+            |threads: usize, aov: Aov| common::on_threads(threads, || common::render(&p, aov).0);
         for aov in [Aov::Beauty, Aov::Ao] {
-            let a = run(1, aov);
-            let b = run(3, aov);
-            assert!(
-                a.pixels
-                    .iter()
-                    .zip(&b.pixels)
-                    .all(|(x, y)| x.to_array().map(f32::to_bits) == y.to_array().map(f32::to_bits)),
-                "{name} {aov:?}"
-            );
+            let (a, b) = (run(1, aov), run(3, aov));
+            assert!(common::same_bits(&a, &b), "{name} {aov:?}");
         }
     }
 }

@@ -184,39 +184,53 @@ fn compare_modes(p: &Preset, modes: &str, output: &std::path::Path) -> Result<()
         study.passes,
         t.elapsed().as_secs_f64()
     );
-    let header = format!(
-        "{:<14} {:>9} {:>11} {:>11} {:>11} {:>10} {:>12}",
-        "mode", "s/pass", "bias pixel", "bias 8px", "bias 16px", "mean", "s to 5%"
-    );
-    println!("{header}");
-    let mut table = String::from(
-        "| mode | s/pass | bias per pixel | bias 8×8 px | bias 16×16 px | mean / true hair | s to 5% vs true hair |\n|---|---|---|---|---|---|---|\n",
-    );
-    for r in &study.rows {
-        let to5 = r
-            .secs_to(0.05)
-            .map_or("never".to_string(), |s| format!("{s:.2}"));
-        let f = &r.fidelity;
-        println!(
-            "{:<14} {:>9.3} {:>11.4} {:>11.4} {:>11.4} {:>10.4} {:>12}",
-            r.mode.name(),
-            r.secs_per_pass,
-            f.pixel,
-            f.block8,
-            f.block16,
-            f.mean_ratio,
-            to5
-        );
-        table += &format!(
-            "| {} | {:.3} | {:.4} | {:.4} | {:.4} | {:.4} | {} |\n",
-            r.mode.name(),
-            r.secs_per_pass,
-            f.pixel,
-            f.block8,
-            f.block16,
-            f.mean_ratio,
-            to5
-        );
+    // Each row's cells once, printed as columns and written as markdown.
+    let header = [
+        "mode",
+        "s/pass",
+        "bias per pixel",
+        "bias 8×8 px",
+        "bias 16×16 px",
+        "mean / true hair",
+        "s to 5% vs true hair",
+    ]
+    .map(String::from);
+    let rows: Vec<[String; 7]> = study
+        .rows
+        .iter()
+        .map(|r| {
+            let f = &r.fidelity;
+            [
+                r.mode.name().to_string(),
+                format!("{:.3}", r.secs_per_pass),
+                format!("{:.4}", f.pixel),
+                format!("{:.4}", f.block8),
+                format!("{:.4}", f.block16),
+                format!("{:.4}", f.mean_ratio),
+                r.secs_to(0.05)
+                    .map_or("never".to_string(), |s| format!("{s:.2}")),
+            ]
+        })
+        .collect();
+    let widths = header.each_ref().map(|h| h.chars().count());
+    let mut table = format!("| {} |\n|{}\n", header.join(" | "), "---|".repeat(7));
+    for cells in std::iter::once(&header).chain(&rows) {
+        let line: Vec<String> = cells
+            .iter()
+            .zip(widths)
+            .enumerate()
+            .map(|(i, (c, w))| {
+                if i == 0 {
+                    format!("{c:<14}")
+                } else {
+                    format!("{c:>w$}")
+                }
+            })
+            .collect();
+        println!("{}", line.join(" "));
+    }
+    for cells in &rows {
+        table += &format!("| {} |\n", cells.join(" | "));
     }
     write_table(output, &table)?;
     let stem = output.with_extension("");

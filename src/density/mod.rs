@@ -43,30 +43,27 @@ pub const DEPTH_LIMIT: f32 = 7.0;
 
 #[derive(Clone, Debug)]
 pub struct DensityField {
-    /// World position of lattice point (0, 0, 0).
+    /// World position of lattice point (0, 0, 0) of every level.
     min: Vec3,
-    /// h: the lattice spacing.
-    voxel: f32,
-    inv_voxel: f32,
-    /// Lattice points per axis (cells are one fewer).
-    dims: [usize; 3],
-    /// S per lattice point, x fastest: xx, yy, zz, xy, xz, yz.
-    values: Vec<[f32; 6]>,
-    /// Coarser copies at 2h and 4h (each filtered by [¼ ½ ¼] per axis, which
-    /// keeps the volume integral), read by the far part of a march.
-    coarse: Vec<Level>,
+    /// The lattice at spacing h, then coarser copies at 2h and 4h (each
+    /// filtered by [¼ ½ ¼] per axis, which keeps the volume integral), read by
+    /// the far part of a march.
+    levels: [Level; 3],
     /// Per block of BLOCK³ cells: whether any of its cells can read a non-zero S.
     occupied: Vec<bool>,
     block_dims: [usize; 3],
     pub build_secs: f64,
 }
 
-/// One coarser lattice over the same corner `min`.
+/// One lattice of the field, its point (0, 0, 0) at the field's `min`.
 #[derive(Clone, Debug)]
 struct Level {
+    /// The lattice spacing.
     voxel: f32,
     inv_voxel: f32,
+    /// Lattice points per axis (cells are one fewer).
     dims: [usize; 3],
+    /// S per lattice point, x fastest: xx, yy, zz, xy, xz, yz.
     values: Vec<[f32; 6]>,
 }
 
@@ -117,13 +114,6 @@ impl Level {
             values,
         }
     }
-
-    /// S at lattice position `g` (in this level's voxels), trilinear; zero
-    /// outside.
-    #[inline]
-    fn tensor_at(&self, g: Vec3) -> [f32; 6] {
-        trilinear(self.dims, &self.values, g)
-    }
 }
 
 /// A piece of strand splatted as one point.
@@ -140,19 +130,14 @@ impl DensityField {
     pub fn build(fur: &Fur) -> Option<Self> {
         let start = std::time::Instant::now();
         let strands = fur.strand_count();
-        let strand_lengths: Vec<f32> = (0..strands)
-            .into_par_iter()
-            .map(|s| fur.strand_length(s))
-            .collect();
         let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
         for p in fur.points.iter().filter(|p| p.is_finite()) {
             lo = lo.min(*p);
             hi = hi.max(*p);
         }
-        let total: f64 = strand_lengths
-            .iter()
+        let total: f64 = (0..strands)
+            .map(|s| fur.strand_length(s) as f64)
             .filter(|l| l.is_finite())
-            .map(|&l| l as f64)
             .sum();
         if total.is_nan() || total <= 0.0 || !lo.cmple(hi).all() {
             return None;
@@ -184,14 +169,9 @@ impl DensityField {
         };
         let half = fine.halved();
         let quarter = half.halved();
-        let Level { values, .. } = fine;
         let mut field = DensityField {
             min,
-            voxel,
-            inv_voxel,
-            dims,
-            values,
-            coarse: vec![half, quarter],
+            levels: [fine, half, quarter],
             occupied: Vec::new(),
             block_dims: [0; 3],
             build_secs: 0.0,
@@ -201,45 +181,24 @@ impl DensityField {
         Some(field)
     }
 
-    pub fn voxel(&self) -> f32 {
-        self.voxel
-    }
-
-    pub fn dims(&self) -> [usize; 3] {
-        self.dims
-    }
-
-    /// Bytes held.
-    pub fn memory_bytes(&self) -> usize {
-        (self.values.len() + self.coarse.iter().map(|l| l.values.len()).sum::<usize>())
-            * std::mem::size_of::<[f32; 6]>()
-            + self.occupied.len()
-    }
-
-    /// Standard deviation, per axis, of the kernel a strand is smeared by on
-    /// level `level` (0 the finest): a trilinear splat (variance h²/6) read back
-    /// trilinearly at the level's spacing h_l (h_l²/6), averaged over the
-    /// lattice's offset, after each coarsening's [¼ ½ ¼] filter (h_k²/2 at the
-    /// spacing h_k it filters).
-    pub fn kernel_sigma(&self, level: usize) -> f32 {
-        let h2 = self.voxel * self.voxel;
-        let hl2 = h2 * 4f32.powi(level as i32);
-        let filters: f32 = (0..level).map(|k| h2 * 4f32.powi(k as i32) / 2.0).sum();
-        (h2 / 6.0 + hl2 / 6.0 + filters).sqrt()
-    }
-
-    fn index(&self, x: usize, y: usize, z: usize) -> usize {
-        (z * self.dims[1] + y) * self.dims[0] + x
+    /// Standard deviation, per axis, of the kernel a strand is smeared by on the
+    /// finest level: a trilinear splat read back trilinearly is, averaged over
+    /// the lattice's offset, the tent convolved with itself, of variance
+    /// h²/6 + h²/6.
+    pub fn kernel_sigma(&self) -> f32 {
+        self.levels[0].voxel * (1.0f32 / 3.0).sqrt()
     }
 
     fn mark_blocks(&mut self) {
-        let cells = [self.dims[0] - 1, self.dims[1] - 1, self.dims[2] - 1];
+        let fine = &self.levels[0];
+        let dims = fine.dims;
+        let cells = [dims[0] - 1, dims[1] - 1, dims[2] - 1];
         let bd = cells.map(|c| c.div_ceil(BLOCK));
         let mut occupied = vec![false; bd[0] * bd[1] * bd[2]];
-        for z in 0..self.dims[2] {
-            for y in 0..self.dims[1] {
-                for x in 0..self.dims[0] {
-                    let v = self.values[self.index(x, y, z)];
+        for z in 0..dims[2] {
+            for y in 0..dims[1] {
+                for x in 0..dims[0] {
+                    let v = fine.values[(z * dims[1] + y) * dims[0] + x];
                     if v[0] + v[1] + v[2] <= 0.0 {
                         continue;
                     }
@@ -281,11 +240,8 @@ impl DensityField {
     /// lattice.
     #[inline]
     pub fn tensor_at(&self, p: Vec3, level: usize) -> [f32; 6] {
-        if level == 0 {
-            return trilinear(self.dims, &self.values, (p - self.min) * self.inv_voxel);
-        }
-        let l = &self.coarse[(level - 1).min(self.coarse.len() - 1)];
-        l.tensor_at((p - self.min) * l.inv_voxel)
+        let l = &self.levels[level.min(self.levels.len() - 1)];
+        trilinear(l, (p - self.min) * l.inv_voxel)
     }
 
     /// σ(ω) at `p` on `level`: the chance per unit length that a ray of
@@ -326,14 +282,15 @@ impl DensityField {
         let Some((t0, t1)) = self.clip(origin, dir, tmax) else {
             return 0.0;
         };
-        let h = self.voxel;
+        let fine = &self.levels[0];
+        let h = fine.voxel;
         let phase = ray_phase(origin, dir);
-        let cells = [self.dims[0] - 1, self.dims[1] - 1, self.dims[2] - 1];
+        let cells = [fine.dims[0] - 1, fine.dims[1] - 1, fine.dims[2] - 1];
         let mut tau = 0.0f32;
         let mut t = t0;
         while t < t1 {
             // The block the interval starts in: an empty one is skipped whole.
-            let g = (origin + dir * t - self.min) * self.inv_voxel;
+            let g = (origin + dir * t - self.min) * fine.inv_voxel;
             let cell = [
                 (g.x.max(0.0) as usize).min(cells[0] - 1),
                 (g.y.max(0.0) as usize).min(cells[1] - 1),
@@ -390,10 +347,10 @@ impl DensityField {
         let lo = self.min;
         let hi = self.min
             + Vec3::new(
-                (self.dims[0] - 1) as f32,
-                (self.dims[1] - 1) as f32,
-                (self.dims[2] - 1) as f32,
-            ) * self.voxel;
+                (self.levels[0].dims[0] - 1) as f32,
+                (self.levels[0].dims[1] - 1) as f32,
+                (self.levels[0].dims[2] - 1) as f32,
+            ) * self.levels[0].voxel;
         let (mut t0, mut t1) = (0.0f32, tmax);
         for a in 0..3 {
             let (o, d) = (origin[a], dir[a]);
@@ -420,10 +377,10 @@ impl DensityField {
 const NEAR: f32 = 8.0;
 const MID: f32 = 24.0;
 
-/// S at lattice position `g` of a lattice of `dims` points, trilinear; zero
-/// outside it.
+/// S at lattice position `g` of `level`, trilinear; zero outside it.
 #[inline]
-fn trilinear(dims: [usize; 3], values: &[[f32; 6]], g: Vec3) -> [f32; 6] {
+fn trilinear(level: &Level, g: Vec3) -> [f32; 6] {
+    let (dims, values) = (level.dims, &level.values);
     let cells = [dims[0] - 1, dims[1] - 1, dims[2] - 1];
     if !(g.x >= 0.0 && g.y >= 0.0 && g.z >= 0.0)
         || g.x >= cells[0] as f32

@@ -43,7 +43,7 @@ impl OwnStrand {
             area_per_length: 2.0 * radius.max(0.0),
             to_root: t * length,
             to_tip: (1.0 - t) * length,
-            sigma: field.kernel_sigma(0),
+            sigma: field.kernel_sigma(),
         }
     }
 

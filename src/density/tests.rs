@@ -222,12 +222,14 @@ fn the_field_is_the_same_bits_for_any_thread_count() {
             .install(|| DensityField::build(&fur).unwrap())
     };
     let (one, two) = (build(1), build(3));
-    assert_eq!(one.dims, two.dims);
-    assert!(one
-        .values
-        .iter()
-        .zip(&two.values)
-        .all(|(a, b)| a.map(f32::to_bits) == b.map(f32::to_bits)));
+    for (a, b) in one.levels.iter().zip(&two.levels) {
+        assert_eq!(a.dims, b.dims);
+        assert!(a
+            .values
+            .iter()
+            .zip(&b.values)
+            .all(|(x, y)| x.map(f32::to_bits) == y.map(f32::to_bits)));
+    }
 }
 
 #[test]

@@ -98,11 +98,12 @@ struct CoatPoint {
 }
 
 impl<'a> Lighting<'a> {
-    /// V·L along `dir` from `origin`, and where the ray meets an emitter first
+    /// V·L along `dir` from the coat point, and where the ray meets an emitter first
     /// with the emitter strategy's density of `dir` (for MIS); `env` is the
     /// environment's radiance along `dir` where a draw already holds it.
     #[inline]
-    fn incident(&self, origin: Vec3, dir: Vec3, coat: CoatPoint, env: Option<Vec3>) -> Incident {
+    fn incident(&self, dir: Vec3, coat: CoatPoint, env: Option<Vec3>) -> Incident {
+        let origin = coat.origin;
         let emitted = self
             .accel
             .objects
@@ -119,7 +120,7 @@ impl<'a> Lighting<'a> {
             radiance: Vec3::ZERO,
             emitter,
         };
-        if self.blocked(origin, dir, coat, tmax) {
+        if self.blocked(dir, coat, tmax) {
             return dark;
         }
         let v = self.volume_visibility(dir, coat, tmax);
@@ -149,9 +150,10 @@ impl<'a> Lighting<'a> {
     }
 
     /// Whether the skin or a hair (as the mode traces them) is in the way along
-    /// `dir` from `origin`, before `tmax`.
+    /// `dir` from the coat point, before `tmax`.
     #[inline]
-    fn blocked(&self, origin: Vec3, dir: Vec3, coat: CoatPoint, tmax: f32) -> bool {
+    fn blocked(&self, dir: Vec3, coat: CoatPoint, tmax: f32) -> bool {
+        let origin = coat.origin;
         let occ = self.occlusion;
         (occ.traces_skin()
             && self
@@ -605,18 +607,18 @@ impl NodeGather<'_> {
         out: &mut PassOutcome,
     ) {
         let mut stream = self.stream(node, sum.passes);
-        let (origin, coat, shell) = (self.origin(node), self.coat(node), self.shell(node));
+        let (coat, shell) = (self.coat(node), self.shell(node));
         let lighting = self.lighting;
         let traced = gather_lobe_mis(
             &ShellLobe {
                 shell: &shell,
                 sampler: &self.ctx.settings.sampler,
             },
-            &lighting.lights(origin, coat.normal, sum.passes),
+            &lighting.lights(coat.origin, coat.normal, sum.passes),
             self.n,
             &mut stream,
             points,
-            |d, env| lighting.incident(origin, d, coat, env),
+            |d, env| lighting.incident(d, coat, env),
             sum,
         );
         self.book(traced as u64, 1, out);
@@ -648,23 +650,17 @@ impl NodeGather<'_> {
                 .iter()
                 .map(|&j| self.stream(&nodes[j], sums[j].passes))
                 .collect();
-            let points: Vec<(Vec3, CoatPoint)> = active
-                .iter()
-                .map(|&j| (self.origin(&nodes[j]), self.coat(&nodes[j])))
-                .collect();
+            let points: Vec<CoatPoint> = active.iter().map(|&j| self.coat(&nodes[j])).collect();
             let lighting = self.lighting;
-            let mut blocked = |k: usize, d: Vec3| {
-                let (origin, coat) = points[k];
-                lighting.blocked(origin, d, coat, f32::INFINITY)
-            };
+            let mut blocked = |k: usize, d: Vec3| lighting.blocked(d, points[k], f32::INFINITY);
             let traces = lighting.occlusion.traces_skin() || lighting.occlusion.traces_hair();
             let shared = gather_pool_mis(
                 &lobes,
                 &mut streams,
-                &lighting.lights(points[0].0, points[0].1.normal, sums[active[0]].passes),
+                &lighting.lights(points[0].origin, points[0].normal, sums[active[0]].passes),
                 self.n,
                 &mut scratch.pool,
-                |k, d, env| lighting.open_incident(d, points[k].1, env),
+                |k, d, env| lighting.open_incident(d, points[k], env),
                 if traces { Some(&mut blocked) } else { None },
             );
             if let Some(traced) = shared {
@@ -743,7 +739,7 @@ impl HitPoint<'_> {
             n,
             stream,
             scratch,
-            |d, env| lighting.incident(origin, d, coat, env),
+            |d, env| lighting.incident(d, coat, env),
             sum,
         )
     }
@@ -783,7 +779,7 @@ impl HitPoint<'_> {
             n,
             stream,
             scratch,
-            |d, env| lighting.incident(origin, d, coat, env),
+            |d, env| lighting.incident(d, coat, env),
             sum,
         )
     }

@@ -37,6 +37,24 @@ pub fn small(name: &str, width: u32, strands: u32, passes: u32) -> Preset {
     p
 }
 
+/// `f` run on a pool of `threads` threads.
+pub fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}
+
+/// Whether two images are the same bits, pixel by pixel.
+pub fn same_bits(a: &Image, b: &Image) -> bool {
+    a.pixels.len() == b.pixels.len()
+        && a.pixels
+            .iter()
+            .zip(&b.pixels)
+            .all(|(x, y)| x.to_array().map(f32::to_bits) == y.to_array().map(f32::to_bits))
+}
+
 pub fn render(p: &Preset, aov: Aov) -> (Image, furgather::Stats) {
     let scene = p.scene().unwrap();
     let mut settings = p.render_settings();
