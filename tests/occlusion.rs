@@ -55,7 +55,20 @@ fn each_mode_only_removes_light() {
             && le(&combined, &volumetric)
     );
     assert!(le(&truth, &skin));
-    assert!(le(&field, &skin));
+    // The density field's V is an unbiased estimate per ray (residual ratio
+    // tracking, docs/model.md §7.2), which may pass 1 for one ray: pixels stay
+    // below skin's but for that noise.
+    let over: f32 = field
+        .pixels
+        .iter()
+        .zip(&skin.pixels)
+        .map(|(f, s)| (f.x - s.x).max(0.0))
+        .sum::<f32>()
+        / skin.pixels.iter().map(|s| s.x).sum::<f32>();
+    assert!(
+        over < 0.01,
+        "density field above skin by {over} of its light"
+    );
     assert!(
         truth.mean().x < 0.9 * skin.mean().x,
         "fur must shadow itself under true-hair occlusion"

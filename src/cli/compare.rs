@@ -188,6 +188,7 @@ fn compare_modes(p: &Preset, modes: &str, output: &std::path::Path) -> Result<()
     let header = [
         "mode",
         "s/pass",
+        "noise 1 pass",
         "bias per pixel",
         "bias 8×8 px",
         "bias 16×16 px",
@@ -195,7 +196,7 @@ fn compare_modes(p: &Preset, modes: &str, output: &std::path::Path) -> Result<()
         "s to 5% vs true hair",
     ]
     .map(String::from);
-    let rows: Vec<[String; 7]> = study
+    let rows: Vec<[String; 8]> = study
         .rows
         .iter()
         .map(|r| {
@@ -203,6 +204,7 @@ fn compare_modes(p: &Preset, modes: &str, output: &std::path::Path) -> Result<()
             [
                 r.mode.name().to_string(),
                 format!("{:.3}", r.secs_per_pass),
+                format!("{:.4}", r.noise_one_pass),
                 format!("{:.4}", f.pixel),
                 format!("{:.4}", f.block8),
                 format!("{:.4}", f.block16),
@@ -213,7 +215,7 @@ fn compare_modes(p: &Preset, modes: &str, output: &std::path::Path) -> Result<()
         })
         .collect();
     let widths = header.each_ref().map(|h| h.chars().count());
-    let mut table = format!("| {} |\n|{}\n", header.join(" | "), "---|".repeat(7));
+    let mut table = format!("| {} |\n|{}\n", header.join(" | "), "---|".repeat(8));
     for cells in std::iter::once(&header).chain(&rows) {
         let line: Vec<String> = cells
             .iter()

@@ -20,6 +20,12 @@
 //! linear in the strands, so it is splatted (trilinear weights, pieces of at most
 //! half a voxel) and read back by trilinear interpolation without bias in the
 //! volume integral.
+//!
+//! A gather ray's transmittance exp(−ρ_f ∫σ) is estimated by residual ratio
+//! tracking (docs/model.md §7.2): per block of 4³ cells the mean tensor's σ is
+//! taken exactly and only the residual about it is sampled, by tentative
+//! collisions against a bound. Most rays read the field a few times, where a
+//! quadrature reads it once per voxel.
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -33,87 +39,44 @@ pub use own::OwnStrand;
 pub const VOXELS_PER_LENGTH: f32 = 10.0;
 /// At most this many lattice points (24 bytes each).
 pub const MAX_POINTS: usize = 1 << 22;
-/// Empty cells around the fur on every side of the finest lattice.
-const PAD: usize = 8;
-/// Cells per side of an occupancy block (empty blocks are skipped in one step).
+/// Empty cells around the fur on every side of the lattice (a splat reaches one).
+const PAD: usize = 2;
+/// Cells per side of a block: a march's unit, with its own control tensor and
+/// residual bound (empty blocks are crossed in one step).
 const BLOCK: usize = 4;
-/// A march stops once ρτ passes this: V = exp(−ρτ) is below 1e-3 and the
-/// ray's light is taken as blocked.
-pub const DEPTH_LIMIT: f32 = 7.0;
+/// Below this |estimate| a tracked ray plays Russian roulette: it ends (V = 0)
+/// or goes on with its estimate raised back to this, which keeps the
+/// expectation and spares the field reads of rays that carry little light.
+const ROULETTE: f32 = 0.1;
+/// Blocks where the residual's bound gives more than this many tentative
+/// collisions per voxel are crossed by quadrature (one read per voxel) instead.
+const TRACK_PER_VOXEL: f32 = 1.0;
+/// The probed residual, by this: between the probed points and directions it
+/// may be a little larger. An estimate past the bound stays unbiased unless its
+/// factor 1 − σ_r/σ̄_r would be negative, which is clamped.
+const RESIDUAL_MARGIN: f32 = 1.25;
 
 #[derive(Clone, Debug)]
 pub struct DensityField {
-    /// World position of lattice point (0, 0, 0) of every level.
+    /// World position of lattice point (0, 0, 0).
     min: Vec3,
-    /// The lattice at spacing h, then coarser copies at 2h and 4h (each
-    /// filtered by [¼ ½ ¼] per axis, which keeps the volume integral), read by
-    /// the far part of a march.
-    levels: [Level; 3],
-    /// Per block of BLOCK³ cells: whether any of its cells can read a non-zero S.
-    occupied: Vec<bool>,
+    lattice: Lattice,
+    /// Per block of BLOCK³ cells: its control tensor and residual bound.
+    blocks: Vec<BlockStats>,
     block_dims: [usize; 3],
     pub build_secs: f64,
 }
 
-/// One lattice of the field, its point (0, 0, 0) at the field's `min`.
+/// The field's lattice, its point (0, 0, 0) at the field's `min`.
 #[derive(Clone, Debug)]
-struct Level {
-    /// The lattice spacing.
+struct Lattice {
+    /// The lattice spacing h.
     voxel: f32,
     inv_voxel: f32,
     /// Lattice points per axis (cells are one fewer).
     dims: [usize; 3],
     /// S per lattice point, x fastest: xx, yy, zz, xy, xz, yz.
     values: Vec<[f32; 6]>,
-}
-
-impl Level {
-    /// The lattice of twice the spacing, filtered by [¼ ½ ¼] per axis.
-    fn halved(&self) -> Level {
-        let d = self.dims.map(|n| n.div_ceil(2) + 1);
-        let fine = |x: isize, y: isize, z: isize| -> Option<&[f32; 6]> {
-            let ok = |v: isize, n: usize| v >= 0 && (v as usize) < n;
-            (ok(x, self.dims[0]) && ok(y, self.dims[1]) && ok(z, self.dims[2])).then(|| {
-                &self.values[(z as usize * self.dims[1] + y as usize) * self.dims[0] + x as usize]
-            })
-        };
-        let layer = d[0] * d[1];
-        let mut values = vec![[0.0f32; 6]; layer * d[2]];
-        values
-            .par_chunks_mut(layer)
-            .enumerate()
-            .for_each(|(z, slice)| {
-                for y in 0..d[1] {
-                    for x in 0..d[0] {
-                        let mut acc = [0.0f32; 6];
-                        for (dz, wz) in [(-1isize, 0.25f32), (0, 0.5), (1, 0.25)] {
-                            for (dy, wy) in [(-1isize, 0.25f32), (0, 0.5), (1, 0.25)] {
-                                for (dx, wx) in [(-1isize, 0.25f32), (0, 0.5), (1, 0.25)] {
-                                    let at = fine(
-                                        2 * x as isize + dx,
-                                        2 * y as isize + dy,
-                                        2 * z as isize + dz,
-                                    );
-                                    if let Some(v) = at {
-                                        let w = wx * wy * wz;
-                                        for c in 0..6 {
-                                            acc[c] += w * v[c];
-                                        }
-                                    }
-                                }
-                            }
-                        }
-                        slice[y * d[0] + x] = acc;
-                    }
-                }
-            });
-        Level {
-            voxel: self.voxel * 2.0,
-            inv_voxel: self.inv_voxel * 0.5,
-            dims: d,
-            values,
-        }
-    }
 }
 
 /// A piece of strand splatted as one point.
@@ -147,8 +110,8 @@ impl DensityField {
         let volume = extent.x as f64 * extent.y as f64 * extent.z as f64;
         let by_count = (volume / MAX_POINTS as f64).cbrt() as f32;
         let mut voxel = (mean_length / VOXELS_PER_LENGTH).max(by_count);
-        // Padding of PAD cells all round (the 4h level's smear reaches ~7 cells
-        // past the last strand), and the lattice's +1: grow h until it fits.
+        // Padding of PAD cells all round and the lattice's +1: grow h until it
+        // fits.
         let dims = loop {
             let d = ((extent / voxel).ceil() + (2 * PAD + 1) as f32).as_uvec3();
             let n = d.x as usize * d.y as usize * d.z as usize;
@@ -161,95 +124,109 @@ impl DensityField {
         let inv_voxel = 1.0 / voxel;
         let splats = splats(fur, voxel * 0.5);
         let values = splat_onto_lattice(&splats, min, inv_voxel, dims);
-        let fine = Level {
-            voxel,
-            inv_voxel,
-            dims,
-            values,
-        };
-        let half = fine.halved();
-        let quarter = half.halved();
         let mut field = DensityField {
             min,
-            levels: [fine, half, quarter],
-            occupied: Vec::new(),
+            lattice: Lattice {
+                voxel,
+                inv_voxel,
+                dims,
+                values,
+            },
+            blocks: Vec::new(),
             block_dims: [0; 3],
             build_secs: 0.0,
         };
-        field.mark_blocks();
+        field.bound_blocks();
         field.build_secs = start.elapsed().as_secs_f64();
         Some(field)
     }
 
-    /// Standard deviation, per axis, of the kernel a strand is smeared by on the
-    /// finest level: a trilinear splat read back trilinearly is, averaged over
+    /// Standard deviation, per axis, of the kernel a strand is smeared by: a
+    /// trilinear splat read back trilinearly is, averaged over
     /// the lattice's offset, the tent convolved with itself, of variance
     /// h²/6 + h²/6.
     pub fn kernel_sigma(&self) -> f32 {
-        self.levels[0].voxel * (1.0f32 / 3.0).sqrt()
+        self.lattice.voxel * (1.0f32 / 3.0).sqrt()
     }
 
-    fn mark_blocks(&mut self) {
-        let fine = &self.levels[0];
-        let dims = fine.dims;
+    /// Each block's control tensor S_c, the trapezoid mean of the 5³ lattice
+    /// points its cells read (about the trilinear field's mean over the block),
+    /// and its residual bound: the largest |σ(S_x, ω) − σ(S_c, ω)| over those
+    /// points and 13 directions (axes, face and body diagonals), by `RESIDUAL_MARGIN`.
+    /// Blocks are independent, so any split over threads gives the same bits.
+    fn bound_blocks(&mut self) {
+        let l = &self.lattice;
+        let dims = l.dims;
         let cells = [dims[0] - 1, dims[1] - 1, dims[2] - 1];
         let bd = cells.map(|c| c.div_ceil(BLOCK));
-        let mut occupied = vec![false; bd[0] * bd[1] * bd[2]];
-        for z in 0..dims[2] {
-            for y in 0..dims[1] {
-                for x in 0..dims[0] {
-                    let v = fine.values[(z * dims[1] + y) * dims[0] + x];
-                    if v[0] + v[1] + v[2] <= 0.0 {
-                        continue;
-                    }
-                    // Every cell with this point as a corner reads it.
-                    for bz in block_range(z, cells[2]) {
-                        for by in block_range(y, cells[1]) {
-                            for bx in block_range(x, cells[0]) {
-                                occupied[(bz * bd[1] + by) * bd[0] + bx] = true;
+        let point = |x: usize, y: usize, z: usize| -> [f32; 6] {
+            if x < dims[0] && y < dims[1] && z < dims[2] {
+                l.values[(z * dims[1] + y) * dims[0] + x]
+            } else {
+                [0.0; 6]
+            }
+        };
+        let dirs = probe_directions();
+        let mut blocks = vec![BlockStats::default(); bd[0] * bd[1] * bd[2]];
+        blocks
+            .par_chunks_mut(bd[0] * bd[1])
+            .enumerate()
+            .for_each(|(bz, slab)| {
+                for by in 0..bd[1] {
+                    for bx in 0..bd[0] {
+                        let base = [bx * BLOCK, by * BLOCK, bz * BLOCK];
+                        let corners = || {
+                            (0..=BLOCK).flat_map(move |k| {
+                                (0..=BLOCK).flat_map(move |j| (0..=BLOCK).map(move |i| (i, j, k)))
+                            })
+                        };
+                        let face = |i: usize| if i == 0 || i == BLOCK { 0.5f32 } else { 1.0 };
+                        let (mut control, mut weight, mut any) = ([0.0f32; 6], 0.0f32, false);
+                        for (i, j, k) in corners() {
+                            let v = point(base[0] + i, base[1] + j, base[2] + k);
+                            let w = face(i) * face(j) * face(k);
+                            any |= v[0] + v[1] + v[2] > 0.0;
+                            for c in 0..6 {
+                                control[c] += w * v[c];
+                            }
+                            weight += w;
+                        }
+                        if !any {
+                            continue;
+                        }
+                        control = control.map(|c| c / weight);
+                        let reference = dirs.map(|d| extinction_of(&control, d));
+                        let mut residual = 0.0f32;
+                        for (i, j, k) in corners() {
+                            let v = point(base[0] + i, base[1] + j, base[2] + k);
+                            for (d, r) in dirs.iter().zip(&reference) {
+                                residual = residual.max((extinction_of(&v, *d) - r).abs());
                             }
                         }
+                        slab[by * bd[0] + bx] = BlockStats {
+                            control,
+                            residual: residual * RESIDUAL_MARGIN,
+                            occupied: true,
+                        };
                     }
                 }
-            }
-        }
-        // The coarse levels smear a strand up to ~7 fine cells out; grow the
-        // marked blocks by two all round so a march never skips what they hold.
-        let mut grown = occupied.clone();
-        for bz in 0..bd[2] {
-            for by in 0..bd[1] {
-                for bx in 0..bd[0] {
-                    if !occupied[(bz * bd[1] + by) * bd[0] + bx] {
-                        continue;
-                    }
-                    for z in bz.saturating_sub(2)..(bz + 3).min(bd[2]) {
-                        for y in by.saturating_sub(2)..(by + 3).min(bd[1]) {
-                            for x in bx.saturating_sub(2)..(bx + 3).min(bd[0]) {
-                                grown[(z * bd[1] + y) * bd[0] + x] = true;
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        self.occupied = grown;
+            });
+        self.blocks = blocks;
         self.block_dims = bd;
     }
 
-    /// S at `p` on level `level` (0 the finest), trilinear; zero outside the
-    /// lattice.
+    /// S at `p`, trilinear; zero outside the lattice.
     #[inline]
-    pub fn tensor_at(&self, p: Vec3, level: usize) -> [f32; 6] {
-        let l = &self.levels[level.min(self.levels.len() - 1)];
-        trilinear(l, (p - self.min) * l.inv_voxel)
+    pub fn tensor_at(&self, p: Vec3) -> [f32; 6] {
+        trilinear(&self.lattice, (p - self.min) * self.lattice.inv_voxel)
     }
 
-    /// σ(ω) at `p` on `level`: the chance per unit length that a ray of
-    /// direction `dir` meets a strand (docs/model.md §7), with `own` (a, T),
-    /// S_own = a T Tᵀ, taken out where given.
+    /// σ(ω) at `p`: the chance per unit length that a ray of direction `dir`
+    /// meets a strand (docs/model.md §7), with `own` (a, T), S_own = a T Tᵀ,
+    /// taken out where given.
     #[inline]
-    pub fn extinction(&self, p: Vec3, dir: Vec3, level: usize, own: Option<(f32, Vec3)>) -> f32 {
-        let mut s = self.tensor_at(p, level);
+    pub fn extinction(&self, p: Vec3, dir: Vec3, own: Option<(f32, Vec3)>) -> f32 {
+        let mut s = self.tensor_at(p);
         if let Some((a, t)) = own {
             s[0] -= a * t.x * t.x;
             s[1] -= a * t.y * t.y;
@@ -265,12 +242,10 @@ impl DensityField {
     /// stopping early past `limit`; `own` is the strand the ray leaves, whose
     /// share of the field it must not meet.
     ///
-    /// The ray is cut into intervals, each read once at an offset hashed from the
-    /// ray (a stratified, deterministic quadrature with no lattice-aligned
-    /// bands): one voxel long on the finest level up to `NEAR` voxels out, then
-    /// two voxels on the 2h level up to `MID`, then four on the 4h level, as a
-    /// cone's footprint widens. Blocks of the finest level that hold nothing
-    /// are stepped over whole.
+    /// A quadrature: the ray is cut into intervals one voxel long, each read
+    /// once at an offset hashed from the ray (stratified and deterministic, with
+    /// no lattice-aligned bands); blocks that hold nothing are stepped over whole.
+    /// The reference the tracked estimate of `transmittance` is tested against.
     pub fn optical_depth(
         &self,
         origin: Vec3,
@@ -282,75 +257,164 @@ impl DensityField {
         let Some((t0, t1)) = self.clip(origin, dir, tmax) else {
             return 0.0;
         };
-        let fine = &self.levels[0];
-        let h = fine.voxel;
-        let phase = ray_phase(origin, dir);
-        let cells = [fine.dims[0] - 1, fine.dims[1] - 1, fine.dims[2] - 1];
+        let phase = RayRng::new(origin, dir).next_f32();
         let mut tau = 0.0f32;
-        let mut t = t0;
-        while t < t1 {
-            // The block the interval starts in: an empty one is skipped whole.
-            let g = (origin + dir * t - self.min) * fine.inv_voxel;
-            let cell = [
-                (g.x.max(0.0) as usize).min(cells[0] - 1),
-                (g.y.max(0.0) as usize).min(cells[1] - 1),
-                (g.z.max(0.0) as usize).min(cells[2] - 1),
-            ];
-            let b = [cell[0] / BLOCK, cell[1] / BLOCK, cell[2] / BLOCK];
-            let bi = (b[2] * self.block_dims[1] + b[1]) * self.block_dims[0] + b[0];
-            if !self.occupied[bi] {
-                let exit = self.block_exit(g, dir, b) * h;
-                t += exit.max(1e-3 * h);
-                continue;
+        for (block, t, exit) in self.walk(origin, dir, t0, t1) {
+            if block.occupied {
+                tau += self.quadrature(origin, dir, t, exit, own, phase);
+                if tau > limit {
+                    break;
+                }
             }
-            let level = if t < NEAR * h {
-                0
-            } else if t < MID * h {
-                1
-            } else {
-                2
-            };
-            let ds = h * (1u32 << level) as f32;
-            let len = ds.min(t1 - t);
-            let at = t + phase * len;
-            // The own strand's smear lies within a few σ_k of the origin, where
-            // the march reads the finest level.
-            let own_share = own.filter(|_| level == 0).and_then(|o| o.share(at, dir));
-            tau += self.extinction(origin + dir * at, dir, level, own_share) * len;
-            if tau > limit {
-                break;
-            }
-            t += len;
         }
         tau
     }
 
-    /// Distance, in voxels, from lattice position `g` to where a ray of `dir`
-    /// leaves block `b`.
-    fn block_exit(&self, g: Vec3, dir: Vec3, b: [usize; 3]) -> f32 {
-        let lo = Vec3::new(b[0] as f32, b[1] as f32, b[2] as f32) * BLOCK as f32;
-        let hi = lo + BLOCK as f32;
-        let mut exit = f32::INFINITY;
-        for a in 0..3 {
-            let d = dir[a];
-            if d > 0.0 {
-                exit = exit.min((hi[a] - g[a]) / d);
-            } else if d < 0.0 {
-                exit = exit.min((lo[a] - g[a]) / d);
+    /// An estimate of the transmittance exp(−ρ ∫σ ds) along `dir` (unit) from
+    /// `origin` up to `tmax`, with `own` as in `optical_depth`: its expectation
+    /// over the ray's own random numbers (hashed from the ray, so the same bits
+    /// on every run) is the transmittance of the field.
+    ///
+    /// Residual ratio tracking (Novák, Selle and Jarosz 2014; docs/model.md
+    /// §7.2): in each block the control σ_c(ω) of the block's mean tensor is
+    /// taken exactly, exp(−ρ σ_c ℓ), and the residual σ − σ_c by tentative
+    /// collisions at rate ρσ̄_r, each multiplying the estimate by
+    /// 1 − (σ − σ_c)/σ̄_r, so E[Π] = exp(−ρ∫(σ − σ_c)). The factors may pass 1 or
+    /// 0 where the probed bound is exceeded: the estimate stays unbiased, and
+    /// is not clamped. Below `ROULETTE` it plays Russian roulette. Blocks so
+    /// uneven that tracking would read more than once per voxel take the
+    /// quadrature.
+    pub fn transmittance(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        tmax: f32,
+        own: Option<&OwnStrand>,
+        rho: f32,
+    ) -> f32 {
+        if !(rho > 0.0 && rho.is_finite()) {
+            return 1.0;
+        }
+        let Some((t0, t1)) = self.clip(origin, dir, tmax) else {
+            return 1.0;
+        };
+        let h = self.lattice.voxel;
+        let mut rng = RayRng::new(origin, dir);
+        let phase = rng.next_f32();
+        let mut v = 1.0f32;
+        for (block, t, exit) in self.walk(origin, dir, t0, t1) {
+            if !block.occupied {
+                continue;
+            }
+            let span = exit - t;
+            // The control's share, exp(−ρ σ_c span), is exact; the residual
+            // σ − σ_c is tracked at rate ρ σ̄_r.
+            let control = extinction_of(&block.control, dir);
+            let mut m = rho * block.residual;
+            let near_own = own.filter(|o| o.reaches(t, dir));
+            if let Some(o) = near_own {
+                m += rho * o.peak(dir);
+            }
+            if m * h > TRACK_PER_VOXEL {
+                let tau = self.quadrature(origin, dir, t, exit, own, phase);
+                v *= (-(rho * tau)).exp();
+                if !roulette(&mut v, &mut rng) {
+                    return 0.0;
+                }
+                continue;
+            }
+            v *= (-(rho * control * span)).exp();
+            if !roulette(&mut v, &mut rng) {
+                return 0.0;
+            }
+            if m <= 0.0 {
+                continue;
+            }
+            let mut s = t;
+            loop {
+                // 1 − u ∈ (0, 1]: a finite free path.
+                s -= (1.0 - rng.next_f32()).ln() / m;
+                if s >= exit {
+                    break;
+                }
+                let share = near_own.and_then(|o| o.share(s, dir));
+                let residual = self.extinction(origin + dir * s, dir, share) - control;
+                v *= 1.0 - rho * residual / m;
+                if !roulette(&mut v, &mut rng) {
+                    return 0.0;
+                }
             }
         }
-        exit.max(0.0)
+        v
+    }
+
+    /// The blocks the ray crosses over [t0, t1), in order, as (stats, enter,
+    /// leave): a 3D DDA over the block grid (Amanatides and Woo 1987).
+    fn walk(&self, origin: Vec3, dir: Vec3, t0: f32, t1: f32) -> BlockWalk<'_> {
+        let size = BLOCK as f32 * self.lattice.voxel;
+        let p = (origin + dir * t0 - self.min) / size;
+        let mut walk = BlockWalk {
+            stats: &self.blocks,
+            dims: self.block_dims,
+            block: [0; 3],
+            step: [0; 3],
+            next: [f32::INFINITY; 3],
+            delta: [f32::INFINITY; 3],
+            t: t0,
+            t1,
+        };
+        for a in 0..3 {
+            let b = (p[a].max(0.0) as usize).min(self.block_dims[a] - 1);
+            walk.block[a] = b;
+            let d = dir[a];
+            if d > 0.0 {
+                walk.step[a] = 1;
+                walk.delta[a] = size / d;
+                walk.next[a] = t0 + ((b + 1) as f32 - p[a]) * size / d;
+            } else if d < 0.0 {
+                walk.step[a] = -1;
+                walk.delta[a] = -size / d;
+                walk.next[a] = t0 + (b as f32 - p[a]) * size / d;
+            }
+        }
+        walk
+    }
+
+    /// ∫σ ds over [t, exit) by intervals of at most a voxel, each read at
+    /// `phase` of its length.
+    #[inline]
+    fn quadrature(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        t: f32,
+        exit: f32,
+        own: Option<&OwnStrand>,
+        phase: f32,
+    ) -> f32 {
+        let h = self.lattice.voxel;
+        let mut tau = 0.0f32;
+        let mut s = t;
+        while s < exit {
+            let len = h.min(exit - s);
+            let at = s + phase * len;
+            let share = own.and_then(|o| o.share(at, dir));
+            tau += self.extinction(origin + dir * at, dir, share) * len;
+            s += len;
+        }
+        tau
     }
 
     /// The part [t0, t1) of the ray inside the lattice's cells and before tmax.
     fn clip(&self, origin: Vec3, dir: Vec3, tmax: f32) -> Option<(f32, f32)> {
+        let l = &self.lattice;
         let lo = self.min;
         let hi = self.min
             + Vec3::new(
-                (self.levels[0].dims[0] - 1) as f32,
-                (self.levels[0].dims[1] - 1) as f32,
-                (self.levels[0].dims[2] - 1) as f32,
-            ) * self.levels[0].voxel;
+                (l.dims[0] - 1) as f32,
+                (l.dims[1] - 1) as f32,
+                (l.dims[2] - 1) as f32,
+            ) * l.voxel;
         let (mut t0, mut t1) = (0.0f32, tmax);
         for a in 0..3 {
             let (o, d) = (origin[a], dir[a]);
@@ -372,15 +436,10 @@ impl DensityField {
     }
 }
 
-/// Where a march moves from the finest level to the 2h one, and on to the 4h
-/// one, in voxels from the origin.
-const NEAR: f32 = 8.0;
-const MID: f32 = 24.0;
-
-/// S at lattice position `g` of `level`, trilinear; zero outside it.
+/// S at lattice position `g`, trilinear; zero outside the lattice.
 #[inline]
-fn trilinear(level: &Level, g: Vec3) -> [f32; 6] {
-    let (dims, values) = (level.dims, &level.values);
+fn trilinear(lattice: &Lattice, g: Vec3) -> [f32; 6] {
+    let (dims, values) = (lattice.dims, &lattice.values);
     let cells = [dims[0] - 1, dims[1] - 1, dims[2] - 1];
     if !(g.x >= 0.0 && g.y >= 0.0 && g.z >= 0.0)
         || g.x >= cells[0] as f32
@@ -431,24 +490,134 @@ pub fn extinction_of(s: &[f32; 6], w: Vec3) -> f32 {
     (tr * (tr - q)).max(0.0).sqrt()
 }
 
-/// Blocks whose cells have lattice point `i` as a corner (cells i − 1 and i).
-fn block_range(i: usize, cells: usize) -> std::ops::RangeInclusive<usize> {
-    let first = i.saturating_sub(1).min(cells - 1) / BLOCK;
-    let last = i.min(cells - 1) / BLOCK;
-    first..=last
+/// What a march needs of one block of BLOCK³ cells.
+#[derive(Clone, Copy, Debug, Default)]
+struct BlockStats {
+    /// S_c: the block's mean tensor, the control whose σ_c(ω) a ray's
+    /// transmittance takes exactly.
+    control: [f32; 6],
+    /// σ̄_r ≥ |σ − σ_c| over the block (about: probed, with a margin), the rate
+    /// of the residual's tentative collisions.
+    residual: f32,
+    /// Whether any of its cells reads a non-zero S.
+    occupied: bool,
 }
 
-/// A per-ray offset in [0, 1) from the ray's bits: every ray samples the field on
-/// its own lattice of points, so sums over many rays have no banding.
-#[inline]
-fn ray_phase(origin: Vec3, dir: Vec3) -> f32 {
-    let mut h = 0x9e37_79b9_7f4a_7c15u64;
-    for v in [origin.x, origin.y, origin.z, dir.x, dir.y, dir.z] {
-        h ^= v.to_bits() as u64;
-        h = h.wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        h ^= h >> 31;
+/// 13 directions, one of each ± pair of the axes, face and body diagonals, at
+/// which a block's residual is probed.
+fn probe_directions() -> [Vec3; 13] {
+    let mut out = [Vec3::X; 13];
+    let mut n = 0;
+    for x in -1i32..=1 {
+        for y in -1i32..=1 {
+            for z in -1i32..=1 {
+                let v = Vec3::new(x as f32, y as f32, z as f32);
+                // One of each pair: the first non-zero component positive.
+                let first = if x != 0 {
+                    x
+                } else if y != 0 {
+                    y
+                } else {
+                    z
+                };
+                if first > 0 {
+                    out[n] = v.normalize();
+                    n += 1;
+                }
+            }
+        }
     }
-    (h >> 40) as f32 / (1u64 << 24) as f32
+    out
+}
+
+/// The blocks a ray crosses (`DensityField::walk`).
+struct BlockWalk<'a> {
+    stats: &'a [BlockStats],
+    dims: [usize; 3],
+    block: [usize; 3],
+    step: [isize; 3],
+    /// Where the ray crosses the next block face on each axis.
+    next: [f32; 3],
+    /// The distance between faces on each axis.
+    delta: [f32; 3],
+    t: f32,
+    t1: f32,
+}
+
+impl<'a> Iterator for BlockWalk<'a> {
+    type Item = (&'a BlockStats, f32, f32);
+
+    #[inline]
+    fn next(&mut self) -> Option<Self::Item> {
+        // NaN ends the walk too.
+        if self.t.partial_cmp(&self.t1) != Some(std::cmp::Ordering::Less) {
+            return None;
+        }
+        let a = if self.next[0] <= self.next[1] && self.next[0] <= self.next[2] {
+            0
+        } else if self.next[1] <= self.next[2] {
+            1
+        } else {
+            2
+        };
+        let [x, y, z] = self.block;
+        let stats = &self.stats[(z * self.dims[1] + y) * self.dims[0] + x];
+        let (enter, exit) = (self.t, self.next[a].min(self.t1));
+        self.t = exit.max(enter);
+        let b = self.block[a] as isize + self.step[a];
+        if b < 0 || b as usize >= self.dims[a] {
+            self.t = self.t1;
+        } else {
+            self.block[a] = b as usize;
+            self.next[a] += self.delta[a];
+        }
+        Some((stats, enter, exit))
+    }
+}
+
+/// Russian roulette below `ROULETTE`: false where the ray ends, else `v` is
+/// kept or raised back to ±`ROULETTE` (E[v] unchanged: survival has chance
+/// |v| / ROULETTE).
+#[inline]
+fn roulette(v: &mut f32, rng: &mut RayRng) -> bool {
+    if v.abs() >= ROULETTE {
+        return true;
+    }
+    if rng.next_f32() * ROULETTE < v.abs() {
+        *v = ROULETTE.copysign(*v);
+        true
+    } else {
+        false
+    }
+}
+
+/// A ray's own random numbers, seeded from its bits: every ray samples the
+/// field at its own points, so sums over many rays have no banding, and a ray
+/// gives the same bits on every run and thread.
+struct RayRng(u64);
+
+impl RayRng {
+    #[inline]
+    fn new(origin: Vec3, dir: Vec3) -> Self {
+        let mut h = 0x9e37_79b9_7f4a_7c15u64;
+        for v in [origin.x, origin.y, origin.z, dir.x, dir.y, dir.z] {
+            h ^= v.to_bits() as u64;
+            h = h.wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            h ^= h >> 31;
+        }
+        Self(h)
+    }
+
+    /// Uniform in [0, 1) (splitmix64, 24 bits).
+    #[inline]
+    fn next_f32(&mut self) -> f32 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^= z >> 31;
+        (z >> 40) as f32 / (1u64 << 24) as f32
+    }
 }
 
 /// Every strand cut into pieces of at most `piece` length, in strand order.

@@ -47,6 +47,23 @@ impl OwnStrand {
         }
     }
 
+    /// Whether a ray along `dir` is still within the strand's smear (4σ_k of
+    /// its axis) at distance `t`.
+    #[inline]
+    pub fn reaches(&self, t: f32, dir: Vec3) -> bool {
+        let c = dir.dot(self.tangent);
+        t * t * (1.0 - c * c).max(0.0) <= 16.0 * self.sigma * self.sigma
+    }
+
+    /// The largest σ the strand's smear adds along `dir`: on its axis, between
+    /// its ends, 2r sin θ / (2π σ_k²).
+    #[inline]
+    pub fn peak(&self, dir: Vec3) -> f32 {
+        let c = dir.dot(self.tangent);
+        let sin = (1.0 - c * c).max(0.0).sqrt();
+        self.area_per_length * sin / (std::f32::consts::TAU * self.sigma * self.sigma)
+    }
+
     /// The strand's share of S at distance `t` along `dir` from the origin, as
     /// (a, T) with S_own = a T Tᵀ, on the finest level; None where it is
     /// negligible.

@@ -1,7 +1,8 @@
 //! The field's optical depth against closed forms that do not use it: a slab of
 //! parallel strands crossed at several angles, a uniform radial coat on a sphere,
-//! an isolated strand that must not see itself; and the same bits for any thread
-//! count.
+//! an isolated strand that must not see itself; the tracked transmittance's mean
+//! against the slab's closed form and, ray by ray, the quadrature; and the same
+//! bits for any thread count.
 
 use glam::Vec3;
 
@@ -58,11 +59,8 @@ fn slab_of_parallel_strands_gives_area_density_times_path_times_sine() {
             field.optical_depth(o, dir, f32::INFINITY, None, f32::INFINITY)
         });
         let exact = a * height * th.tan();
-        // 4%: past 8 voxels the march reads the 2h and 4h levels, whose wider
-        // blur of the slab's top is not all crossed where the level changes
-        // (docs/model.md §7.2); the finest level alone is within 2%.
         assert!(
-            (tau - exact).abs() <= 0.04 * exact + 1e-3,
+            (tau - exact).abs() <= 0.02 * exact + 1e-3,
             "θ {theta_deg}°: τ {tau} against a H tan θ = {exact}"
         );
     }
@@ -122,10 +120,8 @@ fn radial_coat_on_a_sphere_matches_its_closed_form() {
             radial += field.optical_depth(p * r0, p, f32::INFINITY, None, f32::INFINITY) as f64;
         }
         let tau = (sum / rays as f64) as f32;
-        // 5%: past 8 voxels the march reads the 2h and 4h levels, whose wider
-        // blur of the coat's top is not all crossed where the level changes.
         assert!(
-            (tau - exact).abs() <= 0.05 * exact,
+            (tau - exact).abs() <= 0.03 * exact,
             "r0 {r0}: τ {tau} against {exact}"
         );
         assert!(
@@ -222,14 +218,17 @@ fn the_field_is_the_same_bits_for_any_thread_count() {
             .install(|| DensityField::build(&fur).unwrap())
     };
     let (one, two) = (build(1), build(3));
-    for (a, b) in one.levels.iter().zip(&two.levels) {
-        assert_eq!(a.dims, b.dims);
-        assert!(a
-            .values
-            .iter()
-            .zip(&b.values)
-            .all(|(x, y)| x.map(f32::to_bits) == y.map(f32::to_bits)));
-    }
+    let (a, b) = (&one.lattice, &two.lattice);
+    assert_eq!(a.dims, b.dims);
+    assert!(a
+        .values
+        .iter()
+        .zip(&b.values)
+        .all(|(x, y)| x.map(f32::to_bits) == y.map(f32::to_bits)));
+    assert!(one.blocks.iter().zip(&two.blocks).all(|(x, y)| {
+        x.control.map(f32::to_bits) == y.control.map(f32::to_bits)
+            && x.residual.to_bits() == y.residual.to_bits()
+    }));
 }
 
 #[test]
@@ -245,4 +244,101 @@ fn no_fur_gives_no_field_and_a_ray_outside_meets_nothing() {
     // Non-finite directions never make NaN.
     let tau = field.optical_depth(Vec3::ZERO, Vec3::splat(f32::NAN), 1.0, None, 1e9);
     assert!(!tau.is_nan());
+}
+
+/// Mean and standard error of `n` draws of `f`.
+fn mean_and_error(n: usize, mut f: impl FnMut(usize) -> f64) -> (f64, f64) {
+    let (mut sum, mut sq) = (0.0f64, 0.0f64);
+    for i in 0..n {
+        let x = f(i);
+        sum += x;
+        sq += x * x;
+    }
+    let mean = sum / n as f64;
+    let var = (sq / n as f64 - mean * mean).max(0.0) * n as f64 / (n - 1) as f64;
+    (mean, (var / n as f64).sqrt())
+}
+
+#[test]
+fn tracked_transmittance_is_the_slabs_closed_form_in_expectation() {
+    // Through the whole slab at θ from the strands, V = exp(−ρ a H tan θ). The
+    // tracked estimate is noisy per ray; its mean over many rays must meet the
+    // closed form within 4 standard errors, plus the field's own 2% of τ (the
+    // quadrature's test above), at densities that track (ρ ≤ 1) and that fall
+    // back to the quadrature in the densest blocks (ρ = 8).
+    let (w, spacing, height, r) = (2.4f32, 0.015f32, 0.3f32, 0.002f32);
+    let field = DensityField::build(&slab(w, spacing, height, r, 3)).unwrap();
+    let a = 2.0 * r / (spacing * spacing);
+    let mut rng = Rng::new(21);
+    for (theta_deg, rho) in [(30.0f32, 1.0f32), (50.0, 0.5), (70.0, 1.0), (50.0, 8.0)] {
+        let th = theta_deg.to_radians();
+        let dir = Vec3::new(th.sin(), th.cos(), 0.0);
+        let tau = a * height * th.tan();
+        let exact = (-(rho * tau) as f64).exp();
+        let (mean, se) = mean_and_error(20_000, |_| {
+            let x = (rng.next_f32() * 2.0 - 1.0) * 0.3;
+            let z = (rng.next_f32() * 2.0 - 1.0) * 0.3;
+            let o = Vec3::new(x - 0.45 * th.tan() * height, -0.1, z);
+            field.transmittance(o, dir, f32::INFINITY, None, rho) as f64
+        });
+        let model = exact * (rho * tau) as f64 * 0.02;
+        assert!(
+            (mean - exact).abs() <= 4.0 * se + model + 1e-4,
+            "θ {theta_deg}°, ρ {rho}: mean V {mean} ± {se} against exp(−ρ a H tan θ) = {exact}"
+        );
+    }
+}
+
+#[test]
+fn tracked_transmittance_agrees_with_the_quadrature_ray_by_ray_on_a_coat() {
+    // On the radial coat, from inside it, in random directions and up to random
+    // tmax: the mean of V̂ − exp(−ρ τ_quadrature) over the same rays is zero
+    // within 4 standard errors (plus 0.5% of V for the quadrature's own error
+    // on a field that is not smooth at the voxel scale).
+    let field = DensityField::build(&radial_coat(20_000, 1.0, 0.3, 0.0015)).unwrap();
+    let mut rng = Rng::new(23);
+    let mut rays = Vec::new();
+    for _ in 0..4000 {
+        let p = crate::testing::random_unit(&mut rng) * (1.02 + 0.26 * rng.next_f32());
+        let d = crate::testing::random_unit(&mut rng);
+        let tmax = if rng.next_f32() < 0.5 {
+            f32::INFINITY
+        } else {
+            0.6 * rng.next_f32()
+        };
+        rays.push((p, d, tmax));
+    }
+    for rho in [0.3f32, 1.0, 2.0] {
+        let mut reference = 0.0f64;
+        let (diff, se) = mean_and_error(rays.len() * 4, |i| {
+            let (p, d, tmax) = rays[i / 4];
+            // Four estimates a ray: distinct bits of the origin give each its
+            // own random numbers.
+            let o = p + d * (i % 4) as f32 * 1e-6;
+            let q = (-(rho * field.optical_depth(o, d, tmax, None, f32::INFINITY)) as f64).exp();
+            reference += q;
+            field.transmittance(o, d, tmax, None, rho) as f64 - q
+        });
+        let reference = reference / (rays.len() * 4) as f64;
+        assert!(
+            diff.abs() <= 4.0 * se + 0.005 * reference,
+            "ρ {rho}: mean V̂ − V {diff} ± {se} (mean V {reference})"
+        );
+    }
+}
+
+#[test]
+fn transmittance_is_one_where_nothing_is_crossed_and_never_nan() {
+    let field = DensityField::build(&radial_coat(500, 1.0, 0.3, 0.002)).unwrap();
+    let far = Vec3::new(10.0, 0.0, 0.0);
+    assert_eq!(
+        field.transmittance(far, Vec3::X, f32::INFINITY, None, 1.0),
+        1.0
+    );
+    let inside = Vec3::new(0.0, 1.1, 0.0);
+    assert_eq!(field.transmittance(inside, Vec3::X, 0.5, None, 0.0), 1.0);
+    let v = field.transmittance(Vec3::ZERO, Vec3::splat(f32::NAN), 1.0, None, 1.0);
+    assert!(!v.is_nan());
+    let v = field.transmittance(inside, Vec3::X, f32::INFINITY, None, 1e30);
+    assert!(v.is_finite());
 }

@@ -16,7 +16,7 @@ use super::RenderSettings;
 use crate::accel::support::SkinBound;
 use crate::accel::SceneAccel;
 use crate::cache::{CacheLayout, CacheLobe, Node, Taps};
-use crate::density::{DensityField, OwnStrand, DEPTH_LIMIT};
+use crate::density::{DensityField, OwnStrand};
 use crate::scene::env_draws::PassDraws;
 use crate::scene::Scene;
 use crate::shading::cone_shell::{ConeShell, Lobe};
@@ -172,16 +172,7 @@ impl<'a> Lighting<'a> {
         if self.occlusion.volumetric() {
             occlusion::visibility(self.rho, coat.height, coat.normal, dir)
         } else if let Some(field) = self.field {
-            if self.field_rho == 0.0 {
-                return 1.0;
-            }
-            let limit = DEPTH_LIMIT / self.field_rho;
-            let tau = field.optical_depth(coat.origin, dir, tmax, coat.own.as_ref(), limit);
-            if tau >= limit {
-                0.0
-            } else {
-                (-(self.field_rho * tau)).exp()
-            }
+            field.transmittance(coat.origin, dir, tmax, coat.own.as_ref(), self.field_rho)
         } else {
             1.0
         }
