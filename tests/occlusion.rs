@@ -253,3 +253,50 @@ fn density_field_renders_the_same_bits_for_any_thread_count() {
     assert!(common::same_bits(&a, &b));
     assert!(a.pixels.iter().all(|c| c.is_finite()));
 }
+
+/// Stiff grooms: flattened fur lying on the skin (`flattened.toml`, bend 0.85),
+/// long sparse fur (default's strands at twice the length and a quarter the
+/// count) and the bunny's concave skin. On each, converged and with both noises
+/// removed (`study::fidelity`), density-field occlusion over 8×8-px blocks is at
+/// most half combined's distance from true hair, and its mean within 5% of it.
+#[test]
+fn density_field_follows_true_hair_on_stiff_grooms() {
+    use furgather::study::fidelity::fidelity_study;
+    let long_sparse = |p: &mut Preset| {
+        p.file.fur.length *= 2.0;
+        p.file.fur.strands = p.file.fur.strands.map(|n| n / 4);
+    };
+    type Edit<'a> = &'a dyn Fn(&mut Preset);
+    let grooms: [(&str, Edit); 3] = [
+        ("flattened.toml", &|_| {}),
+        ("default.toml", &long_sparse),
+        ("bunny.toml", &|_| {}),
+    ];
+    for (name, edit) in grooms {
+        let mut p = common::preset(name);
+        common::shrink(&mut p, 96, 2);
+        edit(&mut p);
+        let scene = p.scene().unwrap();
+        let study = fidelity_study(
+            &scene,
+            &p.look(),
+            &p.render_settings(),
+            &[Occlusion::Combined, Occlusion::DensityField],
+            6,
+        );
+        let of = |m: Occlusion| study.row(m).unwrap().fidelity;
+        let (combined, field) = (of(Occlusion::Combined), of(Occlusion::DensityField));
+        eprintln!("{name}: combined {combined:?}, density-field {field:?}");
+        assert!(
+            field.block8 <= 0.5 * combined.block8,
+            "{name}: density-field {} against combined {} over 8-px blocks",
+            field.block8,
+            combined.block8
+        );
+        assert!(
+            (field.mean_ratio - 1.0).abs() < 0.05,
+            "{name}: density-field mean / true hair {}",
+            field.mean_ratio
+        );
+    }
+}

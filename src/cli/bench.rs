@@ -9,6 +9,9 @@ use super::common::{apply_size, SizeArgs};
 
 /// The presets `bench --noise` measures when given none.
 const NOISE_PRESETS: &str = "presets/sunlit.toml,presets/paper.toml,presets/bunny.toml";
+/// The presets `bench --fidelity` measures when given none: every shipped one
+/// that gathers.
+const FIDELITY_PRESETS: &str = "presets/default.toml,presets/paper.toml,presets/bunny.toml,presets/sunlit.toml,presets/flattened.toml";
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -44,6 +47,16 @@ pub struct Args {
     /// Passes each `--noise` render runs.
     #[arg(long, default_value_t = 32)]
     pub noise_passes: u32,
+    /// Instead: each fast occlusion mode against true hair at convergence (two
+    /// independent halves a mode, both noises removed) on each of these presets
+    /// (comma-separated; default every shipped preset that gathers), as a
+    /// markdown table.
+    #[arg(long, num_args = 0..=1, default_missing_value = FIDELITY_PRESETS,
+          conflicts_with_all = ["samplers", "viewer", "scaling", "noise"])]
+    pub fidelity: Option<String>,
+    /// Passes of each half of a `--fidelity` mode.
+    #[arg(long, default_value_t = 12)]
+    pub fidelity_passes: u32,
     #[command(flatten)]
     pub size: SizeArgs,
 }
@@ -59,8 +72,13 @@ pub fn run(args: Args) -> Result<(), Error> {
         noise,
         ablation,
         noise_passes,
+        fidelity,
+        fidelity_passes,
         size,
     } = args;
+    if let Some(list) = fidelity {
+        return bench_fidelity(&list, fidelity_passes, &size);
+    }
     if let Some(list) = noise {
         let mut runs = Vec::new();
         let steps: Vec<(&str, Option<furgather::render::LightSampling>)> = if ablation {
@@ -115,6 +133,37 @@ pub fn run(args: Args) -> Result<(), Error> {
         }
         Ok(())
     }
+}
+
+/// `bench --fidelity`: combined and density-field against true hair on each
+/// preset, one markdown table.
+fn bench_fidelity(list: &str, passes: u32, size: &SizeArgs) -> Result<(), Error> {
+    use furgather::shading::Occlusion;
+    use furgather::study::fidelity::{cells, fidelity_study, COLUMNS};
+    let mut out = format!(
+        "| preset | {} |\n|{}\n",
+        COLUMNS.join(" | "),
+        "---|".repeat(9)
+    );
+    for path in list.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let mut p = Preset::load(std::path::Path::new(path))?;
+        apply_size(&mut p, size)?;
+        let scene = p.scene()?;
+        let t = Instant::now();
+        let study = fidelity_study(
+            &scene,
+            &p.look(),
+            &p.render_settings(),
+            &[Occlusion::Combined, Occlusion::DensityField],
+            passes.max(1),
+        );
+        eprintln!("{path}: {:.1} s", t.elapsed().as_secs_f64());
+        for row in &study.rows {
+            out += &format!("| {} | {} |\n", p.file.name, cells(row).join(" | "));
+        }
+    }
+    print!("{out}");
+    Ok(())
 }
 
 /// Each strand count rendered by a child `furgather render` (coverage, one pass), so

@@ -185,34 +185,11 @@ fn compare_modes(p: &Preset, modes: &str, output: &std::path::Path) -> Result<()
         t.elapsed().as_secs_f64()
     );
     // Each row's cells once, printed as columns and written as markdown.
-    let header = [
-        "mode",
-        "s/pass",
-        "noise 1 pass",
-        "bias per pixel",
-        "bias 8×8 px",
-        "bias 16×16 px",
-        "mean / true hair",
-        "s to 5% vs true hair",
-    ]
-    .map(String::from);
+    let header = furgather::study::fidelity::COLUMNS.map(String::from);
     let rows: Vec<[String; 8]> = study
         .rows
         .iter()
-        .map(|r| {
-            let f = &r.fidelity;
-            [
-                r.mode.name().to_string(),
-                format!("{:.3}", r.secs_per_pass),
-                format!("{:.4}", r.noise_one_pass),
-                format!("{:.4}", f.pixel),
-                format!("{:.4}", f.block8),
-                format!("{:.4}", f.block16),
-                format!("{:.4}", f.mean_ratio),
-                r.secs_to(0.05)
-                    .map_or("never".to_string(), |s| format!("{s:.2}")),
-            ]
-        })
+        .map(furgather::study::fidelity::cells)
         .collect();
     let widths = header.each_ref().map(|h| h.chars().count());
     let mut table = format!("| {} |\n|{}\n", header.join(" | "), "---|".repeat(8));

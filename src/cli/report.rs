@@ -59,7 +59,10 @@ pub struct ReportArgs {
     #[arg(long, default_value = "on,off")]
     caches: String,
     /// Occlusion modes compared.
-    #[arg(long, default_value = "combined,volumetric,skin,true-hair")]
+    #[arg(
+        long,
+        default_value = "density-field,combined,volumetric,skin,true-hair"
+    )]
     modes: String,
     /// ξ1 samplers compared.
     #[arg(long, default_value = "raised-triangle,uniform,semicircle")]

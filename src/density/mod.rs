@@ -279,9 +279,11 @@ impl DensityField {
     /// §7.2): in each block the control σ_c(ω) of the block's mean tensor is
     /// taken exactly, exp(−ρ σ_c ℓ), and the residual σ − σ_c by tentative
     /// collisions at rate ρσ̄_r, each multiplying the estimate by
-    /// 1 − (σ − σ_c)/σ̄_r, so E[Π] = exp(−ρ∫(σ − σ_c)). The factors may pass 1 or
-    /// 0 where the probed bound is exceeded: the estimate stays unbiased, and
-    /// is not clamped. Below `ROULETTE` it plays Russian roulette. Blocks so
+    /// 1 − (σ − σ_c)/σ̄_r, so E[Π] = exp(−ρ∫(σ − σ_c)). A factor passes 1 where
+    /// σ < σ_c, which keeps the estimate unbiased (it may pass 1 for a ray);
+    /// one below 0, where the probed bound is exceeded, is rare, and only the
+    /// final estimate is kept from negative. Below `ROULETTE` it plays Russian
+    /// roulette. Blocks so
     /// uneven that tracking would read more than once per voxel take the
     /// quadrature.
     pub fn transmittance(
@@ -345,7 +347,9 @@ impl DensityField {
                 }
             }
         }
-        v
+        // Below 0 only where a residual passed its probed bound: rare, and an
+        // image must never hold negative light.
+        v.max(0.0)
     }
 
     /// The blocks the ray crosses over [t0, t1), in order, as (stats, enter,

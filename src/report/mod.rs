@@ -59,6 +59,7 @@ impl Options {
             primaries: vec![PrimaryMethod::Coverage, PrimaryMethod::Rays],
             caches: vec![true, false],
             occlusions: vec![
+                Occlusion::DensityField,
                 Occlusion::Combined,
                 Occlusion::Volumetric,
                 Occlusion::Skin,

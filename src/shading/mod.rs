@@ -132,7 +132,7 @@ impl Default for Look {
         Self {
             blur_diffuse_rad: std::f32::consts::FRAC_PI_2,
             blur_specular_rad: 12f32.to_radians(),
-            occlusion: Occlusion::Combined,
+            occlusion: Occlusion::DensityField,
             density_rho: 2.0,
             field_rho: 1.0,
             model: Model::ConeShell,

@@ -36,6 +36,34 @@ impl FidelityRow {
     }
 }
 
+/// The columns of a fidelity table (`cells`).
+pub const COLUMNS: [&str; 8] = [
+    "mode",
+    "s/pass",
+    "noise 1 pass",
+    "bias per pixel",
+    "bias 8×8 px",
+    "bias 16×16 px",
+    "mean / true hair",
+    "s to 5% vs true hair",
+];
+
+/// A row's cells under `COLUMNS`.
+pub fn cells(r: &FidelityRow) -> [String; 8] {
+    let f = &r.fidelity;
+    [
+        r.mode.name().to_string(),
+        format!("{:.3}", r.secs_per_pass),
+        format!("{:.4}", r.noise_one_pass),
+        format!("{:.4}", f.pixel),
+        format!("{:.4}", f.block8),
+        format!("{:.4}", f.block16),
+        format!("{:.4}", f.mean_ratio),
+        r.secs_to(0.05)
+            .map_or("never".to_string(), |s| format!("{s:.2}")),
+    ]
+}
+
 pub struct FidelityStudy {
     pub passes: u32,
     pub rows: Vec<FidelityRow>,
