@@ -257,7 +257,7 @@ impl DensityField {
         let Some((t0, t1)) = self.clip(origin, dir, tmax) else {
             return 0.0;
         };
-        let phase = RayRng::new(origin, dir).next_f32();
+        let phase = RayRng::new(point_key(origin), dir).next_f32();
         let mut tau = 0.0f32;
         for (block, t, exit) in self.walk(origin, dir, t0, t1) {
             if block.occupied {
@@ -272,8 +272,11 @@ impl DensityField {
 
     /// An estimate of the transmittance exp(−ρ ∫σ ds) along `dir` (unit) from
     /// `origin` up to `tmax`, with `own` as in `optical_depth`: its expectation
-    /// over the ray's own random numbers (hashed from the ray, so the same bits
-    /// on every run) is the transmittance of the field.
+    /// over the ray's own random numbers is the transmittance of the field.
+    /// Those are hashed from `key` and `dir`, so the same bits on every run and
+    /// thread; a caller gives a key that stays with the point (a cache node's
+    /// strand and arc length), so a node keeps its estimate from frame to frame
+    /// while its origin follows the camera.
     ///
     /// Residual ratio tracking (Novák, Selle and Jarosz 2014; docs/model.md
     /// §7.2): in each block the control σ_c(ω) of the block's mean tensor is
@@ -293,6 +296,7 @@ impl DensityField {
         tmax: f32,
         own: Option<&OwnStrand>,
         rho: f32,
+        key: u64,
     ) -> f32 {
         if !(rho > 0.0 && rho.is_finite()) {
             return 1.0;
@@ -301,7 +305,7 @@ impl DensityField {
             return 1.0;
         };
         let h = self.lattice.voxel;
-        let mut rng = RayRng::new(origin, dir);
+        let mut rng = RayRng::new(key, dir);
         let phase = rng.next_f32();
         let mut v = 1.0f32;
         for (block, t, exit) in self.walk(origin, dir, t0, t1) {
@@ -595,16 +599,24 @@ fn roulette(v: &mut f32, rng: &mut RayRng) -> bool {
     }
 }
 
-/// A ray's own random numbers, seeded from its bits: every ray samples the
-/// field at its own points, so sums over many rays have no banding, and a ray
-/// gives the same bits on every run and thread.
+/// A key from a point's bits, for a ray whose caller has no steadier one.
+#[inline]
+pub fn point_key(p: Vec3) -> u64 {
+    ((p.x.to_bits() as u64) << 32 | p.y.to_bits() as u64) ^ (p.z.to_bits() as u64).rotate_left(17)
+}
+
+/// A ray's own random numbers, seeded from a key and its direction: every ray
+/// samples the field at its own points, so sums over many rays have no banding,
+/// and a ray gives the same bits on every run and thread.
 struct RayRng(u64);
 
 impl RayRng {
     #[inline]
-    fn new(origin: Vec3, dir: Vec3) -> Self {
-        let mut h = 0x9e37_79b9_7f4a_7c15u64;
-        for v in [origin.x, origin.y, origin.z, dir.x, dir.y, dir.z] {
+    fn new(key: u64, dir: Vec3) -> Self {
+        let mut h = 0x9e37_79b9_7f4a_7c15u64 ^ key;
+        h = h.wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        h ^= h >> 31;
+        for v in [dir.x, dir.y, dir.z] {
             h ^= v.to_bits() as u64;
             h = h.wrapping_mul(0xbf58_476d_1ce4_e5b9);
             h ^= h >> 31;

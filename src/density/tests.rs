@@ -279,7 +279,7 @@ fn tracked_transmittance_is_the_slabs_closed_form_in_expectation() {
             let x = (rng.next_f32() * 2.0 - 1.0) * 0.3;
             let z = (rng.next_f32() * 2.0 - 1.0) * 0.3;
             let o = Vec3::new(x - 0.45 * th.tan() * height, -0.1, z);
-            field.transmittance(o, dir, f32::INFINITY, None, rho) as f64
+            field.transmittance(o, dir, f32::INFINITY, None, rho, point_key(o)) as f64
         });
         let model = exact * (rho * tau) as f64 * 0.02;
         assert!(
@@ -317,7 +317,7 @@ fn tracked_transmittance_agrees_with_the_quadrature_ray_by_ray_on_a_coat() {
             let o = p + d * (i % 4) as f32 * 1e-6;
             let q = (-(rho * field.optical_depth(o, d, tmax, None, f32::INFINITY)) as f64).exp();
             reference += q;
-            field.transmittance(o, d, tmax, None, rho) as f64 - q
+            field.transmittance(o, d, tmax, None, rho, point_key(o)) as f64 - q
         });
         let reference = reference / (rays.len() * 4) as f64;
         assert!(
@@ -332,13 +332,13 @@ fn transmittance_is_one_where_nothing_is_crossed_and_never_nan() {
     let field = DensityField::build(&radial_coat(500, 1.0, 0.3, 0.002)).unwrap();
     let far = Vec3::new(10.0, 0.0, 0.0);
     assert_eq!(
-        field.transmittance(far, Vec3::X, f32::INFINITY, None, 1.0),
+        field.transmittance(far, Vec3::X, f32::INFINITY, None, 1.0, 1),
         1.0
     );
     let inside = Vec3::new(0.0, 1.1, 0.0);
-    assert_eq!(field.transmittance(inside, Vec3::X, 0.5, None, 0.0), 1.0);
-    let v = field.transmittance(Vec3::ZERO, Vec3::splat(f32::NAN), 1.0, None, 1.0);
+    assert_eq!(field.transmittance(inside, Vec3::X, 0.5, None, 0.0, 2), 1.0);
+    let v = field.transmittance(Vec3::ZERO, Vec3::splat(f32::NAN), 1.0, None, 1.0, 3);
     assert!(!v.is_nan());
-    let v = field.transmittance(inside, Vec3::X, f32::INFINITY, None, 1e30);
+    let v = field.transmittance(inside, Vec3::X, f32::INFINITY, None, 1e30, 4);
     assert!(v.is_finite());
 }

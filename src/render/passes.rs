@@ -172,7 +172,20 @@ impl<'a> Lighting<'a> {
         if self.occlusion.volumetric() {
             occlusion::visibility(self.rho, coat.height, coat.normal, dir)
         } else if let Some(field) = self.field {
-            field.transmittance(coat.origin, dir, tmax, coat.own.as_ref(), self.field_rho)
+            // A strand point keeps its key (strand, arc length) as the camera
+            // moves; a skin point has only its position.
+            let key = match coat.strand {
+                Some(s) => (u64::from(s) << 32) | u64::from(coat.height.to_bits()),
+                None => crate::density::point_key(coat.origin),
+            };
+            field.transmittance(
+                coat.origin,
+                dir,
+                tmax,
+                coat.own.as_ref(),
+                self.field_rho,
+                key,
+            )
         } else {
             1.0
         }
