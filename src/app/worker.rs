@@ -396,7 +396,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                 match g.fur_every(base.skin.as_ref(), stride) {
                     Ok(fur) => {
                         error = None;
-                        set_fur(&mut panes, base, fur);
+                        set_fur(&mut panes, base, fur, quick);
                         whole_fur_pending = quick;
                     }
                     Err(e) => error = Some(e.to_string()),
@@ -501,7 +501,7 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
         if whole_fur_pending {
             if let (Some(base), Some(g)) = (scene.as_mut(), grower.as_ref()) {
                 match g.fur(base.skin.as_ref()) {
-                    Ok(fur) => set_fur(&mut panes, base, fur),
+                    Ok(fur) => set_fur(&mut panes, base, fur, false),
                     Err(e) => error = Some(e.to_string()),
                 }
             }
@@ -550,10 +550,15 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
 }
 
 /// Gives every pane and the scene new panes are made from `fur`: each pane's
-/// frame, sums and pass-to-pass variance start over.
-fn set_fur(panes: &mut [Pane], base: &mut Scene, fur: crate::scene::Fur) {
+/// frame, sums and pass-to-pass variance start over. `preview`: the fur is the
+/// fresh preview's, the whole groom to follow (`Renderer::set_preview_fur`).
+fn set_fur(panes: &mut [Pane], base: &mut Scene, fur: crate::scene::Fur, preview: bool) {
     for pane in panes {
-        pane.invalidation = pane.renderer.set_fur(fur.clone());
+        pane.invalidation = if preview {
+            pane.renderer.set_preview_fur(fur.clone())
+        } else {
+            pane.renderer.set_fur(fur.clone())
+        };
         pane.variance.reset();
         pane.coverage.clear();
     }

@@ -91,6 +91,11 @@ struct Splat {
 impl DensityField {
     /// The field of `fur`, or None where there are no strands of any length.
     pub fn build(fur: &Fur) -> Option<Self> {
+        Self::build_at(fur, VOXELS_PER_LENGTH)
+    }
+
+    /// As `build`, at `voxels_per_length` lattice points per mean strand length.
+    pub fn build_at(fur: &Fur, voxels_per_length: f32) -> Option<Self> {
         let start = std::time::Instant::now();
         let strands = fur.strand_count();
         let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
@@ -109,7 +114,7 @@ impl DensityField {
         let extent = (hi - lo).max(Vec3::splat(mean_length * 1e-3));
         let volume = extent.x as f64 * extent.y as f64 * extent.z as f64;
         let by_count = (volume / MAX_POINTS as f64).cbrt() as f32;
-        let mut voxel = (mean_length / VOXELS_PER_LENGTH).max(by_count);
+        let mut voxel = (mean_length / voxels_per_length.max(1.0)).max(by_count);
         // Padding of PAD cells all round and the lattice's +1: grow h until it
         // fits.
         let dims = loop {

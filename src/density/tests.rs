@@ -342,3 +342,28 @@ fn transmittance_is_one_where_nothing_is_crossed_and_never_nan() {
     let v = field.transmittance(inside, Vec3::X, f32::INFINITY, None, 1e30, 4);
     assert!(v.is_finite());
 }
+
+#[test]
+fn a_preview_field_has_an_eighth_of_the_points_and_the_same_optical_depth() {
+    // `build_at` at half the lattice points per length (the viewer's preview
+    // fur): the slab's τ across it still meets a H tan θ.
+    let (w, spacing, height, r) = (2.4f32, 0.015f32, 0.3f32, 0.002f32);
+    let fur = slab(w, spacing, height, r, 3);
+    let full = DensityField::build(&fur).unwrap();
+    let coarse = DensityField::build_at(&fur, 0.5 * VOXELS_PER_LENGTH).unwrap();
+    let points = |f: &DensityField| f.lattice.values.len() as f32;
+    let ratio = points(&coarse) / points(&full);
+    assert!((0.09..0.2).contains(&ratio), "points ratio {ratio}");
+    let a = 2.0 * r / (spacing * spacing);
+    let th = 50f32.to_radians();
+    let dir = Vec3::new(th.sin(), th.cos(), 0.0);
+    let tau = mean_over(400, 0.3, 13, |x, z| {
+        let o = Vec3::new(x - 0.45 * th.tan() * height, -0.1, z);
+        coarse.optical_depth(o, dir, f32::INFINITY, None, f32::INFINITY)
+    });
+    let exact = a * height * th.tan();
+    assert!(
+        (tau - exact).abs() <= 0.03 * exact,
+        "τ {tau} against {exact}"
+    );
+}

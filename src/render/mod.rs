@@ -213,6 +213,9 @@ pub struct Renderer {
     image: Option<Image>,
     /// Buffers a preview saves the sums into, kept between previews.
     preview_saved: preview::Saved,
+    /// Lattice points per mean strand length of the density field to build:
+    /// the full resolution, or a coarse one for fur a preview draws first.
+    field_voxels_per_length: f32,
 }
 
 /// Primary visibility and what depends on it alone; redone with the camera, the
@@ -356,6 +359,7 @@ impl Renderer {
             progress: Progress::default(),
             image: None,
             preview_saved: Default::default(),
+            field_voxels_per_length: crate::density::VOXELS_PER_LENGTH,
         };
         // What the BVH build above leaves to the plan's later needs (the
         // environment's table), built where a settings change builds it too.
@@ -545,7 +549,10 @@ impl Renderer {
             self.stats.time("hair bvh", t.elapsed().as_secs_f64());
         }
         if self.stats.plan.density_field && self.accel.density.is_none() {
-            self.accel.density = crate::density::DensityField::build(&self.scene.fur);
+            self.accel.density = crate::density::DensityField::build_at(
+                &self.scene.fur,
+                self.field_voxels_per_length,
+            );
             if let Some(f) = &self.accel.density {
                 self.stats.time("density field", f.build_secs);
             }
@@ -580,6 +587,21 @@ impl Renderer {
     /// traces hair, and primary visibility and everything after it are redone; the
     /// skin and object BVHs and the environment's table stay.
     pub fn set_fur(&mut self, fur: crate::scene::Fur) -> Invalidation {
+        self.field_voxels_per_length = crate::density::VOXELS_PER_LENGTH;
+        self.install_fur(fur)
+    }
+
+    /// As `set_fur`, for fur that a preview draws until the whole groom follows
+    /// (`Fur::simplified`'s strands): its density field, where the plan needs
+    /// one, is built at half the lattice points per length (an eighth of the
+    /// points), so a groom edit reaches its first image within the preview's
+    /// budget; the whole groom's `set_fur` builds the full one.
+    pub fn set_preview_fur(&mut self, fur: crate::scene::Fur) -> Invalidation {
+        self.field_voxels_per_length = 0.5 * crate::density::VOXELS_PER_LENGTH;
+        self.install_fur(fur)
+    }
+
+    fn install_fur(&mut self, fur: crate::scene::Fur) -> Invalidation {
         self.scene.fur = fur;
         self.accel.hair = None;
         self.accel.density = None;
