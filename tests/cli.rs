@@ -871,3 +871,17 @@ fn an_interrupted_render_writes_its_image_and_exits_5() {
         serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
     assert_eq!(json["stop"]["stopped_by"], "interrupted");
 }
+
+#[test]
+fn export_hair_to_an_unwritable_place_is_an_output_error() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["fur.hair", "fur.usda"] {
+        let target = dir.path().join("no such folder").join(name);
+        let out = furgather()
+            .args(["export-hair", "-o"])
+            .arg(&target)
+            .output()
+            .unwrap();
+        failure_with_code(&out, 4, "no such folder");
+    }
+}

@@ -22,16 +22,27 @@ pub fn run(args: Args) -> Result<(), Error> {
     let hair = output
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("hair"));
-    if furgather::scene::usd::is_usd_path(&output) {
-        furgather::scene::usd::write_fur(&output, &scene.fur)?;
+    let written = if furgather::scene::usd::is_usd_path(&output) {
+        furgather::scene::usd::write_fur(&output, &scene.fur)
     } else if hair {
-        furgather::scene::hair_file::write(&output, &scene.fur)?;
+        furgather::scene::hair_file::write(&output, &scene.fur)
     } else {
         return Err(Error::Usage(format!(
             "{}: unknown fur format: name the output .hair, .usda, .usdc, .usd or .usdz",
             output.display()
         )));
-    }
+    };
+    // A file that cannot be written is an output error (exit 4), as for images.
+    written.map_err(|e| {
+        let message = match e {
+            furgather::SceneError::Asset { message, .. } => message,
+            other => other.to_string(),
+        };
+        Error::Output(furgather::render::image::OutputError {
+            path: output.display().to_string(),
+            message,
+        })
+    })?;
     println!(
         "wrote {} ({} strands, {} points; scene built in {secs:.3} s)",
         output.display(),
