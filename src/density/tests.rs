@@ -41,6 +41,17 @@ fn mean_over(n: usize, half: f32, seed: u64, mut f: impl FnMut(f32, f32) -> f32)
     (sum / n as f64) as f32
 }
 
+/// Mean optical depth of rays crossing the whole slab (of `height`) at `th`
+/// from its strands, from below: the mean over many origins smooths the
+/// lattice's sampling of a piecewise-trilinear field.
+fn slab_crossing(field: &DensityField, th: f32, height: f32, seed: u64) -> f32 {
+    let dir = Vec3::new(th.sin(), th.cos(), 0.0);
+    mean_over(400, 0.3, seed, |x, z| {
+        let o = Vec3::new(x - 0.45 * th.tan() * height, -0.1, z);
+        field.optical_depth(o, dir, f32::INFINITY, None, f32::INFINITY)
+    })
+}
+
 #[test]
 fn slab_of_parallel_strands_gives_area_density_times_path_times_sine() {
     // Area density a = 2r / spacing² (strand length per volume is 1/spacing²). A
@@ -51,13 +62,7 @@ fn slab_of_parallel_strands_gives_area_density_times_path_times_sine() {
     let a = 2.0 * r / (spacing * spacing);
     for theta_deg in [0.0f32, 30.0, 50.0, 70.0] {
         let th = theta_deg.to_radians();
-        let dir = Vec3::new(th.sin(), th.cos(), 0.0);
-        // Start below the slab, so the ray crosses it whole; the mean over many
-        // origins smooths the lattice's sampling of a piecewise-trilinear field.
-        let tau = mean_over(400, 0.3, 7, |x, z| {
-            let o = Vec3::new(x - 0.45 * th.tan() * height, -0.1, z);
-            field.optical_depth(o, dir, f32::INFINITY, None, f32::INFINITY)
-        });
+        let tau = slab_crossing(&field, th, height, 7);
         let exact = a * height * th.tan();
         assert!(
             (tau - exact).abs() <= 0.02 * exact + 1e-3,
@@ -356,11 +361,7 @@ fn a_preview_field_has_an_eighth_of_the_points_and_the_same_optical_depth() {
     assert!((0.09..0.2).contains(&ratio), "points ratio {ratio}");
     let a = 2.0 * r / (spacing * spacing);
     let th = 50f32.to_radians();
-    let dir = Vec3::new(th.sin(), th.cos(), 0.0);
-    let tau = mean_over(400, 0.3, 13, |x, z| {
-        let o = Vec3::new(x - 0.45 * th.tan() * height, -0.1, z);
-        coarse.optical_depth(o, dir, f32::INFINITY, None, f32::INFINITY)
-    });
+    let tau = slab_crossing(&coarse, th, height, 13);
     let exact = a * height * th.tan();
     assert!(
         (tau - exact).abs() <= 0.03 * exact,
