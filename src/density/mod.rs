@@ -222,7 +222,7 @@ impl DensityField {
 
     /// S at `p`, trilinear; zero outside the lattice.
     #[inline]
-    pub fn tensor_at(&self, p: Vec3) -> [f32; 6] {
+    fn tensor_at(&self, p: Vec3) -> [f32; 6] {
         trilinear(&self.lattice, (p - self.min) * self.lattice.inv_voxel)
     }
 
@@ -243,9 +243,9 @@ impl DensityField {
         extinction_of(&s, dir)
     }
 
-    /// The optical depth ∫σ ds along `dir` (unit) from `origin` up to `tmax`,
-    /// stopping early past `limit`; `own` is the strand the ray leaves, whose
-    /// share of the field it must not meet.
+    /// The optical depth ∫σ ds along `dir` (unit) from `origin` up to `tmax`;
+    /// `own` is the strand the ray leaves, whose share of the field it must
+    /// not meet.
     ///
     /// A quadrature: the ray is cut into intervals one voxel long, each read
     /// once at an offset hashed from the ray (stratified and deterministic, with
@@ -257,7 +257,6 @@ impl DensityField {
         dir: Vec3,
         tmax: f32,
         own: Option<&OwnStrand>,
-        limit: f32,
     ) -> f32 {
         let Some((t0, t1)) = self.clip(origin, dir, tmax) else {
             return 0.0;
@@ -267,9 +266,6 @@ impl DensityField {
         for (block, t, exit) in self.walk(origin, dir, t0, t1) {
             if block.occupied {
                 tau += self.quadrature(origin, dir, t, exit, own, phase);
-                if tau > limit {
-                    break;
-                }
             }
         }
         tau
@@ -291,9 +287,8 @@ impl DensityField {
     /// σ < σ_c, which keeps the estimate unbiased (it may pass 1 for a ray);
     /// one below 0, where the probed bound is exceeded, is rare, and only the
     /// final estimate is kept from negative. Below `ROULETTE` it plays Russian
-    /// roulette. Blocks so
-    /// uneven that tracking would read more than once per voxel take the
-    /// quadrature.
+    /// roulette. Blocks so uneven that tracking would read more than once per
+    /// voxel take the quadrature.
     pub fn transmittance(
         &self,
         origin: Vec3,

@@ -48,7 +48,7 @@ fn slab_crossing(field: &DensityField, th: f32, height: f32, seed: u64) -> f32 {
     let dir = Vec3::new(th.sin(), th.cos(), 0.0);
     mean_over(400, 0.3, seed, |x, z| {
         let o = Vec3::new(x - 0.45 * th.tan() * height, -0.1, z);
-        field.optical_depth(o, dir, f32::INFINITY, None, f32::INFINITY)
+        field.optical_depth(o, dir, f32::INFINITY, None)
     })
 }
 
@@ -74,7 +74,7 @@ fn slab_of_parallel_strands_gives_area_density_times_path_times_sine() {
     let s = 0.5f32;
     let tau = mean_over(400, 0.2, 9, |x, z| {
         let o = Vec3::new(x - 0.25, 0.1 + 0.1 * (z + 0.2), z);
-        field.optical_depth(o, dir, s, None, f32::INFINITY)
+        field.optical_depth(o, dir, s, None)
     });
     assert!(
         (tau - a * s).abs() <= 0.02 * a * s,
@@ -121,8 +121,8 @@ fn radial_coat_on_a_sphere_matches_its_closed_form() {
             // Any direction at right angles to p.
             let q = crate::testing::random_unit(&mut rng);
             let side = (q - p * q.dot(p)).normalize();
-            sum += field.optical_depth(p * r0, side, f32::INFINITY, None, f32::INFINITY) as f64;
-            radial += field.optical_depth(p * r0, p, f32::INFINITY, None, f32::INFINITY) as f64;
+            sum += field.optical_depth(p * r0, side, f32::INFINITY, None) as f64;
+            radial += field.optical_depth(p * r0, p, f32::INFINITY, None) as f64;
         }
         let tau = (sum / rays as f64) as f32;
         assert!(
@@ -154,8 +154,8 @@ fn an_isolated_strand_does_not_occlude_itself() {
         let (mut with, mut without) = (0.0f64, 0.0f64);
         for _ in 0..500 {
             let d = crate::testing::random_unit(&mut rng);
-            with += field.optical_depth(origin, d, f32::INFINITY, Some(&own), f32::INFINITY) as f64;
-            without += field.optical_depth(origin, d, f32::INFINITY, None, f32::INFINITY) as f64;
+            with += field.optical_depth(origin, d, f32::INFINITY, Some(&own)) as f64;
+            without += field.optical_depth(origin, d, f32::INFINITY, None) as f64;
         }
         assert!(without > 0.0);
         // The Gaussian stand-in for the splat kernel takes out most of the
@@ -241,13 +241,10 @@ fn no_fur_gives_no_field_and_a_ray_outside_meets_nothing() {
     assert!(DensityField::build(&Fur::default()).is_none());
     let field = DensityField::build(&radial_coat(500, 1.0, 0.3, 0.002)).unwrap();
     let far = Vec3::new(10.0, 0.0, 0.0);
-    assert_eq!(
-        field.optical_depth(far, Vec3::X, f32::INFINITY, None, 1e9),
-        0.0
-    );
-    assert_eq!(field.optical_depth(far, Vec3::NEG_X, 0.5, None, 1e9), 0.0);
+    assert_eq!(field.optical_depth(far, Vec3::X, f32::INFINITY, None), 0.0);
+    assert_eq!(field.optical_depth(far, Vec3::NEG_X, 0.5, None), 0.0);
     // Non-finite directions never make NaN.
-    let tau = field.optical_depth(Vec3::ZERO, Vec3::splat(f32::NAN), 1.0, None, 1e9);
+    let tau = field.optical_depth(Vec3::ZERO, Vec3::splat(f32::NAN), 1.0, None);
     assert!(!tau.is_nan());
 }
 
@@ -320,7 +317,7 @@ fn tracked_transmittance_agrees_with_the_quadrature_ray_by_ray_on_a_coat() {
             // Four estimates a ray: distinct bits of the origin give each its
             // own random numbers.
             let o = p + d * (i % 4) as f32 * 1e-6;
-            let q = (-(rho * field.optical_depth(o, d, tmax, None, f32::INFINITY)) as f64).exp();
+            let q = (-(rho * field.optical_depth(o, d, tmax, None)) as f64).exp();
             reference += q;
             field.transmittance(o, d, tmax, None, rho, point_key(o)) as f64 - q
         });
