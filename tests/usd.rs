@@ -120,6 +120,95 @@ fn a_usd_skin_grows_the_fur_its_gltf_grows() {
     );
 }
 
+/// A groom in centimetres beside a skin in metres lands on the skin: each USD
+/// file is scaled from its `metersPerUnit` into the scene's units (the skin's,
+/// or the preset's `meters_per_unit`), and renders as the same scene in metres.
+#[test]
+fn a_centimetre_groom_lands_on_a_metre_skin() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut p = common::preset("default.toml");
+    common::shrink(&mut p, 64, 1);
+    p.file.fur.strands = Some(3000);
+    let skin = TriMesh::sphere(glam::Vec3::ZERO, p.file.skin.radius, p.file.skin.rings);
+    let metres =
+        mesh_usda(&skin).replace("upAxis = \"Y\"", "upAxis = \"Y\"\n    metersPerUnit = 1");
+    std::fs::write(dir.path().join("skin_m.usda"), metres).unwrap();
+    let grown = p.fur(Some(&skin)).unwrap();
+    let mut cm = grown.clone();
+    cm.points.iter_mut().for_each(|q| *q *= 100.0);
+    cm.radii.iter_mut().for_each(|r| *r *= 100.0);
+    furgather::scene::usd::write_fur(&dir.path().join("groom_m.usdc"), &grown, 1.0).unwrap();
+    furgather::scene::usd::write_fur(&dir.path().join("groom_cm.usdc"), &cm, 0.01).unwrap();
+
+    let with = |groom: &str, units: Option<f64>| {
+        let mut q = p.clone();
+        q.file.skin.shape = furgather::preset::SkinShape::Mesh;
+        q.file.skin.mesh = Some(dir.path().join("skin_m.usda").display().to_string());
+        q.file.fur.usd = Some(dir.path().join(groom).display().to_string());
+        q.file.meters_per_unit = units;
+        q.validate().unwrap();
+        q
+    };
+    let (a, b) = (with("groom_m.usdc", None), with("groom_cm.usdc", None));
+    assert_eq!(b.meters_per_unit().unwrap(), 1.0, "the skin's units");
+    let (fa, fb) = (a.scene().unwrap().fur, b.scene().unwrap().fur);
+    assert_eq!(fa.points.len(), fb.points.len());
+    for (x, y) in fa.points.iter().zip(&fb.points) {
+        assert!((*x - *y).length() < 1e-5, "{x} vs {y}");
+    }
+    for (x, y) in fa.radii.iter().zip(&fb.radii) {
+        assert!((x - y).abs() < 1e-6 * x.max(1e-3), "radius {x} vs {y}");
+    }
+    // The images agree to rounding: the scaled points differ in their last
+    // bits, which moves a few strand edges and the random streams keyed on them
+    // (0.15% of the light here; a groom 100× too large differs by far more).
+    let (ia, _) = common::render(&a, Aov::Beauty);
+    let (ib, _) = common::render(&b, Aov::Beauty);
+    let diff: f64 = ia
+        .pixels
+        .iter()
+        .zip(&ib.pixels)
+        .map(|(x, y)| (*x - *y).abs().element_sum() as f64)
+        .sum();
+    let total: f64 = ia.pixels.iter().map(|x| x.element_sum() as f64).sum();
+    assert!(
+        total > 0.0 && diff / total < 5e-3,
+        "relative difference {}",
+        diff / total
+    );
+
+    // The preset's key overrides: in centimetres, the metre skin is 100 units.
+    let c = with("groom_cm.usdc", Some(0.01));
+    let sc = c.scene().unwrap();
+    let top = sc
+        .skin
+        .unwrap()
+        .positions
+        .iter()
+        .map(|q| q.y)
+        .fold(f32::MIN, f32::max);
+    assert!(
+        (top - 100.0 * p.file.skin.radius).abs() < 1e-3,
+        "skin top {top}"
+    );
+    assert!((sc.fur.points[0] - 100.0 * fa.points[0]).length() < 1e-3);
+    // And an export says the scene's units.
+    let out = furgather()
+        .arg("export-hair")
+        .arg(common::root().join("presets/default.toml"))
+        .arg("-o")
+        .arg(dir.path().join("out.usda"))
+        .output()
+        .unwrap();
+    ok(&out);
+    let text = std::fs::read_to_string(dir.path().join("out.usda")).unwrap();
+    assert!(
+        text.contains("metersPerUnit = 1"),
+        "{}",
+        &text[..200.min(text.len())]
+    );
+}
+
 #[test]
 fn a_gltf_with_an_external_buffer_loads_from_beside_it() {
     let dir = tempfile::tempdir().unwrap();

@@ -719,7 +719,7 @@ fn dropped_files_open_a_preset_or_replace_skin_fur_and_map_and_bad_ones_change_n
     let groom = dir.path().join("groom.usdc");
     let p = h.state().preset.clone();
     let skin = p.skin().unwrap();
-    furgather::scene::usd::write_fur(&groom, &p.fur(skin.as_ref()).unwrap()).unwrap();
+    furgather::scene::usd::write_fur(&groom, &p.fur(skin.as_ref()).unwrap(), 1.0).unwrap();
     drop_file(&mut h, groom);
     let f = &h.state().preset.file.fur;
     assert!(

@@ -23,7 +23,7 @@ pub fn run(args: Args) -> Result<(), Error> {
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("hair"));
     let written = if furgather::scene::usd::is_usd_path(&output) {
-        furgather::scene::usd::write_fur(&output, &scene.fur)
+        furgather::scene::usd::write_fur(&output, &scene.fur, p.meters_per_unit()?)
     } else if hair {
         furgather::scene::hair_file::write(&output, &scene.fur)
     } else {

@@ -19,15 +19,42 @@ fn load_mesh(
     path: &Path,
     prim: Option<&str>,
     world_from_file: glam::Affine3A,
+    meters_per_unit: f64,
 ) -> Result<TriMesh, SceneError> {
     if crate::scene::usd::is_usd_path(path) {
-        crate::scene::usd::read_mesh(path, prim, world_from_file)
+        crate::scene::usd::read_mesh(path, prim, world_from_file, Some(meters_per_unit))
     } else {
         TriMesh::load_gltf(path, world_from_file)
     }
 }
 
 impl Preset {
+    /// The scene's units in metres (`meters_per_unit`, documented in the
+    /// schema): the key, else the skin file's, else the USD groom's, else 1.
+    pub fn meters_per_unit(&self) -> Result<f64, PresetError> {
+        use crate::scene::usd::{is_usd_path, meters_per_unit};
+        if let Some(m) = self.file.meters_per_unit {
+            return Ok(m);
+        }
+        let skin = &self.file.skin;
+        if let (SkinShape::Mesh, Some(rel)) = (skin.shape, &skin.mesh) {
+            let path = self.resolve(rel);
+            if !is_usd_path(&path) {
+                // glTF's unit is the metre.
+                return Ok(1.0);
+            }
+            if let Some(m) = meters_per_unit(&path)? {
+                return Ok(m);
+            }
+        }
+        if let Some(rel) = &self.file.fur.usd {
+            if let Some(m) = meters_per_unit(&self.resolve(rel))? {
+                return Ok(m);
+            }
+        }
+        Ok(1.0)
+    }
+
     pub fn look(&self) -> Look {
         let l = &self.file.look;
         Look {
@@ -82,6 +109,7 @@ impl Preset {
                     &self.resolve(rel),
                     s.mesh_prim.as_deref(),
                     world_from_file,
+                    self.meters_per_unit()?,
                 )?)
             }
             SkinShape::None => None,
@@ -113,6 +141,7 @@ impl Preset {
                 tolerance: f.curve_tolerance,
                 root_radius: f.root_radius,
                 tip_radius: f.tip_radius,
+                meters_per_unit: Some(self.meters_per_unit()?),
             };
             return Ok(crate::scene::usd::read_fur(
                 &self.resolve(rel),
@@ -224,7 +253,12 @@ impl Preset {
                         center,
                     );
                     Emitter {
-                        mesh: load_mesh(&self.resolve(rel), None, world_from_file)?,
+                        mesh: load_mesh(
+                            &self.resolve(rel),
+                            None,
+                            world_from_file,
+                            self.meters_per_unit()?,
+                        )?,
                         radiance,
                     }
                 }

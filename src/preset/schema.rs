@@ -444,6 +444,11 @@ impl Default for RenderSection {
 #[serde(deny_unknown_fields, default)]
 pub struct PresetFile {
     pub name: String,
+    /// The scene's units, in metres per unit: USD files are scaled into them
+    /// from their `metersPerUnit`, and USD exports say them. Absent: the skin
+    /// file's units (a USD stage's `metersPerUnit`, a glTF's metres), else the
+    /// USD groom's, else metres.
+    pub meters_per_unit: Option<f64>,
     pub skin: SkinSection,
     pub fur: FurSection,
     pub camera: CameraSection,

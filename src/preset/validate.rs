@@ -88,6 +88,15 @@ impl Preset {
                 ));
             }
         }
+        if let Some(m) = f.meters_per_unit {
+            if !(1e-9..=1e9).contains(&m) {
+                return Err(self.invalid(
+                    "meters_per_unit",
+                    m,
+                    "must be a length in metres from 1e-9 to 1e9",
+                ));
+            }
+        }
         self.check_vec("skin.center", f.skin.center, -BIG, BIG)?;
         self.check_range("skin.radius", f.skin.radius, 1e-6, BIG)?;
         self.check_int("skin.rings", f.skin.rings as u64, 3, 4096)?;

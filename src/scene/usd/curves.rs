@@ -45,6 +45,9 @@ pub struct CurveOptions {
     /// Root and tip radius for curves without widths.
     pub root_radius: f32,
     pub tip_radius: f32,
+    /// The scene's units, into which the stage's `metersPerUnit` is scaled
+    /// (None: read in the file's units).
+    pub meters_per_unit: Option<f64>,
 }
 
 type Strand = (Vec<Vec3>, Vec<f32>, Vec3, Vec3);
@@ -276,8 +279,17 @@ fn read_prim(
     if let Some(n) = &root_normals {
         n.check(ROOT_NORMAL_PRIMVAR, curves, sum, varying_total)?;
     }
-    let world = world_from_prim(stage, prim)?;
+    let world = world_from_prim(stage, prim, options.meters_per_unit)?;
     let scale = width_scale(&world) as f32;
+    // The preset's radii and tolerance are in scene units; the curve is cut
+    // and its default radii ramped in the file's, then scaled with it.
+    let in_file = |v: f32| if scale > 0.0 { v / scale } else { v };
+    let options = &CurveOptions {
+        tolerance: options.tolerance.map(in_file),
+        root_radius: in_file(options.root_radius),
+        tip_radius: in_file(options.tip_radius),
+        ..options.clone()
+    };
 
     let (mut vertex, mut vary) = (0usize, 0usize);
     for (c, &n) in counts.iter().enumerate() {

@@ -21,6 +21,7 @@ pub fn read_mesh(
     path: &Path,
     prim: Option<&str>,
     world_from_file: glam::Affine3A,
+    meters_per_unit: Option<f64>,
 ) -> Result<TriMesh, SceneError> {
     guarded(path, || {
         let stage = open_stage(path)?;
@@ -30,7 +31,8 @@ pub fn read_mesh(
         }
         let mut mesh = TriMesh::default();
         for p in &prims {
-            append_prim(&stage, p, &mut mesh).map_err(|m| format!("{}: {m}", p.path().as_str()))?;
+            append_prim(&stage, p, meters_per_unit, &mut mesh)
+                .map_err(|m| format!("{}: {m}", p.path().as_str()))?;
         }
         if mesh.indices.is_empty() {
             return Err("contains no triangles".into());
@@ -40,7 +42,12 @@ pub fn read_mesh(
     })
 }
 
-fn append_prim(stage: &Stage, prim: &Prim, mesh: &mut TriMesh) -> Result<(), String> {
+fn append_prim(
+    stage: &Stage,
+    prim: &Prim,
+    meters_per_unit: Option<f64>,
+    mesh: &mut TriMesh,
+) -> Result<(), String> {
     let mut points = vec3_array(
         &attr_value(prim, "points")?.ok_or("has no points")?,
         "points",
@@ -101,7 +108,7 @@ fn append_prim(stage: &Stage, prim: &Prim, mesh: &mut TriMesh) -> Result<(), Str
         }
         None => None,
     };
-    let world = world_from_prim(stage, prim)?;
+    let world = world_from_prim(stage, prim, meters_per_unit)?;
     transform_points(&world, &mut points);
 
     // Corners: (point index, normal) per face vertex.

@@ -9,14 +9,18 @@
 //!   defined, loaded), or only the prim path a preset names;
 //! - each prim's local-to-world transform (its `xformOp`s and its ancestors',
 //!   honouring `!resetXformStack!`), then a Z-up stage is turned Y-up as
-//!   furgather's scenes are (−90° about X); `metersPerUnit` is not applied: scene
-//!   units are the file's units.
+//!   furgather's scenes are (−90° about X), then scaled from the stage's
+//!   `metersPerUnit` into the scene's units where both are known (a stage that
+//!   does not author it is read in the scene's units, not at USD's 0.01
+//!   fallback: hand-written layers rarely say, and their numbers are meant as
+//!   they stand).
 //!
 //! Every failure is one line naming the file and what is wrong. The reader is a
 //! young dependency: a panic inside it on a malformed file is caught and
 //! reported as such rather than reaching the user.
 
 mod basis;
+mod crate_fix;
 mod curves;
 mod mesh;
 mod write;
@@ -128,9 +132,29 @@ impl SchemaBase for AnyXformable {
 impl Imageable for AnyXformable {}
 impl Xformable for AnyXformable {}
 
+/// The stage's authored `metersPerUnit`, if it is a positive finite number.
+fn stage_meters_per_unit(stage: &Stage) -> Option<f64> {
+    stage
+        .stage_metadata("metersPerUnit")
+        .ok()
+        .flatten()
+        .and_then(|v| v.try_as_double())
+        .filter(|m| m.is_finite() && *m > 0.0)
+}
+
+/// The `metersPerUnit` a USD file authors (None where it does not say).
+pub fn meters_per_unit(path: &Path) -> Result<Option<f64>, SceneError> {
+    guarded(path, || Ok(stage_meters_per_unit(&open_stage(path)?)))
+}
+
 /// World from the prim's object space, in furgather's column-vector convention,
-/// with a Z-up stage turned Y-up.
-fn world_from_prim(stage: &Stage, prim: &Prim) -> Result<DMat4, String> {
+/// with a Z-up stage turned Y-up and the stage's units scaled into
+/// `scene_meters_per_unit` (where both are known).
+fn world_from_prim(
+    stage: &Stage,
+    prim: &Prim,
+    scene_meters_per_unit: Option<f64>,
+) -> Result<DMat4, String> {
     let mut world = DMat4::IDENTITY;
     let mut at = Some(prim.clone());
     while let Some(p) = at {
@@ -156,6 +180,9 @@ fn world_from_prim(stage: &Stage, prim: &Prim) -> Result<DMat4, String> {
         .and_then(|v| v.as_str().map(str::to_owned));
     if up.as_deref() == Some("Z") {
         world = DMat4::from_rotation_x(-std::f64::consts::FRAC_PI_2) * world;
+    }
+    if let (Some(file), Some(scene)) = (stage_meters_per_unit(stage), scene_meters_per_unit) {
+        world = DMat4::from_scale(DVec3::splat(file / scene)) * world;
     }
     if !world.is_finite() {
         return Err(format!(

@@ -40,7 +40,7 @@ fn exported_fur_reads_back_bit_for_bit_in_every_format() {
     let dir = tempfile::tempdir().unwrap();
     for name in ["fur.usda", "fur.usdc", "fur.usd", "fur.usdz"] {
         let path = dir.path().join(name);
-        write_fur(&path, &fur).unwrap();
+        write_fur(&path, &fur, 1.0).unwrap();
         let back = read_fur(&path, &options(), None).unwrap();
         assert_eq!(back, fur, "{name}");
     }
@@ -288,7 +288,7 @@ fn bad_files_are_one_line_errors_naming_the_file() {
     // Truncated files of every format, at many lengths: errors, never a panic.
     let (_, fur) = grown();
     for name in ["cut.usda", "cut.usdc", "cut.usdz"] {
-        let full = encode_fur(&fur, UsdFormat::from_path(Path::new(name)).unwrap()).unwrap();
+        let full = encode_fur(&fur, UsdFormat::from_path(Path::new(name)).unwrap(), 1.0).unwrap();
         for cut in [
             0,
             1,
@@ -332,7 +332,7 @@ fn meshes_read_polygons_normals_and_orientation() {
         )
     };
     let path = write(dir.path(), "skin.usda", &quad("rightHanded", ""));
-    let mesh = read_mesh(&path, None, Affine3A::IDENTITY).unwrap();
+    let mesh = read_mesh(&path, None, Affine3A::IDENTITY, None).unwrap();
     assert_eq!(mesh.triangle_count(), 3);
     let area: f32 = (0..3).map(|t| mesh.area(t)).sum();
     assert!((area - 1.5).abs() < 1e-6, "area {area}");
@@ -346,7 +346,7 @@ fn meshes_read_polygons_normals_and_orientation() {
     );
     // leftHanded: the same indices wind the other way, and so do the normals.
     let path = write(dir.path(), "left.usda", &quad("leftHanded", ""));
-    let mesh = read_mesh(&path, None, Affine3A::IDENTITY).unwrap();
+    let mesh = read_mesh(&path, None, Affine3A::IDENTITY, None).unwrap();
     for t in 0..3 {
         assert!(mesh.face_normal(t).dot(Vec3::Y) < -0.999, "face {t}");
         assert!(mesh.normal_at(t, 0.3, 0.3).dot(Vec3::Y) < -0.999);
@@ -354,13 +354,13 @@ fn meshes_read_polygons_normals_and_orientation() {
     // Authored faceVarying normals are used as they are.
     let fv = "        normal3f[] normals = [(0,1,0), (0,1,0), (0,1,0), (0,1,0), (1,0,0), (1,0,0), (1,0,0)] (interpolation = \"faceVarying\")";
     let path = write(dir.path(), "fv.usda", &quad("rightHanded", fv));
-    let mesh = read_mesh(&path, None, Affine3A::IDENTITY).unwrap();
+    let mesh = read_mesh(&path, None, Affine3A::IDENTITY, None).unwrap();
     assert!(mesh.normal_at(2, 0.3, 0.3).dot(Vec3::X) > 0.999);
     assert!(mesh.normal_at(0, 0.3, 0.3).dot(Vec3::Y) > 0.999);
     // Errors name the file and the problem.
     let bad = quad("rightHanded", "").replace("[0, 3, 2, 1, 1, 2, 4]", "[0, 3, 2, 1, 1, 2, 9]");
     let path = write(dir.path(), "bad.usda", &bad);
-    let e = read_mesh(&path, None, Affine3A::IDENTITY)
+    let e = read_mesh(&path, None, Affine3A::IDENTITY, None)
         .unwrap_err()
         .to_string();
     assert!(e.contains("bad.usda") && e.contains("holds 9"), "{e}");
@@ -368,6 +368,7 @@ fn meshes_read_polygons_normals_and_orientation() {
         &write(dir.path(), "none.usda", "#usda 1.0\n"),
         None,
         Affine3A::IDENTITY,
+        None,
     )
     .unwrap_err()
     .to_string();
@@ -384,8 +385,8 @@ fn a_binary_mesh_layer_reads_like_its_text() {
     let data = openusd::usda::read_file(&a).unwrap();
     let b = dir.path().join("tri.usdc");
     openusd::usdc::CrateWriter::write_to_file(&data, &b).unwrap();
-    let ma = read_mesh(&a, None, Affine3A::IDENTITY).unwrap();
-    let mb = read_mesh(&b, None, Affine3A::IDENTITY).unwrap();
+    let ma = read_mesh(&a, None, Affine3A::IDENTITY, None).unwrap();
+    let mb = read_mesh(&b, None, Affine3A::IDENTITY, None).unwrap();
     assert_eq!(ma.positions, mb.positions);
     assert_eq!(ma.indices, mb.indices);
     assert!(mb.face_normal(0).dot(Vec3::Y) > 0.999);

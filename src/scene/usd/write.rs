@@ -1,4 +1,5 @@
-//! Fur → one `BasisCurves` prim, `/Fur/Strands` (defaultPrim `/Fur`, Y up):
+//! Fur → one `BasisCurves` prim, `/Fur/Strands` (defaultPrim `/Fur`, Y up,
+//! `metersPerUnit` the scene's):
 //! linear curves with their `extent`, `widths` per vertex (diameters, 2r), `primvars:displayColor`
 //! per curve (the strand's tint), and furgather's own
 //! `primvars:furgather:rootNormal` per curve, so that a groom read back is the
@@ -62,8 +63,8 @@ fn extent(fur: &Fur) -> [glam::Vec3; 2] {
     [lo, hi]
 }
 
-/// The layer's bytes in `format`.
-pub fn encode_fur(fur: &Fur, format: UsdFormat) -> Result<Vec<u8>, String> {
+/// The layer's bytes in `format`, its units `meters_per_unit`.
+pub fn encode_fur(fur: &Fur, format: UsdFormat, meters_per_unit: f64) -> Result<Vec<u8>, String> {
     let strands = fur.strand_count();
     let counts = (0..strands)
         .map(|s| i32::try_from(fur.point_range(s).len()))
@@ -132,6 +133,7 @@ pub fn encode_fur(fur: &Fur, format: UsdFormat) -> Result<Vec<u8>, String> {
     );
     root.add(FieldKey::DefaultPrim, Value::Token("Fur".into()));
     root.add("upAxis", Value::Token("Y".into()));
+    root.add("metersPerUnit", Value::Double(meters_per_unit));
     root.add(
         FieldKey::Documentation,
         Value::String(format!(
@@ -175,7 +177,7 @@ pub fn encode_fur(fur: &Fur, format: UsdFormat) -> Result<Vec<u8>, String> {
     let crate_bytes = |data: &sdf::Data| -> Result<Vec<u8>, String> {
         let mut out = Cursor::new(Vec::new());
         openusd::usdc::CrateWriter::write(data, &mut out).map_err(err)?;
-        Ok(out.into_inner())
+        super::crate_fix::type_vector_fields(out.into_inner())
     };
     match format {
         UsdFormat::Text => {
@@ -193,11 +195,11 @@ pub fn encode_fur(fur: &Fur, format: UsdFormat) -> Result<Vec<u8>, String> {
     }
 }
 
-/// Writes fur to a USD file, the format chosen by its extension; the file is
-/// replaced atomically.
-pub fn write_fur(path: &Path, fur: &Fur) -> Result<(), SceneError> {
+/// Writes fur to a USD file, the format chosen by its extension, in units of
+/// `meters_per_unit`; the file is replaced atomically.
+pub fn write_fur(path: &Path, fur: &Fur, meters_per_unit: f64) -> Result<(), SceneError> {
     let format = UsdFormat::from_path(path)
         .ok_or_else(|| asset_error(path, "is not a USD file name (.usda, .usdc, .usd or .usdz)"))?;
-    let bytes = encode_fur(fur, format).map_err(|m| asset_error(path, m))?;
+    let bytes = encode_fur(fur, format, meters_per_unit).map_err(|m| asset_error(path, m))?;
     crate::io::write_atomically(path, &bytes).map_err(|e| asset_error(path, e.to_string()))
 }
