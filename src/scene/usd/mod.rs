@@ -6,7 +6,8 @@
 //! - the composed stage (references, payloads, variants resolved by openusd) at
 //!   its earliest time sample, or the default value where none is sampled;
 //! - every prim of the type asked for under the default traversal (active,
-//!   defined, loaded), or only the prim path a preset names;
+//!   defined, loaded), instanceable prims' contents included (instance
+//!   proxies, as a renderer draws them), or only the prim path a preset names;
 //! - each prim's local-to-world transform (its `xformOp`s and its ancestors',
 //!   honouring `!resetXformStack!`), then a Z-up stage is turned Y-up as
 //!   furgather's scenes are (−90° about X), then scaled from the stage's
@@ -106,7 +107,9 @@ fn prims_of_type(stage: &Stage, type_name: &str, prim: Option<&str>) -> Result<V
     }
     let mut paths = Vec::new();
     stage
-        .traverse(usd::PrimPredicate::DEFAULT, |p| paths.push(p.clone()))
+        .traverse(usd::PrimPredicate::DEFAULT_PROXIES, |p| {
+            paths.push(p.clone())
+        })
         .map_err(|e| one_line(&e))?;
     let mut out = Vec::new();
     for path in paths {
