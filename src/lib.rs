@@ -12,6 +12,7 @@ pub mod accel;
 pub mod bench;
 pub mod cache;
 pub mod density;
+pub mod fuzz;
 pub mod io;
 pub mod preset;
 pub mod render;

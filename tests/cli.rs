@@ -885,3 +885,92 @@ fn export_hair_to_an_unwritable_place_is_an_output_error() {
         failure_with_code(&out, 4, "no such folder");
     }
 }
+
+/// The documented exit codes, subcommand by subcommand: 2 for a flag it does
+/// not take, 3 for a preset that is invalid, 4 where an output cannot be
+/// written (for those that write files), each on one line naming what is
+/// wrong. (0 and 5 are covered by the tests that render; the viewer's
+/// missing display is a usage error, tested above.)
+#[test]
+fn every_subcommand_exits_with_its_documented_code() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[look]\nspecular = 7\n[fur]\nstrands = 10\n").unwrap();
+    let commands = [
+        "view",
+        "render",
+        "compare",
+        "fit-rho",
+        "report",
+        "export-hair",
+        "info",
+        "bench",
+    ];
+    for sub in commands {
+        let out = furgather().args([sub, "--no-such-flag"]).output().unwrap();
+        failure_with_code(&out, 2, "--no-such-flag");
+        let out = furgather()
+            .arg(sub)
+            .arg(&bad)
+            .env_remove("DISPLAY")
+            .env_remove("WAYLAND_DISPLAY")
+            .output()
+            .unwrap();
+        failure_with_code(&out, 3, "look.specular = 7");
+    }
+    // Outputs in a folder that does not exist (a file where the folder should
+    // be, for report's directory).
+    let blocker = dir.path().join("a file");
+    std::fs::write(&blocker, "").unwrap();
+    let nowhere = dir.path().join("no such folder");
+    let tiny = [
+        "--width",
+        "12",
+        "--passes",
+        "1",
+        "--spp",
+        "1",
+        "--strands",
+        "200",
+    ];
+    let cases: Vec<(&str, Vec<String>)> = vec![
+        (
+            "render",
+            vec!["-o".into(), nowhere.join("a.png").display().to_string()],
+        ),
+        (
+            "export-hair",
+            vec!["-o".into(), nowhere.join("f.usdc").display().to_string()],
+        ),
+        (
+            "compare",
+            vec!["-o".into(), nowhere.join("c.png").display().to_string()],
+        ),
+        (
+            "report",
+            vec![
+                "-o".into(),
+                blocker.join("report").display().to_string(),
+                "--ladder".into(),
+                "1".into(),
+            ],
+        ),
+    ];
+    for (sub, args) in cases {
+        let mut c = furgather();
+        c.arg(sub).args(&args);
+        if sub != "export-hair" {
+            c.args(tiny);
+        }
+        let out = c.output().unwrap();
+        last_line_failure(
+            &out,
+            4,
+            if sub == "report" {
+                "a file"
+            } else {
+                "no such folder"
+            },
+        );
+    }
+}

@@ -23,6 +23,7 @@ const STAGES: &[(&str, u32)] = &[
     ("study", 7),
     ("report", 7),
     ("bench", 7),
+    ("fuzz", 7),
     ("app", 8),
 ];
 

@@ -241,8 +241,12 @@ fn bench_scaling(preset: &std::path::Path, counts: &str, size: &SizeArgs) -> Res
 
 fn tempfile_dir() -> Result<PathBuf, Error> {
     let dir = std::env::temp_dir().join(format!("furgather-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)
-        .map_err(|e| Error::Usage(format!("cannot create {}: {e}", dir.display())))?;
+    std::fs::create_dir_all(&dir).map_err(|e| {
+        Error::Output(furgather::render::image::OutputError {
+            path: dir.display().to_string(),
+            message: e.to_string(),
+        })
+    })?;
     Ok(dir)
 }
 

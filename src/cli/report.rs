@@ -233,6 +233,7 @@ fn duration(s: f64) -> String {
 
 fn report(preset: &Preset, args: &ReportArgs, output: &Path) -> Result<(), Error> {
     let options = options(args, preset, output)?;
+    report::Report::prepare(output)?;
     let count = options.configurations().len();
     println!(
         "report {}: {} configurations, ladder {:?}, reference {} frames x {} spp (kept in {})",

@@ -200,12 +200,7 @@ pub fn run(
                     })
                 },
             );
-            reference::save(&path, &r).map_err(|e| {
-                Error::Usage(format!(
-                    "cannot keep the reference in {}: {e}",
-                    path.display()
-                ))
-            })?;
+            reference::save(&path, &r).map_err(|e| output_error(&path, e))?;
             (r, None)
         }
     };
@@ -368,16 +363,21 @@ impl Report {
         out
     }
 
+    /// Makes the folder the report is written into (before any work, so a
+    /// folder that cannot be made fails at once).
+    pub fn prepare(dir: &Path) -> Result<(), Error> {
+        let images = dir.join("images");
+        std::fs::create_dir_all(&images).map_err(|e| output_error(&images, e))
+    }
+
     /// Writes report.md, the CSV, the plot and the images into `dir`.
     pub fn write(&self, dir: &Path, preset_sampler: Sampler) -> Result<Vec<PathBuf>, Error> {
         let images = dir.join("images");
-        std::fs::create_dir_all(&images)
-            .map_err(|e| Error::Usage(format!("cannot create {}: {e}", images.display())))?;
+        std::fs::create_dir_all(&images).map_err(|e| output_error(&images, e))?;
         let mut written = Vec::new();
         let mut put = |name: &str, bytes: &[u8]| -> Result<(), Error> {
             let path = dir.join(name);
-            crate::io::write_atomically(&path, bytes)
-                .map_err(|e| Error::Usage(format!("{}: {e}", path.display())))?;
+            crate::io::write_atomically(&path, bytes).map_err(|e| output_error(&path, e))?;
             written.push(path);
             Ok(())
         };
@@ -415,4 +415,12 @@ impl Report {
         }
         Ok(written)
     }
+}
+
+/// A file or folder of the report that cannot be written: exit code 4.
+fn output_error(path: &Path, e: std::io::Error) -> Error {
+    Error::Output(crate::render::image::OutputError {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })
 }
