@@ -209,6 +209,84 @@ fn a_centimetre_groom_lands_on_a_metre_skin() {
     );
 }
 
+/// A shot exported whole (`export-hair --scene`: skin, fur, camera, dome
+/// light) and read back through a preset that takes each from the stage
+/// renders as the preset it came from.
+#[test]
+fn a_usd_shot_renders_as_the_preset_it_came_from() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut p = common::preset("default.toml");
+    common::shrink(&mut p, 64, 1);
+    p.file.fur.strands = Some(3000);
+    p.file.emissive.clear();
+    p.file.environment.rotation_deg = 30.0;
+    p.file.environment.intensity = 1.5;
+    let saved = p.save_as(&dir.path().join("source.toml")).unwrap().preset;
+    for name in ["shot.usda", "shot.usdc"] {
+        let out = furgather()
+            .arg("export-hair")
+            .arg(dir.path().join("source.toml"))
+            .arg("--scene")
+            .arg("-o")
+            .arg(dir.path().join(name))
+            .output()
+            .unwrap();
+        ok(&out);
+        let text = format!(
+            "[skin]\nshape = \"mesh\"\nmesh = \"{name}\"\n[fur]\nusd = \"{name}\"\n\
+             [camera]\nwidth = {w}\nusd = \"{name}\"\n[environment]\nkind = \"map\"\nusd = \"{name}\"\n",
+            w = saved.file.camera.width
+        );
+        let mut shot =
+            furgather::Preset::from_toml(&text, "shot.toml", Some(dir.path().to_path_buf()))
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+        shot.file.look = saved.file.look.clone();
+        shot.file.render = saved.file.render.clone();
+        shot.file.cache = saved.file.cache;
+        let (a, b) = (saved.camera(), shot.camera());
+        assert_eq!((a.width, a.height), (b.width, b.height), "{name}");
+        assert!(
+            (a.position - b.position).length() < 1e-5,
+            "{name}: {a:?} {b:?}"
+        );
+        assert!((a.fov_deg - b.fov_deg).abs() < 1e-4, "{name}: {a:?} {b:?}");
+        let view = |c: &furgather::scene::Camera| (c.target - c.position).normalize();
+        assert!((view(&a) - view(&b)).length() < 1e-5, "{name}: {a:?} {b:?}");
+        let (sa, sb) = (saved.scene().unwrap(), shot.scene().unwrap());
+        assert!(sa.fur == sb.fur, "{name}: the fur differs");
+        let (ka, kb) = (sa.skin.as_ref().unwrap(), sb.skin.as_ref().unwrap());
+        assert_eq!(ka.triangle_count(), kb.triangle_count(), "{name}");
+        let same = (0..ka.triangle_count()).all(|t| ka.triangle(t) == kb.triangle(t));
+        assert!(same, "{name}: the skin's triangles differ");
+        assert_eq!(sa.environment.intensity, sb.environment.intensity, "{name}");
+        assert!((sa.environment.rotation_rad - sb.environment.rotation_rad).abs() < 1e-6);
+        // The camera comes back within rounding of the preset's, and the random
+        // streams keyed on where rays hit part with it: the two images differ
+        // by noise, so by no more than the same preset at another seed does.
+        let mut reseeded = saved.clone();
+        reseeded.file.render.seed += 1;
+        let (ia, _) = common::render(&saved, Aov::Beauty);
+        let (ib, _) = common::render(&shot, Aov::Beauty);
+        let (ic, _) = common::render(&reseeded, Aov::Beauty);
+        let diff = |x: &furgather::Image, y: &furgather::Image| -> f64 {
+            x.pixels
+                .iter()
+                .zip(&y.pixels)
+                .map(|(p, q)| (*p - *q).abs().element_sum() as f64)
+                .sum()
+        };
+        let sum =
+            |x: &furgather::Image| -> f64 { x.pixels.iter().map(|p| p.element_sum() as f64).sum() };
+        let (shot_diff, noise) = (diff(&ia, &ib), diff(&ia, &ic));
+        assert!(
+            noise > 0.0 && shot_diff <= noise,
+            "{name}: differs by {shot_diff}, noise {noise}"
+        );
+        let means = sum(&ib) / sum(&ia);
+        assert!((means - 1.0).abs() < 5e-3, "{name}: mean ratio {means}");
+    }
+}
+
 #[test]
 fn a_gltf_with_an_external_buffer_loads_from_beside_it() {
     let dir = tempfile::tempdir().unwrap();

@@ -18,7 +18,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-from pxr import Usd, UsdGeom, UsdValidation, Vt
+import tomllib
+
+from pxr import Usd, UsdGeom, UsdLux, UsdValidation, Vt
 
 FORMATS = ["usda", "usdc", "usd", "usdz"]
 ROOT_NORMAL = "primvars:furgather:rootNormal"
@@ -103,6 +105,41 @@ def check(furgather, preset, out_dir):
                 fail(f"{preset}: {key} differs between .usda and .{fmt} as Pixar reads them")
 
 
+def check_shot(furgather, preset, out_dir):
+    """`export-hair --scene`: the skin, fur, camera and dome light open in
+    Pixar's USD, the camera with the preset's field of view and aspect, the
+    dome's texture resolving to a file."""
+    camera = tomllib.loads(Path(preset).read_text()).get("camera", {})
+    fov = camera.get("fov_deg", 30.0)
+    aspect = camera.get("width", 480) / camera.get("height", 360)
+    for fmt in ["usda", "usdc", "usd"]:
+        path = out_dir / f"{Path(preset).stem}_shot.{fmt}"
+        run = subprocess.run([furgather, "export-hair", preset, "--scene", "-o", str(path)],
+                             capture_output=True, text=True)
+        if run.returncode != 0:
+            fail(f"export-hair --scene {preset} exited {run.returncode}: {run.stderr.strip()}")
+        stage = Usd.Stage.Open(str(path))
+        if stage is None:
+            fail(f"Pixar's USD cannot open {path}")
+        errors = UsdValidation.ValidationContext(
+            UsdValidation.ValidationRegistry().GetOrLoadAllValidators()).Validate(stage)
+        if errors:
+            fail(f"{path}: " + "; ".join(f"{e.GetName()}: {e.GetMessage()}" for e in errors))
+        kinds = {str(p.GetPath()): p.GetTypeName() for p in stage.Traverse()}
+        for prim, kind in [("/Shot/Skin", "Mesh"), ("/Shot/Fur/Strands", "BasisCurves"),
+                           ("/Shot/Camera", "Camera"), ("/Shot/Dome", "DomeLight")]:
+            if kinds.get(prim) != kind:
+                fail(f"{path}: {prim} is {kinds.get(prim)}, not {kind}")
+        cam = UsdGeom.Camera(stage.GetPrimAtPath("/Shot/Camera")).GetCamera(Usd.TimeCode.Default())
+        got_fov = cam.GetFieldOfView(cam.FOVVertical)
+        if abs(got_fov - fov) > 1e-3 or abs(cam.aspectRatio - aspect) > 1e-4:
+            fail(f"{path}: Pixar's camera has fov {got_fov}, aspect {cam.aspectRatio}; the preset {fov}, {aspect}")
+        tex = UsdLux.DomeLight(stage.GetPrimAtPath("/Shot/Dome")).GetTextureFileAttr().Get()
+        if tex is not None and tex.path and not (tex.resolvedPath and Path(tex.resolvedPath).is_file()):
+            fail(f"{path}: the dome's texture {tex.path} does not resolve to a file")
+        print(f"{path.name}: the shot opens in Pixar's USD, camera fov {got_fov:.3f}°, texture {tex.path if tex else None}")
+
+
 def main():
     if len(sys.argv) < 3:
         fail("usage: usd_interop.py FURGATHER PRESET...")
@@ -110,6 +147,7 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         for preset in presets:
             check(furgather, preset, Path(tmp))
+        check_shot(furgather, presets[0], Path(tmp))
     print(f"usd_interop: every format of {len(presets)} preset(s) opens in Pixar's USD and agrees")
 
 

@@ -403,7 +403,8 @@ fn work(shared: &(Mutex<Shared>, Condvar), cancel: &AtomicBool, repaint: &dyn Fn
                 }
             }
             if env_changed {
-                let env = if only_placement {
+                // A dome light's own turn and intensity are read with it.
+                let env = if only_placement && g.file.environment.usd.is_none() {
                     let mut env = base.environment.clone();
                     env.rotation_rad = p.environment.rotation_deg.to_radians();
                     env.intensity = p.environment.intensity;
@@ -573,7 +574,7 @@ fn fur_differs(a: &Preset, b: &Preset) -> bool {
 /// Do two presets light with different environments (another map file counts,
 /// the same file under a rebased path does not)?
 fn environment_differs(a: &Preset, b: &Preset) -> bool {
-    section_differs(a, b, |f| &f.environment, |e| vec![&mut e.map])
+    section_differs(a, b, |f| &f.environment, |e| vec![&mut e.map, &mut e.usd])
 }
 
 /// Whether a section of two presets differs, its file path compared by the file it

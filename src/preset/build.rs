@@ -193,6 +193,24 @@ impl Preset {
 
     pub fn environment(&self) -> Result<Environment, PresetError> {
         let e = &self.file.environment;
+        if let Some(rel) = &e.usd {
+            let dome = crate::scene::usd::read_dome(&self.resolve(rel), e.usd_prim.as_deref())?;
+            let kind = match &dome.texture {
+                Some(path) => {
+                    let mut map = EnvMap::load(path)?;
+                    if dome.color != Vec3::ONE {
+                        map.texels.iter_mut().for_each(|t| *t *= dome.color);
+                    }
+                    EnvKind::Map(map)
+                }
+                None => EnvKind::Constant(dome.color),
+            };
+            return Ok(Environment {
+                kind,
+                intensity: e.intensity * dome.intensity,
+                rotation_rad: (e.rotation_deg + dome.rotation_deg).to_radians(),
+            });
+        }
         let kind = match e.kind {
             EnvironmentKind::Map => {
                 let rel = e.map.as_deref().unwrap_or_default();
@@ -222,6 +240,27 @@ impl Preset {
             intensity: e.intensity,
             rotation_rad: e.rotation_deg.to_radians(),
         })
+    }
+
+    /// With `camera.usd`, sets the camera section from the shot's camera
+    /// (`crate::scene::usd::read_camera`): done once, as the preset loads.
+    pub(super) fn apply_shot_camera(&mut self) -> Result<(), PresetError> {
+        let Some(rel) = self.file.camera.usd.clone() else {
+            return Ok(());
+        };
+        let units = self.meters_per_unit()?;
+        let c = crate::scene::usd::read_camera(
+            &self.resolve(&rel),
+            self.file.camera.usd_prim.as_deref(),
+            Some(units),
+        )?;
+        let section = &mut self.file.camera;
+        section.position = c.position.into();
+        section.target = c.target.into();
+        section.up = c.up.into();
+        section.fov_deg = c.fov_deg;
+        section.height = ((section.width as f32 / c.aspect).round() as u32).max(1);
+        self.validate()
     }
 
     pub fn camera(&self) -> crate::scene::Camera {

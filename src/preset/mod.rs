@@ -83,13 +83,14 @@ impl Preset {
             file: origin.to_string(),
             message: one_line_toml_error(text, &e),
         })?;
-        let preset = Preset {
+        let mut preset = Preset {
             file,
             base_dir,
             origin: origin.to_string(),
             source: Some(text.to_string()),
         };
         preset.validate()?;
+        preset.apply_shot_camera()?;
         Ok(preset)
     }
 

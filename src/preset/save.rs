@@ -167,6 +167,35 @@ impl Preset {
         rebase(&absolute(path), base.as_deref())
     }
 
+    /// The environment map's path as a file written into `dir` should name it:
+    /// relative to `dir` where it can be, the embedded default's map written
+    /// beside it. None where the environment is not a map file.
+    pub fn map_path_from(&self, dir: &Path) -> Result<Option<String>, PresetError> {
+        let e = &self.file.environment;
+        let Some(rel) = e
+            .map
+            .as_deref()
+            .filter(|_| e.kind == super::EnvironmentKind::Map)
+        else {
+            return Ok(None);
+        };
+        let io_error = |file: &Path, e: std::io::Error| PresetError::Io {
+            file: file.display().to_string(),
+            message: e.to_string(),
+        };
+        if let Some(bytes) = self.embedded(rel) {
+            let name = Path::new(rel)
+                .file_name()
+                .map_or("environment.exr".into(), |n| {
+                    n.to_string_lossy().into_owned()
+                });
+            let (name, _) = write_asset(dir, &name, bytes).map_err(|e| io_error(dir, e))?;
+            return Ok(Some(name));
+        }
+        let dir_abs = real_dir(dir).map_err(|e| io_error(dir, e))?;
+        Ok(Some(rebase(&self.locate(rel), Some(&dir_abs))))
+    }
+
     /// The file a path of this preset points to, absolute (links resolved where it
     /// exists): two spellings of one file compare equal.
     pub fn locate(&self, rel: &str) -> PathBuf {
@@ -181,6 +210,8 @@ fn path_fields(file: &mut PresetFile) -> Vec<&mut String> {
     out.extend(file.fur.hair_file.as_mut());
     out.extend(file.fur.usd.as_mut());
     out.extend(file.environment.map.as_mut());
+    out.extend(file.environment.usd.as_mut());
+    out.extend(file.camera.usd.as_mut());
     for e in &mut file.emissive {
         out.extend(e.mesh.as_mut());
     }

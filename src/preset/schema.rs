@@ -269,6 +269,11 @@ pub struct CameraSection {
     pub fov_deg: f32,
     pub width: u32,
     pub height: u32,
+    /// A USD shot whose `UsdGeomCamera` sets position, target, up, fov_deg and
+    /// height (from `width` and the aperture's aspect) when the preset loads.
+    pub usd: Option<String>,
+    /// The Camera prim to read, where the stage has several.
+    pub usd_prim: Option<String>,
 }
 
 impl Default for CameraSection {
@@ -280,6 +285,8 @@ impl Default for CameraSection {
             fov_deg: 30.0,
             width: 480,
             height: 360,
+            usd: None,
+            usd_prim: None,
         }
     }
 }
@@ -290,6 +297,12 @@ pub struct EnvironmentSection {
     #[serde(with = "named")]
     pub kind: EnvironmentKind,
     pub map: Option<String>,
+    /// A USD shot whose `UsdLuxDomeLight` is the environment (in place of
+    /// `kind`): its texture, colour · intensity · 2^exposure and turn about +Y,
+    /// times `intensity` and turned further by `rotation_deg`.
+    pub usd: Option<String>,
+    /// The DomeLight prim to read, where the stage has several.
+    pub usd_prim: Option<String>,
     pub rotation_deg: f32,
     pub intensity: f32,
     pub color: [f32; 3],
@@ -306,6 +319,8 @@ impl Default for EnvironmentSection {
         Self {
             kind: EnvironmentKind::Constant,
             map: None,
+            usd: None,
+            usd_prim: None,
             rotation_deg: 0.0,
             intensity: 1.0,
             color: [1.0; 3],

@@ -182,7 +182,26 @@ impl Preset {
         self.check_int("camera.height", c.height as u64, 1, MAX_SIDE_PX as u64)?;
 
         let e = &f.environment;
-        if e.kind == EnvironmentKind::Map && e.map.is_none() {
+        if e.usd.is_some() && e.map.is_some() {
+            return Err(self.invalid(
+                "environment.usd",
+                e.usd.as_deref().unwrap_or_default(),
+                "give environment.map or environment.usd (a dome light), not both",
+            ));
+        }
+        for (key, prim, usd) in [
+            ("environment.usd_prim", &e.usd_prim, &e.usd),
+            ("camera.usd_prim", &c.usd_prim, &c.usd),
+        ] {
+            if let (Some(prim), None) = (prim, usd) {
+                return Err(self.invalid(
+                    key,
+                    prim,
+                    "names a prim of a USD shot (usd = \"….usda\"), which is not given",
+                ));
+            }
+        }
+        if e.kind == EnvironmentKind::Map && e.map.is_none() && e.usd.is_none() {
             return Err(self.invalid(
                 "environment.map",
                 "(missing)",

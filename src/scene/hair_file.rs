@@ -136,6 +136,32 @@ pub fn decode(bytes: &[u8]) -> Result<Fur, String> {
     if points > MAX_POINTS || strands > MAX_POINTS {
         return Err(format!("header says {strands} strands and {points} points: more than this reader accepts ({MAX_POINTS})"));
     }
+    // The arrays the header announces fix the file's length: check it before
+    // allocating anything, so a short file cannot make the reader reserve
+    // what its header claims.
+    let per_point = 12
+        + if flags & HAS_THICKNESS != 0 { 4 } else { 0 }
+        + if flags & HAS_TRANSPARENCY != 0 { 4 } else { 0 }
+        + if flags & HAS_COLOR != 0 { 12 } else { 0 };
+    let expected = 128
+        + points * per_point
+        + if flags & HAS_SEGMENTS != 0 {
+            strands * 2
+        } else {
+            0
+        };
+    if bytes.len() as u64 != expected {
+        return Err(format!(
+            "is {} bytes, but its header's {strands} strands and {points} points need {expected}",
+            bytes.len()
+        ));
+    }
+    if flags & HAS_SEGMENTS == 0 && strands * (default_segments as u64 + 1) != points {
+        return Err(format!(
+            "header says {points} points but {strands} strands of {default_segments} segments need {}",
+            strands * (default_segments as u64 + 1)
+        ));
+    }
     let segments: Vec<u64> = if flags & HAS_SEGMENTS != 0 {
         let raw = c.take(strands as usize * 2, "segments array")?;
         raw.chunks_exact(2)
@@ -264,7 +290,17 @@ mod tests {
         assert!(decode(&bytes).unwrap_err().contains("signature"));
         let mut bytes = encode(&sample_fur()).unwrap();
         bytes.push(0);
-        assert!(decode(&bytes).unwrap_err().contains("follow"));
+        let e = decode(&bytes).unwrap_err();
+        assert!(e.contains("bytes") && e.contains("need"), "{e}");
+        // A bare header that claims 2²⁷ strands of default segments is refused
+        // by its length, before anything of that size is reserved.
+        let mut header = encode(&sample_fur()).unwrap()[..128].to_vec();
+        header[4..8].copy_from_slice(&(1u32 << 27).to_le_bytes());
+        header[8..12].copy_from_slice(&(1u32 << 28).to_le_bytes());
+        header[12..16].copy_from_slice(&2u32.to_le_bytes()); // points only
+        header[16..20].copy_from_slice(&1u32.to_le_bytes());
+        let e = decode(&header).unwrap_err();
+        assert!(e.contains("128 bytes"), "{e}");
         let mut bytes = encode(&sample_fur()).unwrap();
         bytes[4..8].copy_from_slice(&u32::MAX.to_le_bytes());
         assert!(decode(&bytes).is_err());

@@ -24,6 +24,7 @@ mod basis;
 mod crate_fix;
 mod curves;
 mod mesh;
+mod shot;
 mod write;
 
 #[cfg(test)]
@@ -42,7 +43,8 @@ use super::SceneError;
 pub use basis::MAX_PIECES_PER_SPAN;
 pub use curves::{read_fur, CurveOptions};
 pub use mesh::read_mesh;
-pub use write::{encode_fur, write_fur, UsdFormat};
+pub use shot::{read_camera, read_dome, Dome, ShotCamera};
+pub use write::{encode_fur, encode_shot, write_fur, write_shot, DomeOut, ShotOut, UsdFormat};
 
 /// Whether a path names a USD layer by its extension (case-insensitive).
 pub fn is_usd_path(path: &Path) -> bool {
