@@ -79,3 +79,24 @@ mod tests {
         assert!(write_atomically(&path, b"x").is_err());
     }
 }
+
+thread_local! {
+    static GUARDED: std::cell::Cell<u32> = const { std::cell::Cell::new(0) };
+}
+
+/// Runs a dependency's file reader that is known to panic on some malformed
+/// files (openusd, gltf-json): a panic becomes `Err(())`, for the caller to
+/// report as one line naming the file, and the panic hook stays quiet about it
+/// ([`in_guarded_reader`]).
+pub fn catch_reader_panic<T>(read: impl FnOnce() -> T) -> Result<T, ()> {
+    GUARDED.with(|g| g.set(g.get() + 1));
+    let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(read));
+    GUARDED.with(|g| g.set(g.get() - 1));
+    out.map_err(|_| ())
+}
+
+/// Whether this thread is inside [`catch_reader_panic`] (a panic hook that
+/// reports bugs skips the panics it catches).
+pub fn in_guarded_reader() -> bool {
+    GUARDED.with(|g| g.get() > 0)
+}

@@ -18,6 +18,10 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 fn main() -> ExitCode {
     // A bug must still end as one line, not a backtrace.
     std::panic::set_hook(Box::new(|info| {
+        // A reader's panic that is caught becomes the file's own one-line error.
+        if furgather::io::in_guarded_reader() {
+            return;
+        }
         let msg = info
             .payload()
             .downcast_ref::<&str>()

@@ -70,3 +70,28 @@ fn the_seeds_are_accepted_files() {
         furgather::scene::usd::read_fur(&root.join(f), &options, None).unwrap();
     }
 }
+
+/// What the fuzzers found, each now a clear error or a safe read.
+#[test]
+fn the_findings_stay_fixed() {
+    let root = common::root().join("fuzz/corpus");
+    let read = |p: &str| std::fs::read(root.join(p)).unwrap();
+    // gltf-json's validator indexed a missing accessor and panicked.
+    let e = furgather::scene::TriMesh::from_gltf_bytes(
+        &read("gltf/found-validator-index-panic.gltf"),
+        glam::Affine3A::IDENTITY,
+    )
+    .unwrap_err();
+    assert!(e.contains("malformed"), "{e}");
+    // Texels near f32::MAX made the map's mean radiance infinite.
+    let map = furgather::scene::env::EnvMap::from_bytes(&read("env_map/found-infinite-mean.hdr"))
+        .unwrap();
+    assert!(map.mean_radiance().is_finite());
+    // A crate layer whose FIELDS block claimed 10 TB made the USD reader abort.
+    let path = root.join("usd/found-huge-fields-block.usdc");
+    let options = furgather::scene::usd::CurveOptions::default();
+    let e = furgather::scene::usd::read_fur(&path, &options, None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("FIELDS") && !e.contains('\n'), "{e}");
+}

@@ -11,6 +11,10 @@ use glam::Vec3;
 
 use super::SceneError;
 
+/// The brightest texel a map keeps (a real sun is about 1e9): brighter ones
+/// are clamped, so that sums over 2²⁸ texels stay finite in f32.
+pub const MAX_RADIANCE: f32 = 1e20;
+
 #[derive(Clone, Debug)]
 pub struct EnvMap {
     pub width: usize,
@@ -69,9 +73,10 @@ impl EnvMap {
             .map(|p| {
                 let v = Vec3::from(p.0);
                 // Negative or non-finite texels (broken encoders) would poison every
-                // estimate that sees them; clamp to black.
+                // estimate that sees them; clamp to black. Finite ones past
+                // MAX_RADIANCE would overflow the sampling tables' sums.
                 if v.is_finite() {
-                    v.max(Vec3::ZERO)
+                    v.clamp(Vec3::ZERO, Vec3::splat(MAX_RADIANCE))
                 } else {
                     Vec3::ZERO
                 }

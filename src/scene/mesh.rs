@@ -139,7 +139,21 @@ impl TriMesh {
     }
 
     /// `folder` is where external buffers are looked for; None refuses them.
+    /// The glTF validator (gltf-json 1.4) indexes some arrays unchecked and
+    /// panics on files that name missing accessors: that is caught and
+    /// reported as a malformed file.
     fn from_gltf(
+        bytes: &[u8],
+        folder: Option<&Path>,
+        world_from_file: glam::Affine3A,
+    ) -> Result<Self, String> {
+        crate::io::catch_reader_panic(|| Self::from_gltf_unguarded(bytes, folder, world_from_file))
+            .unwrap_or_else(|()| {
+                Err("the glTF reader failed on this file (it is malformed: an index points past the arrays it names)".into())
+            })
+    }
+
+    fn from_gltf_unguarded(
         bytes: &[u8],
         folder: Option<&Path>,
         world_from_file: glam::Affine3A,

@@ -21,6 +21,7 @@
 //! reported as such rather than reaching the user.
 
 mod basis;
+mod crate_check;
 mod crate_fix;
 mod curves;
 mod mesh;
@@ -30,7 +31,6 @@ mod write;
 #[cfg(test)]
 mod tests;
 
-use std::panic::AssertUnwindSafe;
 use std::path::Path;
 
 use glam::{DMat4, DVec3, Vec3};
@@ -65,7 +65,7 @@ fn one_line(e: &anyhow::Error) -> String {
 
 /// Runs a read against the reader, turning its errors and panics into one line.
 fn guarded<T>(path: &Path, read: impl FnOnce() -> Result<T, String>) -> Result<T, SceneError> {
-    match std::panic::catch_unwind(AssertUnwindSafe(read)) {
+    match crate::io::catch_reader_panic(read) {
         Ok(result) => result.map_err(|m| asset_error(path, m)),
         Err(_) => Err(asset_error(
             path,
@@ -85,6 +85,7 @@ fn open_stage(path: &Path) -> Result<Stage, String> {
     let shown = path
         .to_str()
         .ok_or("its path is not valid UTF-8, which the USD reader needs")?;
+    check_layer_sizes(path)?;
     let stage =
         Stage::open(shown).map_err(|e| format!("not a readable USD layer: {}", one_line(&e)))?;
     Ok(stage)
@@ -136,6 +137,38 @@ impl SchemaBase for AnyXformable {
 }
 impl Imageable for AnyXformable {}
 impl Xformable for AnyXformable {}
+
+/// A crate layer, or each crate layer of a package, within the sizes its
+/// bytes can hold (`crate_check`), before the reader reserves what they claim.
+fn check_layer_sizes(path: &Path) -> Result<(), String> {
+    use std::io::Read;
+    let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
+    if bytes.starts_with(b"PXR-USDC") {
+        return crate_check::check(&bytes);
+    }
+    if !bytes.starts_with(b"PK") {
+        return Ok(());
+    }
+    let mut zip = zip::ZipArchive::new(std::io::Cursor::new(bytes.as_slice()))
+        .map_err(|e| format!("not a readable USD package: {e}"))?;
+    for i in 0..zip.len() {
+        let mut entry = zip
+            .by_index(i)
+            .map_err(|e| format!("not a readable USD package: {e}"))?;
+        let name = entry.name().to_owned();
+        let mut head = [0u8; 8];
+        if entry.read_exact(&mut head).is_err() || &head != b"PXR-USDC" {
+            continue;
+        }
+        let mut layer = head.to_vec();
+        entry
+            .take(bytes.len() as u64)
+            .read_to_end(&mut layer)
+            .map_err(|e| format!("not a readable USD package: {e}"))?;
+        crate_check::check(&layer).map_err(|m| format!("{name} inside it {m}"))?;
+    }
+    Ok(())
+}
 
 /// The stage's authored `metersPerUnit`, if it is a positive finite number.
 fn stage_meters_per_unit(stage: &Stage) -> Option<f64> {
