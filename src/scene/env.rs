@@ -61,6 +61,22 @@ impl EnvMap {
     }
 
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, String> {
+        // The decoders reserve what a header claims before they read the data:
+        // refuse a size that the file's bytes could not hold at deflate's
+        // largest ratio (1032:1) in half floats, so a damaged header cannot
+        // make them reserve gigabytes.
+        let (w, h) = image::ImageReader::new(std::io::Cursor::new(bytes))
+            .with_guessed_format()
+            .map_err(|e| format!("cannot decode image: {e}"))?
+            .into_dimensions()
+            .map_err(|e| format!("cannot decode image: {e}"))?;
+        let texels = w as u64 * h as u64;
+        if texels > bytes.len() as u64 * 1100 / 6 + (1 << 20) {
+            return Err(format!(
+                "claims {w}x{h} texels in {} bytes, more than any encoding holds: the file is damaged",
+                bytes.len()
+            ));
+        }
         let img =
             image::load_from_memory(bytes).map_err(|e| format!("cannot decode image: {e}"))?;
         let rgb = img.into_rgb32f();

@@ -208,6 +208,18 @@ fn check_values(bytes: &[u8], version: (u8, u8)) -> Result<(), String> {
                 "the value of {name} claims {count} elements in the {room} bytes after it"
             ));
         }
+        // A compressed array (of at least 4 elements) is its count, then a
+        // block: the block's byte count must fit in the file too.
+        if array && compressed && count >= 4 {
+            let size_at = if version < (0, 7) { at + 4 } else { at + 8 };
+            let packed = u64_at(bytes, size_at)
+                .map_err(|_| format!("the value of {name} lies past the end of the file"))?;
+            if packed > len.saturating_sub(size_at + 8) {
+                return Err(format!(
+                    "the value of {name} claims a block of {packed} bytes past the end of the file"
+                ));
+            }
+        }
     }
     Ok(())
 }
