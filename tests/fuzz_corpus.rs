@@ -94,4 +94,15 @@ fn the_findings_stay_fixed() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("FIELDS") && !e.contains('\n'), "{e}");
+    // A compressed int array whose block ran past the file (3 TB reserved).
+    let path = root.join("usd/found-huge-int-array-block.usdc");
+    let e = furgather::scene::usd::read_fur(&path, &options, None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("past the end") && !e.contains('\n'), "{e}");
+    // An EXR whose header claimed a data window its bytes could never hold.
+    let e = furgather::scene::env::EnvMap::from_bytes(&read("env_map/found-huge-zip-window.exr"))
+        .map(|_| ())
+        .unwrap_err();
+    assert!(e.contains("damaged") || e.contains("cannot decode"), "{e}");
 }
