@@ -105,4 +105,16 @@ fn the_findings_stay_fixed() {
         .map(|_| ())
         .unwrap_err();
     assert!(e.contains("damaged") || e.contains("cannot decode"), "{e}");
+    // An EXR whose data window (not its display window) no file could hold:
+    // the zip decoder reserved 8 GB for one block.
+    let e = furgather::scene::env::EnvMap::from_bytes(&read("env_map/found-huge-data-window.exr"))
+        .map(|_| ())
+        .unwrap_err();
+    assert!(e.contains("damaged") || e.contains("cannot decode"), "{e}");
+    // A prim named "Cat}ullRom": openusd recursed until the stack overflowed.
+    let path = root.join("usd/found-brace-in-prim-name.usda");
+    let e = furgather::scene::usd::read_fur(&path, &options, None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("not a USD identifier"), "{e}");
 }

@@ -70,10 +70,25 @@ impl EnvMap {
             .map_err(|e| format!("cannot decode image: {e}"))?
             .into_dimensions()
             .map_err(|e| format!("cannot decode image: {e}"))?;
-        let texels = w as u64 * h as u64;
-        if texels > bytes.len() as u64 * 1100 / 6 + (1 << 20) {
+        // An EXR's display window (what `into_dimensions` gives) need not be
+        // its data: every part's data window and channels count.
+        let raw = if bytes.starts_with(&[0x76, 0x2f, 0x31, 0x01]) {
+            let meta = exr::meta::MetaData::read_from_buffered(std::io::Cursor::new(bytes), false)
+                .map_err(|e| format!("cannot decode image: {e}"))?;
+            meta.headers
+                .iter()
+                .map(|h| {
+                    (h.layer_size.0 as u64)
+                        .saturating_mul(h.layer_size.1 as u64)
+                        .saturating_mul(h.channels.bytes_per_pixel.max(1) as u64)
+                })
+                .fold(0u64, u64::saturating_add)
+        } else {
+            (w as u64 * h as u64).saturating_mul(6)
+        };
+        if raw > bytes.len() as u64 * 1100 + (6 << 20) {
             return Err(format!(
-                "claims {w}x{h} texels in {} bytes, more than any encoding holds: the file is damaged",
+                "claims {w}x{h} texels ({raw} bytes of samples) in {} bytes, more than any encoding holds: the file is damaged",
                 bytes.len()
             ));
         }

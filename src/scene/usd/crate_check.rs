@@ -161,11 +161,63 @@ pub(super) fn check(bytes: &[u8]) -> Result<(), String> {
     check_values(bytes, (major, minor))
 }
 
+/// Whether `name` is a USD identifier (a prim's name must be one).
+fn is_identifier(name: &str) -> bool {
+    let mut chars = name.chars();
+    chars
+        .next()
+        .is_some_and(|c| c == '_' || c.is_ascii_alphabetic())
+        && chars.all(|c| c == '_' || c.is_ascii_alphanumeric())
+}
+
+/// The prim names of a path (`/A/B{set=sel}/C.attr` → A, B, C) are
+/// identifiers. openusd 0.6 recurses without end on some paths whose names
+/// are not (a `}` inside a name), so they are refused, as Pixar's USD
+/// refuses them.
+fn check_prim_names(path: &str) -> Result<(), String> {
+    let prims = path.split('.').next().unwrap_or_default();
+    for part in prims.split('/').filter(|p| !p.is_empty()) {
+        let name = part.split('{').next().unwrap_or_default();
+        let selections_ok = part[name.len()..]
+            .split_inclusive('}')
+            .all(|v| v.starts_with('{') && v.ends_with('}') && v.matches('{').count() == 1);
+        if !is_identifier(name) || !selections_ok {
+            return Err(format!(
+                "has a prim named {part:?}, which is not a USD identifier"
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// A text layer: the names of the prims it defines (`def`, `over`, `class`
+/// at a line's start, the name the last quoted string before `(` or `{`)
+/// are identifiers (`check_prim_names`).
+pub(super) fn check_text(bytes: &[u8]) -> Result<(), String> {
+    let text = String::from_utf8_lossy(bytes);
+    for line in text.lines() {
+        let line = line.trim_start();
+        if !(line.starts_with("def ") || line.starts_with("over ") || line.starts_with("class ")) {
+            continue;
+        }
+        let head = line.split(['(', '{']).next().unwrap_or_default().trim_end();
+        if let Some(quoted) = head.strip_suffix('"') {
+            if let Some(open) = quoted.rfind('"') {
+                check_prim_names(&quoted[open + 1..])?;
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Each field's value: an array's element count, or a vector's, against the
 /// bytes after it.
 fn check_values(bytes: &[u8], version: (u8, u8)) -> Result<(), String> {
     let len = bytes.len() as u64;
     let file = CrateFile::open(Cursor::new(bytes)).map_err(|e| format!("{e:#}"))?;
+    for p in &file.paths {
+        check_prim_names(p.as_str())?;
+    }
     for f in &file.fields {
         let rep = f.value_rep.0;
         let (array, inlined, compressed) =

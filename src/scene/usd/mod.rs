@@ -147,25 +147,29 @@ fn check_layer_sizes(path: &Path) -> Result<(), String> {
         return crate_check::check(&bytes);
     }
     if !bytes.starts_with(b"PK") {
-        return Ok(());
+        return crate_check::check_text(&bytes);
     }
     let mut zip = zip::ZipArchive::new(std::io::Cursor::new(bytes.as_slice()))
         .map_err(|e| format!("not a readable USD package: {e}"))?;
     for i in 0..zip.len() {
-        let mut entry = zip
+        let entry = zip
             .by_index(i)
             .map_err(|e| format!("not a readable USD package: {e}"))?;
         let name = entry.name().to_owned();
-        let mut head = [0u8; 8];
-        if entry.read_exact(&mut head).is_err() || &head != b"PXR-USDC" {
+        if !(name.ends_with(".usdc") || name.ends_with(".usda") || name.ends_with(".usd")) {
             continue;
         }
-        let mut layer = head.to_vec();
+        let mut layer = Vec::new();
         entry
             .take(bytes.len() as u64)
             .read_to_end(&mut layer)
             .map_err(|e| format!("not a readable USD package: {e}"))?;
-        crate_check::check(&layer).map_err(|m| format!("{name} inside it {m}"))?;
+        let checked = if layer.starts_with(b"PXR-USDC") {
+            crate_check::check(&layer)
+        } else {
+            crate_check::check_text(&layer)
+        };
+        checked.map_err(|m| format!("{name} inside it {m}"))?;
     }
     Ok(())
 }
