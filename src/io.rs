@@ -85,14 +85,14 @@ thread_local! {
 }
 
 /// Runs a dependency's file reader that is known to panic on some malformed
-/// files (openusd, gltf-json): a panic becomes `Err(())`, for the caller to
+/// files (openusd, gltf-json): a panic becomes `None`, for the caller to
 /// report as one line naming the file, and the panic hook stays quiet about it
 /// ([`in_guarded_reader`]).
-pub fn catch_reader_panic<T>(read: impl FnOnce() -> T) -> Result<T, ()> {
+pub fn catch_reader_panic<T>(read: impl FnOnce() -> T) -> Option<T> {
     GUARDED.with(|g| g.set(g.get() + 1));
     let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(read));
     GUARDED.with(|g| g.set(g.get() - 1));
-    out.map_err(|_| ())
+    out.ok()
 }
 
 /// Whether this thread is inside [`catch_reader_panic`] (a panic hook that

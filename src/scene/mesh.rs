@@ -148,7 +148,7 @@ impl TriMesh {
         world_from_file: glam::Affine3A,
     ) -> Result<Self, String> {
         crate::io::catch_reader_panic(|| Self::from_gltf_unguarded(bytes, folder, world_from_file))
-            .unwrap_or_else(|()| {
+            .unwrap_or_else(|| {
                 Err("the glTF reader failed on this file (it is malformed: an index points past the arrays it names)".into())
             })
     }

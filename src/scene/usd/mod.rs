@@ -66,8 +66,8 @@ fn one_line(e: &anyhow::Error) -> String {
 /// Runs a read against the reader, turning its errors and panics into one line.
 fn guarded<T>(path: &Path, read: impl FnOnce() -> Result<T, String>) -> Result<T, SceneError> {
     match crate::io::catch_reader_panic(read) {
-        Ok(result) => result.map_err(|m| asset_error(path, m)),
-        Err(_) => Err(asset_error(
+        Some(result) => result.map_err(|m| asset_error(path, m)),
+        None => Err(asset_error(
             path,
             "the USD reader failed on this file (it is malformed or uses a feature the reader does not handle)",
         )),
