@@ -222,7 +222,7 @@ fn a_usd_shot_renders_as_the_preset_it_came_from() {
     p.file.environment.rotation_deg = 30.0;
     p.file.environment.intensity = 1.5;
     let saved = p.save_as(&dir.path().join("source.toml")).unwrap().preset;
-    for name in ["shot.usda", "shot.usdc"] {
+    for name in ["shot.usda", "shot.usdc", "shot.usdz"] {
         let out = furgather()
             .arg("export-hair")
             .arg(dir.path().join("source.toml"))

@@ -19,6 +19,7 @@ import tempfile
 from pathlib import Path
 
 import tomllib
+import zipfile
 
 from pxr import Usd, UsdGeom, UsdLux, UsdValidation, Vt
 
@@ -112,7 +113,7 @@ def check_shot(furgather, preset, out_dir):
     camera = tomllib.loads(Path(preset).read_text()).get("camera", {})
     fov = camera.get("fov_deg", 30.0)
     aspect = camera.get("width", 480) / camera.get("height", 360)
-    for fmt in ["usda", "usdc", "usd"]:
+    for fmt in FORMATS:
         path = out_dir / f"{Path(preset).stem}_shot.{fmt}"
         run = subprocess.run([furgather, "export-hair", preset, "--scene", "-o", str(path)],
                              capture_output=True, text=True)
@@ -135,8 +136,16 @@ def check_shot(furgather, preset, out_dir):
         if abs(got_fov - fov) > 1e-3 or abs(cam.aspectRatio - aspect) > 1e-4:
             fail(f"{path}: Pixar's camera has fov {got_fov}, aspect {cam.aspectRatio}; the preset {fov}, {aspect}")
         tex = UsdLux.DomeLight(stage.GetPrimAtPath("/Shot/Dome")).GetTextureFileAttr().Get()
-        if tex is not None and tex.path and not (tex.resolvedPath and Path(tex.resolvedPath).is_file()):
-            fail(f"{path}: the dome's texture {tex.path} does not resolve to a file")
+        if tex is not None and tex.path:
+            resolved = tex.resolvedPath or ""
+            if fmt == "usdz":
+                # Inside a package: resolved as package[entry], held by the archive.
+                with zipfile.ZipFile(path) as z:
+                    held = resolved.endswith(f"[{tex.path}]") and tex.path in z.namelist()
+            else:
+                held = Path(resolved).is_file()
+            if not held:
+                fail(f"{path}: the dome's texture {tex.path} does not resolve ({resolved!r})")
         print(f"{path.name}: the shot opens in Pixar's USD, camera fov {got_fov:.3f}°, texture {tex.path if tex else None}")
 
 

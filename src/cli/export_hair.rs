@@ -76,14 +76,8 @@ fn export_scene(p: &Preset, scene: &Scene, output: &Path, secs: f64) -> Result<(
             output.display()
         )));
     }
-    if furgather::scene::usd::UsdFormat::from_path(output)
-        == Some(furgather::scene::usd::UsdFormat::Package)
-    {
-        return Err(Error::Usage(format!(
-            "{}: --scene writes .usda, .usdc or .usd (a package would have to carry the environment map inside it, which furgather does not yet read back)",
-            output.display()
-        )));
-    }
+    let package = furgather::scene::usd::UsdFormat::from_path(output)
+        == Some(furgather::scene::usd::UsdFormat::Package);
     let dir = match output.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
@@ -96,17 +90,27 @@ fn export_scene(p: &Preset, scene: &Scene, output: &Path, secs: f64) -> Result<(
                 "the environment is already a USD dome light: export its stage with the USD tools".into(),
             ))
         }
+        // A package carries its map inside; a layer names the file beside it.
+        EnvKind::Map(_) if package => DomeOut {
+            texture: None,
+            intensity: env.intensity,
+            color: glam::Vec3::ONE,
+            rotation_deg: e.rotation_deg,
+            packaged: p.map_file()?,
+        },
         EnvKind::Map(_) => DomeOut {
             texture: p.map_path_from(&dir)?,
             intensity: env.intensity,
             color: glam::Vec3::ONE,
             rotation_deg: e.rotation_deg,
+            packaged: None,
         },
         EnvKind::Constant(c) => DomeOut {
             texture: None,
             intensity: env.intensity,
             color: *c,
             rotation_deg: 0.0,
+            packaged: None,
         },
         EnvKind::Sky(_) => {
             return Err(Error::Usage(

@@ -197,7 +197,15 @@ impl Preset {
             let dome = crate::scene::usd::read_dome(&self.resolve(rel), e.usd_prim.as_deref())?;
             let kind = match &dome.texture {
                 Some(path) => {
-                    let mut map = EnvMap::load(path)?;
+                    let mut map = match &dome.texture_bytes {
+                        Some(bytes) => {
+                            EnvMap::from_bytes(bytes).map_err(|message| SceneError::Asset {
+                                path: path.display().to_string(),
+                                message,
+                            })?
+                        }
+                        None => EnvMap::load(path)?,
+                    };
                     if dome.color != Vec3::ONE {
                         map.texels.iter_mut().for_each(|t| *t *= dome.color);
                     }

@@ -196,6 +196,33 @@ impl Preset {
         Ok(Some(rebase(&self.locate(rel), Some(&dir_abs))))
     }
 
+    /// The environment map's file name and bytes (the embedded default's
+    /// included), to carry inside a package. None where it is not a map file.
+    pub fn map_file(&self) -> Result<Option<(String, Vec<u8>)>, PresetError> {
+        let e = &self.file.environment;
+        let Some(rel) = e
+            .map
+            .as_deref()
+            .filter(|_| e.kind == super::EnvironmentKind::Map)
+        else {
+            return Ok(None);
+        };
+        let name = Path::new(rel)
+            .file_name()
+            .map_or("environment.exr".into(), |n| {
+                n.to_string_lossy().into_owned()
+            });
+        if let Some(bytes) = self.embedded(rel) {
+            return Ok(Some((name, bytes.to_vec())));
+        }
+        let path = self.resolve(rel);
+        let bytes = std::fs::read(&path).map_err(|e| PresetError::Io {
+            file: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        Ok(Some((name, bytes)))
+    }
+
     /// The file a path of this preset points to, absolute (links resolved where it
     /// exists): two spellings of one file compare equal.
     pub fn locate(&self, rel: &str) -> PathBuf {

@@ -41,6 +41,9 @@ pub struct ShotCamera {
 pub struct Dome {
     /// The lat-long texture, resolved to a file path (None: a constant dome).
     pub texture: Option<PathBuf>,
+    /// The texture's bytes, where it lies inside the .usdz package the dome
+    /// came from (then `texture` names it as `package.usdz[entry]`).
+    pub texture_bytes: Option<Vec<u8>>,
     /// intensity · 2^exposure.
     pub intensity: f32,
     pub color: Vec3,
@@ -174,9 +177,19 @@ pub fn read_dome(path: &Path, prim: Option<&str>) -> Result<Dome, SceneError> {
                 ));
             }
         }
+        let packaged = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("usdz"));
+        let mut texture_bytes = None;
         let texture = match attr_value(&dome, "inputs:texture:file")? {
             None => None,
             Some(sdf::Value::AssetPath(a)) if a.as_str().is_empty() => None,
+            Some(sdf::Value::AssetPath(a)) if packaged => {
+                // A package's assets are named relative to its root.
+                let entry = a.as_str().trim_start_matches("./").to_owned();
+                texture_bytes = Some(package_entry(path, &entry)?);
+                Some(PathBuf::from(format!("{}[{entry}]", path.display())))
+            }
             Some(sdf::Value::AssetPath(a)) => Some(match a.resolved_path() {
                 Some(r) if !r.is_empty() => PathBuf::from(r),
                 _ => path.parent().unwrap_or(Path::new(".")).join(a.as_str()),
@@ -199,9 +212,27 @@ pub fn read_dome(path: &Path, prim: Option<&str>) -> Result<Dome, SceneError> {
         let front = world.transform_vector3(DVec3::Z);
         Ok(Dome {
             texture,
+            texture_bytes,
             intensity: radiance as f32,
             color,
             rotation_deg: front.x.atan2(front.z).to_degrees() as f32,
         })
     })
+}
+
+/// The bytes of `entry` inside the .usdz package at `package`.
+fn package_entry(package: &Path, entry: &str) -> Result<Vec<u8>, String> {
+    use std::io::Read;
+    let file = std::fs::File::open(package).map_err(|e| e.to_string())?;
+    let limit = file.metadata().map_err(|e| e.to_string())?.len();
+    let mut zip = zip::ZipArchive::new(std::io::BufReader::new(file))
+        .map_err(|e| format!("not a readable USD package: {e}"))?;
+    let f = zip
+        .by_name(entry)
+        .map_err(|_| format!("its dome light names {entry}, which the package does not hold"))?;
+    let mut bytes = Vec::new();
+    f.take(limit)
+        .read_to_end(&mut bytes)
+        .map_err(|e| format!("{entry} inside it: {e}"))?;
+    Ok(bytes)
 }

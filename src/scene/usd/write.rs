@@ -143,6 +143,11 @@ impl Layer {
     }
 
     fn encode(self, format: UsdFormat) -> Result<Vec<u8>, String> {
+        self.encode_with(format, &[])
+    }
+
+    /// The layer, and for a package these files beside it inside the archive.
+    fn encode_with(self, format: UsdFormat, files: &[(&str, &[u8])]) -> Result<Vec<u8>, String> {
         let err = |e: anyhow::Error| one_line(&e);
         let crate_bytes = |data: &sdf::Data| -> Result<Vec<u8>, String> {
             let mut out = Cursor::new(Vec::new());
@@ -160,6 +165,9 @@ impl Layer {
                 let layer = crate_bytes(&self.data)?;
                 let mut archive = openusd::usdz::ArchiveWriter::new(Cursor::new(Vec::new()));
                 archive.add_layer("layer.usdc", &layer).map_err(err)?;
+                for (name, bytes) in files {
+                    archive.add_layer(name, bytes).map_err(err)?;
+                }
                 Ok(archive.finish().map_err(err)?.into_inner())
             }
         }
@@ -233,6 +241,9 @@ pub struct DomeOut {
     pub intensity: f32,
     pub color: glam::Vec3,
     pub rotation_deg: f32,
+    /// For a package: the texture's name and bytes, carried inside it (the
+    /// layer then names it by that name).
+    pub packaged: Option<(String, Vec<u8>)>,
 }
 
 /// A whole scene, as `export-hair --scene` writes it.
@@ -399,8 +410,16 @@ pub fn encode_shot(
         &[],
         camera_attributes(shot.camera),
     )?;
-    layer.prim("/Shot/Dome", "DomeLight", &[], dome_attributes(&shot.dome))?;
-    layer.encode(format)
+    let packaged = match (&shot.dome.packaged, format) {
+        (Some((name, bytes)), UsdFormat::Package) => Some((name.as_str(), bytes.as_slice())),
+        _ => None,
+    };
+    let mut dome = shot.dome.clone();
+    if let Some((name, _)) = packaged {
+        dome.texture = Some(name.to_owned());
+    }
+    layer.prim("/Shot/Dome", "DomeLight", &[], dome_attributes(&dome))?;
+    layer.encode_with(format, &packaged.into_iter().collect::<Vec<_>>())
 }
 
 /// Writes a whole scene to a USD file (`encode_shot`), replaced atomically.
