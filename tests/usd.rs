@@ -382,3 +382,32 @@ fn broken_usd_inputs_fail_in_one_line_with_exit_code_3() {
     one_line_exit(&out, 2, "unknown fur format");
     assert!(!Path::new(&dir.path().join("fur.obj")).exists());
 }
+
+/// A shot's camera and dome light that cannot be used: one line, exit 3.
+#[test]
+fn a_shot_without_its_camera_or_with_a_tilted_dome_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let stage = "#usda 1.0\n(\n    upAxis = \"Y\"\n)\n\ndef DomeLight \"Dome\"\n{\n    float xformOp:rotateX = 30\n    uniform token[] xformOpOrder = [\"xformOp:rotateX\"]\n}\n";
+    std::fs::write(dir.path().join("shot.usda"), stage).unwrap();
+    let cases = [
+        ("[fur]\nstrands = 10\n[camera]\nusd = \"shot.usda\"\n", "has no Camera prim"),
+        ("[fur]\nstrands = 10\n[environment]\nkind = \"map\"\nusd = \"shot.usda\"\n", "tilted"),
+        (
+            "[fur]\nstrands = 10\n[environment]\nkind = \"map\"\nmap = \"x.exr\"\nusd = \"shot.usda\"\n",
+            "not both",
+        ),
+        ("[fur]\nstrands = 10\n[camera]\nusd_prim = \"/Cam\"\n", "camera.usd_prim"),
+    ];
+    for (text, expect) in cases {
+        let preset = dir.path().join("p.toml");
+        std::fs::write(&preset, text).unwrap();
+        let out = furgather()
+            .arg("render")
+            .arg(&preset)
+            .args(["--width", "8", "-o"])
+            .arg(dir.path().join("o.png"))
+            .output()
+            .unwrap();
+        one_line_exit(&out, 3, expect);
+    }
+}
