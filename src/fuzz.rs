@@ -11,6 +11,19 @@ use crate::preset::Preset;
 use crate::scene::env::EnvMap;
 use crate::scene::{hair_file, usd, TriMesh};
 
+/// For a fuzz target's `init`: a panic that a reader catches
+/// (`crate::io::catch_reader_panic`) is that file's one-line error, not a
+/// finding, so the hook in place (libFuzzer's, which aborts) runs only for
+/// the others.
+pub fn report_only_uncaught_panics() {
+    let abort = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if !crate::io::in_guarded_reader() {
+            abort(info);
+        }
+    }));
+}
+
 /// A preset's text: parse and validate; an accepted preset prints as TOML
 /// that parses back to the same preset.
 pub fn preset(bytes: &[u8]) {

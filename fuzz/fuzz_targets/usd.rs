@@ -1,15 +1,7 @@
 #![no_main]
-//! `cargo +nightly fuzz run usd`: see furgather::fuzz::usd. A panic the reader
-//! catches (furgather::io::catch_reader_panic) is the file's one-line error, not
-//! a finding; any other panic aborts as libFuzzer's hook has it.
+//! `cargo +nightly fuzz run usd`: see furgather::fuzz::usd; a panic the reader
+//! catches is the file's one-line error, not a finding.
 libfuzzer_sys::fuzz_target!(
-    init: {
-        let abort = std::panic::take_hook();
-        std::panic::set_hook(Box::new(move |info| {
-            if !furgather::io::in_guarded_reader() {
-                abort(info);
-            }
-        }));
-    },
+    init: furgather::fuzz::report_only_uncaught_panics(),
     |data: &[u8]| furgather::fuzz::usd(data)
 );

@@ -167,16 +167,27 @@ impl Preset {
         rebase(&absolute(path), base.as_deref())
     }
 
+    /// The environment map's path as the preset gives it, and its file name;
+    /// None where the environment is not a map file.
+    fn map_file_name(&self) -> Option<(&str, String)> {
+        let e = &self.file.environment;
+        let rel = e
+            .map
+            .as_deref()
+            .filter(|_| e.kind == super::EnvironmentKind::Map)?;
+        let name = Path::new(rel)
+            .file_name()
+            .map_or("environment.exr".into(), |n| {
+                n.to_string_lossy().into_owned()
+            });
+        Some((rel, name))
+    }
+
     /// The environment map's path as a file written into `dir` should name it:
     /// relative to `dir` where it can be, the embedded default's map written
     /// beside it. None where the environment is not a map file.
     pub fn map_path_from(&self, dir: &Path) -> Result<Option<String>, PresetError> {
-        let e = &self.file.environment;
-        let Some(rel) = e
-            .map
-            .as_deref()
-            .filter(|_| e.kind == super::EnvironmentKind::Map)
-        else {
+        let Some((rel, name)) = self.map_file_name() else {
             return Ok(None);
         };
         let io_error = |file: &Path, e: std::io::Error| PresetError::Io {
@@ -184,11 +195,6 @@ impl Preset {
             message: e.to_string(),
         };
         if let Some(bytes) = self.embedded(rel) {
-            let name = Path::new(rel)
-                .file_name()
-                .map_or("environment.exr".into(), |n| {
-                    n.to_string_lossy().into_owned()
-                });
             let (name, _) = write_asset(dir, &name, bytes).map_err(|e| io_error(dir, e))?;
             return Ok(Some(name));
         }
@@ -199,19 +205,9 @@ impl Preset {
     /// The environment map's file name and bytes (the embedded default's
     /// included), to carry inside a package. None where it is not a map file.
     pub fn map_file(&self) -> Result<Option<(String, Vec<u8>)>, PresetError> {
-        let e = &self.file.environment;
-        let Some(rel) = e
-            .map
-            .as_deref()
-            .filter(|_| e.kind == super::EnvironmentKind::Map)
-        else {
+        let Some((rel, name)) = self.map_file_name() else {
             return Ok(None);
         };
-        let name = Path::new(rel)
-            .file_name()
-            .map_or("environment.exr".into(), |n| {
-                n.to_string_lossy().into_owned()
-            });
         if let Some(bytes) = self.embedded(rel) {
             return Ok(Some((name, bytes.to_vec())));
         }

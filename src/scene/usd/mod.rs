@@ -185,8 +185,31 @@ fn stage_meters_per_unit(stage: &Stage) -> Option<f64> {
 }
 
 /// The `metersPerUnit` a USD file authors (None where it does not say).
+///
+/// A preset asks for its files' units each time it builds a part of the scene
+/// (skin, fur, emitters, camera), often of one shot file: the answer is kept
+/// per file, its size and modification time, so the stage is composed for it
+/// once, not once a part.
 pub fn meters_per_unit(path: &Path) -> Result<Option<f64>, SceneError> {
-    guarded(path, || Ok(stage_meters_per_unit(&open_stage(path)?)))
+    use std::collections::HashMap;
+    use std::sync::Mutex;
+    type Stamp = (std::path::PathBuf, u64, Option<std::time::SystemTime>);
+    static KNOWN: Mutex<Option<HashMap<Stamp, Option<f64>>>> = Mutex::new(None);
+    let stamp = std::fs::metadata(path)
+        .ok()
+        .map(|m| (path.to_path_buf(), m.len(), m.modified().ok()));
+    if let Some(stamp) = &stamp {
+        let known = KNOWN.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(m) = known.as_ref().and_then(|k| k.get(stamp)) {
+            return Ok(*m);
+        }
+    }
+    let m = guarded(path, || Ok(stage_meters_per_unit(&open_stage(path)?)))?;
+    if let Some(stamp) = stamp {
+        let mut known = KNOWN.lock().unwrap_or_else(|e| e.into_inner());
+        known.get_or_insert_with(HashMap::new).insert(stamp, m);
+    }
+    Ok(m)
 }
 
 /// World from the prim's object space, in furgather's column-vector convention,
