@@ -161,13 +161,13 @@ pub(super) fn check(bytes: &[u8]) -> Result<(), String> {
     check_values(bytes, (major, minor))
 }
 
-/// Whether `name` is a USD identifier (a prim's name must be one).
+/// Whether `name` is a USD identifier (a prim's name must be one): a letter
+/// or `_`, then letters, digits or `_`; letters beyond ASCII count, as USD's
+/// UTF-8 identifiers allow them.
 fn is_identifier(name: &str) -> bool {
     let mut chars = name.chars();
-    chars
-        .next()
-        .is_some_and(|c| c == '_' || c.is_ascii_alphabetic())
-        && chars.all(|c| c == '_' || c.is_ascii_alphanumeric())
+    chars.next().is_some_and(|c| c == '_' || c.is_alphabetic())
+        && chars.all(|c| c == '_' || c.is_alphanumeric())
 }
 
 /// The prim names of a path (`/A/B{set=sel}/C.attr` → A, B, C) are
@@ -289,6 +289,15 @@ mod tests {
             std::fs::read(root.join("fuzz/corpus/usd/found-huge-fields-block.usdc")).unwrap();
         let e = check(&bytes).unwrap_err();
         assert!(e.contains("FIELDS"), "{e}");
+    }
+
+    #[test]
+    fn prim_names_are_identifiers_in_any_script() {
+        assert!(check_prim_names("/Shot/Fur_2/Strands.primvars:displayColor").is_ok());
+        assert!(check_prim_names("/Groom{density=dense}/Hair").is_ok());
+        assert!(check_prim_names("/Fell/Ärmel/毛").is_ok());
+        assert!(check_prim_names("/Groom/Cat}ullRom").is_err());
+        assert!(check_prim_names("/Groom/2Hair").is_err());
     }
 
     /// Layers the project and Pixar's library write pass.
