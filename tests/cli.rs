@@ -543,6 +543,60 @@ fn exr_channels(
     (channels, image)
 }
 
+/// A beauty EXR holds what was asked: ambient occlusion traces its own rays
+/// against a hair BVH the coverage render does not need, so without
+/// `--layers ao` neither the layer, nor its rays, nor the BVH are made.
+#[test]
+fn beauty_exr_traces_ambient_occlusion_only_when_asked() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |layers: &str, name: &str| {
+        let (exr_path, stats) = (
+            dir.path().join(format!("{name}.exr")),
+            dir.path().join(format!("{name}.json")),
+        );
+        let mut cmd = furgather();
+        cmd.args([
+            "render",
+            "presets/default.toml",
+            "--width",
+            "48",
+            "--strands",
+            "3000",
+            "--passes",
+            "1",
+            "-o",
+        ])
+        .arg(dir.path().join(format!("{name}.png")))
+        .arg("--exr")
+        .arg(&exr_path)
+        .arg("--stats")
+        .arg(&stats);
+        if !layers.is_empty() {
+            cmd.args(["--layers", layers]);
+        }
+        let out = cmd.output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+        (exr_channels(&exr_path).0, json)
+    };
+    let (plain, plain_stats) = run("", "plain");
+    assert!(!plain.contains_key("ao.Y"), "{:?}", plain.keys());
+    assert!(plain.contains_key("Z") && plain.contains_key("diffuse.R"));
+    assert_eq!(plain_stats["rays"]["ao"].as_u64().unwrap(), 0);
+    assert!(plain_stats["timings_secs"].get("hair bvh").is_none());
+    let (with_ao, ao_stats) = run("ao", "ao");
+    assert!(with_ao.contains_key("ao.Y"));
+    assert!(ao_stats["rays"]["ao"].as_u64().unwrap() > 0);
+    assert!(ao_stats["timings_secs"].get("hair bvh").is_some());
+    // The layers both files share are the same bits.
+    assert_eq!(plain["R"], with_ao["R"]);
+}
+
 #[test]
 fn render_writes_one_multilayer_exr_whose_light_paths_sum_to_the_beauty() {
     let dir = tempfile::tempdir().unwrap();
@@ -562,7 +616,7 @@ fn render_writes_one_multilayer_exr_whose_light_paths_sum_to_the_beauty() {
             "--passes",
             "3",
             "--layers",
-            "coverage,id",
+            "ao,coverage,id",
             "-o",
         ])
         .arg(&png)

@@ -21,6 +21,13 @@ pub fn run(args: Args) -> Result<(), Error> {
     let (scene, secs) = load_scene(&p)?;
     let plan = furgather::Plan::new(&scene, &p.look(), &p.render_settings());
     print!("{plan}");
+    let defaults = p.defaults_in_use();
+    if !defaults.is_empty() {
+        println!("defaults (not set in the preset; each the best measured):");
+        for d in &defaults {
+            println!("  {} = {}: {}", d.key, d.value, d.why);
+        }
+    }
     println!("scene built in {secs:.3} s");
     Ok(())
 }

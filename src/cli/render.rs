@@ -21,11 +21,12 @@ pub struct Args {
           value_parser = ["beauty", "coverage", "depth", "tangent", "ao"])]
     pub aov: String,
     /// Also write OpenEXR: for beauty, one multi-layer file (RGBA premultiplied,
-    /// Z, tangent, ao, diffuse, specular, skin, background); for another --aov,
-    /// that output alone.
+    /// Z, tangent, diffuse, specular, skin, background, and the --layers asked
+    /// for); for another --aov, that output alone.
     #[arg(long)]
     pub exr: Option<PathBuf>,
-    /// Optional EXR layers, comma-separated: coverage, id.
+    /// Optional EXR layers, comma-separated: ao (ambient occlusion: traces its own
+    /// rays against a hair BVH, so it costs a second or more), coverage, id.
     #[arg(long, default_value = "")]
     pub layers: String,
     /// PNG of the fur alone with straight alpha = coverage (film transparent),

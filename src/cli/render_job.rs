@@ -373,11 +373,12 @@ pub fn parse_layers(list: &str) -> Result<furgather::render::layers::Extras, Err
     let mut extras = furgather::render::layers::Extras::default();
     for name in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
         match name {
+            "ao" => extras.ao = true,
             "coverage" => extras.coverage = true,
             "id" => extras.id = true,
             _ => {
                 return Err(Error::Usage(format!(
-                    "--layers {name}: must be coverage or id (the others are always written)"
+                    "--layers {name}: must be ao, coverage or id (the others are always written)"
                 )))
             }
         }

@@ -12,9 +12,11 @@ use std::path::{Path, PathBuf};
 use crate::scene::SceneError;
 
 mod build;
+mod defaults;
 mod save;
 mod schema;
 mod validate;
+pub use defaults::DefaultInUse;
 pub use save::Saved;
 pub use schema::*;
 

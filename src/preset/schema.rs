@@ -438,7 +438,11 @@ impl Default for RenderSection {
     fn default() -> Self {
         let r = RenderSettings::default();
         Self {
-            primary: r.primary,
+            // A preset that does not choose gets analytic coverage: antialiased
+            // without sub-pixel noise, no hair BVH, and to a given gather noise
+            // sooner than 4-spp rays (`bench --noise --primary`; `info` says
+            // so). The library's own default stays the ray-traced reference.
+            primary: crate::render::PrimaryMethod::Coverage,
             overlap: r.overlap,
             samples_per_pixel: r.samples_per_pixel,
             passes: r.passes,

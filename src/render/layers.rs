@@ -8,10 +8,9 @@
 //! | `R G B A` | the fur and skin, premultiplied by `A` = coverage (no environment behind) |
 //! | `Z` | distance from the camera to the nearest hit; +inf where nothing was hit |
 //! | `tangent.X/Y/Z` | weighted mean strand tangent, world space (0 off hair) |
-//! | `ao.Y` | ambient occlusion of the hits, weighted by coverage (background counts open) |
 //! | `diffuse.RGB`, `specular.RGB`, `skin.RGB` | the light paths: they sum to `RGB` |
 //! | `background.RGB` | the environment seen past the fur: `RGB + background` is the PNG |
-//! | `coverage.Y`, `id` | on request: coverage, and the strand covering most of the pixel (u32, strand + 1; 0 for none) |
+//! | `ao.Y`, `coverage.Y`, `id` | on request: ambient occlusion of the hits, weighted by coverage (background counts open; it traces its own rays against a hair BVH, so it is not computed unless asked); coverage; the strand covering most of the pixel (u32, strand + 1; 0 for none) |
 //!
 //! Header: software name and version; a `furgather` text attribute with the
 //! preset's content hash, passes, samples per pixel and the estimated per-pixel
@@ -37,6 +36,7 @@ use crate::shading::Look;
 /// Optional layers, beyond the ones every multi-layer file has.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Extras {
+    pub ao: bool,
     pub coverage: bool,
     pub id: bool,
 }
@@ -51,7 +51,7 @@ pub struct Layers {
     pub alpha: Vec<f32>,
     pub depth: Vec<f32>,
     pub tangent: Vec<Vec3>,
-    pub ao: Vec<f32>,
+    pub ao: Option<Vec<f32>>,
     pub diffuse: Vec<Vec3>,
     pub specular: Vec<Vec3>,
     pub skin: Vec<Vec3>,
@@ -188,7 +188,9 @@ impl Layers {
         for (c, axis) in ["X", "Y", "Z"].iter().enumerate() {
             scalar(&format!("tangent.{axis}"), rgb(&self.tangent, c));
         }
-        scalar("ao.Y", self.ao.clone());
+        if let Some(ao) = &self.ao {
+            scalar("ao.Y", ao.clone());
+        }
         for (layer, values) in [
             ("diffuse", &self.diffuse),
             ("specular", &self.specular),
@@ -298,9 +300,9 @@ pub fn content_hash(bytes: &[u8]) -> String {
 
 impl Renderer {
     /// Every compositing layer of the passes run so far (see `layers`): the light
-    /// paths from the same sums `resolve` reads, geometry from the primary frame, and
-    /// ambient occlusion traced now (building the hair and skin BVHs if the plan had
-    /// none). Only cone-shell beauty has light paths.
+    /// paths from the same sums `resolve` reads, geometry from the primary frame,
+    /// and, if `extras.ao`, ambient occlusion traced now (building the hair and skin
+    /// BVHs if the plan had none). Only cone-shell beauty has light paths.
     pub fn layers(&mut self, extras: Extras) -> Result<Layers, String> {
         if self.settings.aov != Aov::Beauty || self.look.model != crate::shading::Model::ConeShell {
             return Err(
@@ -309,12 +311,12 @@ impl Renderer {
             );
         }
         self.resolve();
-        if self.accel.hair.is_none() && !self.scene.fur.is_empty() {
+        if extras.ao && self.accel.hair.is_none() && !self.scene.fur.is_empty() {
             let t = Instant::now();
             self.accel.hair = Some(crate::accel::HairBvh::build(&self.scene.fur));
             self.stats.time("hair bvh", t.elapsed().as_secs_f64());
         }
-        if self.accel.skin.is_none() {
+        if extras.ao && self.accel.skin.is_none() {
             if let Some(mesh) = &self.scene.skin {
                 let t = Instant::now();
                 self.accel.skin = crate::accel::SkinBvh::build(mesh);
@@ -346,16 +348,21 @@ impl Renderer {
         let tangent = aov::tangent(frame).pixels;
         let id = extras.id.then(|| strand_ids(frame));
         self.stats.time("layers", t.elapsed().as_secs_f64());
-        let t = Instant::now();
-        let (ao, rays) = aov::ambient_occlusion(
-            &self.scene,
-            &self.accel,
-            frame,
-            self.settings.ao_samples,
-            self.settings.seed,
-        );
-        self.stats.rays.ao += rays;
-        self.stats.time("ao", t.elapsed().as_secs_f64());
+        let ao = if extras.ao {
+            let t = Instant::now();
+            let (ao, rays) = aov::ambient_occlusion(
+                &self.scene,
+                &self.accel,
+                frame,
+                self.settings.ao_samples,
+                self.settings.seed,
+            );
+            self.stats.rays.ao += rays;
+            self.stats.time("ao", t.elapsed().as_secs_f64());
+            Some(ao.pixels.iter().map(|p| p.x).collect())
+        } else {
+            None
+        };
         Ok(Layers {
             width: frame.width,
             height: frame.height,
@@ -363,7 +370,7 @@ impl Renderer {
             alpha,
             depth,
             tangent,
-            ao: ao.pixels.iter().map(|p| p.x).collect(),
+            ao,
             diffuse,
             specular,
             skin,
