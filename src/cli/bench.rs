@@ -44,6 +44,12 @@ pub struct Args {
     /// to the one before, so each part is measured on its own.
     #[arg(long, requires = "noise")]
     pub ablation: bool,
+    /// With `--noise`: instead of presets, the scene matrix (grooms × lights in
+    /// the defaults a user gets, at 640×480 unless --width says otherwise);
+    /// optionally only the cells whose names contain one of these
+    /// comma-separated words (e.g. `short-dense,emitter`).
+    #[arg(long, requires = "noise", num_args = 0..=1, default_missing_value = "")]
+    pub matrix: Option<String>,
     /// Passes each `--noise` render runs.
     #[arg(long, default_value_t = 32)]
     pub noise_passes: u32,
@@ -71,11 +77,15 @@ pub fn run(args: Args) -> Result<(), Error> {
         scaling,
         noise,
         ablation,
+        matrix,
         noise_passes,
         fidelity,
         fidelity_passes,
         size,
     } = args;
+    if let Some(filter) = matrix {
+        return bench_matrix(&filter, noise_passes, &size);
+    }
     if let Some(list) = fidelity {
         return bench_fidelity(&list, fidelity_passes, &size);
     }
@@ -133,6 +143,42 @@ pub fn run(args: Args) -> Result<(), Error> {
         }
         Ok(())
     }
+}
+
+/// `bench --noise --matrix`: every cell of the scene matrix (or those matching
+/// `filter`), one markdown table.
+fn bench_matrix(filter: &str, passes: u32, size: &SizeArgs) -> Result<(), Error> {
+    use furgather::report::matrix;
+    let root = std::env::current_dir().map_err(|e| Error::Usage(e.to_string()))?;
+    if !root.join("presets").is_dir() {
+        return Err(Error::Usage(
+            "bench --matrix: run it from the project's folder (it reads presets/ and assets/)"
+                .into(),
+        ));
+    }
+    let inputs = matrix::Inputs::new(&root, &std::env::temp_dir().join("furgather-matrix"))?;
+    let filters: Vec<&str> = filter
+        .split(',')
+        .map(str::trim)
+        .filter(|f| !f.is_empty())
+        .collect();
+    let width = size.width.unwrap_or(640);
+    let runs = matrix::measure(&inputs, &filters, width, passes, |r| {
+        eprintln!(
+            "{}: {:.3} error·√pass, {:.3} s a pass, to 5% {:.1} s",
+            r.cell.name(),
+            r.run.error_sqrt_pass,
+            r.run.secs_per_pass,
+            r.run.secs_to(0.05)
+        );
+    })?;
+    if runs.is_empty() {
+        return Err(Error::Usage(format!(
+            "bench --matrix {filter}: no cell's name contains that"
+        )));
+    }
+    print!("{}", matrix::table(&runs));
+    Ok(())
 }
 
 /// `bench --fidelity`: combined and density-field against true hair on each

@@ -7,6 +7,7 @@
 //! and the CSV carries that estimate beside the measured noise so the two can be
 //! checked against each other.
 
+pub mod matrix;
 pub mod noise;
 pub mod plot;
 pub mod reference;

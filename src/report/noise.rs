@@ -27,6 +27,8 @@ use crate::Error;
 pub struct NoiseRun {
     pub name: String,
     pub passes: u32,
+    /// Building the scene from the preset: fur growth, meshes, the environment.
+    pub scene_secs: f64,
     /// Primary pass, cache layout and BVHs: what a render pays before its first pass.
     pub setup_secs: f64,
     /// Median wall time of one gather pass (without the resolve).
@@ -42,7 +44,72 @@ pub struct NoiseRun {
     /// nodes, hair diffuse shaded per hit (strands too short to cache), hair
     /// specular.
     pub term_shares: [f64; 4],
+    /// Share of the squared error by where it sits: the silhouette (partly
+    /// covered pixels), the rim (covered, within `RIM_FRACTION` of the object's
+    /// deepest inside distance from its outline: grazing views) and the centre.
+    pub region_shares: [f64; 3],
     pub gather_rays_per_pass: f64,
+}
+
+/// The rim's width, as a fraction of the largest distance (in pixels) from a
+/// covered pixel to the nearest uncovered one: on a sphere, the outer 30% of the
+/// radius, where the view meets the skin at more than about 45°.
+pub const RIM_FRACTION: f64 = 0.3;
+
+/// Each covered pixel's region (0 silhouette, 1 rim, 2 centre) from the coverage;
+/// uncovered pixels are `None`.
+pub fn regions(coverage: &[f32], width: usize, height: usize) -> Vec<Option<u8>> {
+    // Chessboard distance to the nearest uncovered pixel (or the image's edge),
+    // by the two-pass transform.
+    let covered = |i: usize| coverage[i] > 0.01;
+    let mut dist = vec![0u32; coverage.len()];
+    let at = |d: &[u32], x: isize, y: isize| -> u32 {
+        if x < 0 || y < 0 || x >= width as isize || y >= height as isize {
+            0
+        } else {
+            d[y as usize * width + x as usize]
+        }
+    };
+    for y in 0..height as isize {
+        for x in 0..width as isize {
+            let i = y as usize * width + x as usize;
+            if covered(i) {
+                let m = [(-1, 0), (-1, -1), (0, -1), (1, -1)]
+                    .iter()
+                    .map(|(dx, dy)| at(&dist, x + dx, y + dy))
+                    .min()
+                    .unwrap_or(0);
+                dist[i] = m + 1;
+            }
+        }
+    }
+    for y in (0..height as isize).rev() {
+        for x in (0..width as isize).rev() {
+            let i = y as usize * width + x as usize;
+            if covered(i) {
+                let m = [(1, 0), (1, 1), (0, 1), (-1, 1)]
+                    .iter()
+                    .map(|(dx, dy)| at(&dist, x + dx, y + dy))
+                    .min()
+                    .unwrap_or(0);
+                dist[i] = dist[i].min(m + 1);
+            }
+        }
+    }
+    let deepest = dist.iter().copied().max().unwrap_or(0) as f64;
+    (0..coverage.len())
+        .map(|i| {
+            if !covered(i) {
+                None
+            } else if coverage[i] < 0.95 {
+                Some(0)
+            } else if (dist[i] as f64) < RIM_FRACTION * deepest {
+                Some(1)
+            } else {
+                Some(2)
+            }
+        })
+        .collect()
 }
 
 impl NoiseRun {
@@ -68,9 +135,10 @@ impl NoiseRun {
         (self.error_sqrt_pass / target).powi(2).ceil().max(1.0)
     }
 
-    /// Seconds to reach a relative error `target` (setup and passes).
+    /// Seconds to reach a relative error `target`: the whole process's, from
+    /// the scene's build through the setup and the passes.
     pub fn secs_to(&self, target: f64) -> f64 {
-        self.setup_secs + self.passes_to(target) * self.secs_per_pass
+        self.scene_secs + self.setup_secs + self.passes_to(target) * self.secs_per_pass
     }
 }
 
@@ -293,7 +361,9 @@ pub fn measure(
         .take_while(|&p| p < passes)
         .collect();
     ladder_passes.push(passes);
+    let t = Instant::now();
     let scene = preset.scene()?;
+    let scene_secs = t.elapsed().as_secs_f64();
     let look = preset.look();
     let mut settings = preset.render_settings();
     if let Some(l) = light {
@@ -304,6 +374,7 @@ pub fn measure(
     let mut at: Vec<Replicates> = vec![Replicates::default(); ladder_passes.len()];
     let mut last: [Replicates; 5] = Default::default();
     let mut mask = Vec::new();
+    let mut region = Vec::new();
     let mut pass_secs = Vec::new();
     let mut setup_secs = f64::INFINITY;
     let mut rays_first = 0;
@@ -315,6 +386,8 @@ pub fn measure(
         if mask.is_empty() {
             let coverage = renderer.coverage();
             mask = coverage.pixels.iter().map(|c| c.x > 0.01).collect();
+            let c: Vec<f32> = coverage.pixels.iter().map(|c| c.x).collect();
+            region = regions(&c, coverage.width as usize, coverage.height as usize);
         }
         renderer.resolve();
         setup_secs = setup_secs.min(start.elapsed().as_secs_f64());
@@ -362,9 +435,22 @@ pub fn measure(
             0.0
         }
     });
+    let region_shares = [0u8, 1, 2].map(|k| {
+        let v: f64 = covered
+            .iter()
+            .filter(|&&i| region[i] == Some(k))
+            .map(|&i| last[0].variance(i))
+            .sum();
+        if all > 0.0 {
+            v / all
+        } else {
+            0.0
+        }
+    });
     Ok(NoiseRun {
         name: preset.file.name.clone(),
         passes,
+        scene_secs,
         setup_secs,
         secs_per_pass,
         error_sqrt_pass: error(&last[0]) * (passes as f64).sqrt(),
@@ -375,6 +461,7 @@ pub fn measure(
             .collect(),
         top_percent_share: if all > 0.0 { top / all } else { 0.0 },
         term_shares,
+        region_shares,
         gather_rays_per_pass: rays_first as f64,
     })
 }
@@ -384,15 +471,16 @@ pub fn table(runs: &[NoiseRun]) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "| preset | s/pass | setup s | error·√pass | error at 1, 2, 4, … passes | brightest 1% | skin / diffuse cached / diffuse per hit / specular | to 5% | to 1% | rays/pass |"
+        "| preset | s/pass | scene + setup s | error·√pass | error at 1, 2, 4, … passes | brightest 1% | skin / diffuse cached / diffuse per hit / specular | silhouette / rim / centre | to 5% | to 1% | rays/pass |"
     );
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|");
     for r in runs {
         let _ = writeln!(
             out,
-            "| {} | {:.3} | {:.2} | {:.3} | {} | {:.1}% | {:.0}% / {:.0}% / {:.0}% / {:.0}% | {:.1} s | {:.1} s | {:.2} M |",
+            "| {} | {:.3} | {:.2} + {:.2} | {:.3} | {} | {:.1}% | {:.0}% / {:.0}% / {:.0}% / {:.0}% | {:.0}% / {:.0}% / {:.0}% | {:.1} s | {:.1} s | {:.2} M |",
             r.name,
             r.secs_per_pass,
+            r.scene_secs,
             r.setup_secs,
             r.error_sqrt_pass,
             r.ladder
@@ -405,10 +493,48 @@ pub fn table(runs: &[NoiseRun]) -> String {
             100.0 * r.term_shares[1],
             100.0 * r.term_shares[2],
             100.0 * r.term_shares[3],
+            100.0 * r.region_shares[0],
+            100.0 * r.region_shares[1],
+            100.0 * r.region_shares[2],
             r.secs_to(0.05),
             r.secs_to(0.01),
             r.gather_rays_per_pass / 1e6,
         );
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A disc of radius 20 px with an antialiased edge: its edge pixels are the
+    /// silhouette, an annulus inside them the rim, the middle the centre.
+    #[test]
+    fn regions_of_a_disc_are_its_edge_its_annulus_and_its_middle() {
+        let (w, h, r) = (64usize, 64usize, 20.0f32);
+        let coverage: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f32 + 0.5 - 32.0, (i / w) as f32 + 0.5 - 32.0);
+                (r + 0.5 - (x * x + y * y).sqrt()).clamp(0.0, 1.0)
+            })
+            .collect();
+        let region = regions(&coverage, w, h);
+        let at = |x: usize, y: usize| region[y * w + x];
+        assert_eq!(at(2, 2), None);
+        assert_eq!(at(32, 32), Some(2));
+        // On the horizontal radius: x = 32 + 18 is 18 px out, 2 in from the edge.
+        assert_eq!(at(32 + 18, 32), Some(1));
+        for (i, c) in coverage.iter().enumerate() {
+            if *c > 0.01 && *c < 0.95 {
+                assert_eq!(region[i], Some(0));
+            }
+        }
+        let count = |k| region.iter().filter(|g| **g == Some(k)).count() as f32;
+        // The rim is the outer 30% of the inside distance: 1 − 0.7² ≈ half the
+        // disc's area in the Euclidean metric, a little less in the chessboard
+        // one (its distance to the outline runs short along the diagonals).
+        let rim_share = count(1) / (count(1) + count(2));
+        assert!((0.3..0.6).contains(&rim_share), "{rim_share}");
+    }
 }

@@ -83,12 +83,153 @@ impl SunCap {
         let (sin_p, cos_p) = (std::f32::consts::TAU * xi2).sin_cos();
         (self.direction * cos_t + (self.u * cos_p + self.v * sin_p) * sin_t).normalize()
     }
+
+    /// The inverse of `sample` for a direction in the cap: its (ξ1, ξ2), with
+    /// ξ1 = sin²(θ/2) / sin²(r/2) and sin²(θ/2) = |d − c|²/4 (no cancellation near
+    /// the centre).
+    pub fn square_of(&self, dir: Vec3) -> (f32, f32) {
+        let chord2 = (dir - self.direction).length_squared();
+        let x1 = (0.25 * chord2 / (self.half_sin * self.half_sin)).clamp(0.0, 1.0);
+        let mut x2 = dir.dot(self.v).atan2(dir.dot(self.u)) / std::f32::consts::TAU;
+        if x2 < 0.0 {
+            x2 += 1.0;
+        }
+        (x1, x2.clamp(0.0, 1.0))
+    }
+}
+
+/// A map's sun cap as a density over its (ξ1, ξ2) square (`SunCap::sample`'s
+/// area-preserving map, so density over the square is density over the cap up
+/// to the constant Ω): `RINGS` × `SECTORS` flat cells, each at the brightest of
+/// its corners and centre plus `CAP_FLOOR` of the cap's mean, rows (rings)
+/// drawn from a marginal CDF, a cell from its row's. A cap that holds a core and
+/// a halo (a photographed sun, a studio's softbox) then sends its rays where
+/// its light is, and the floor bounds every ray's weight at 1/CAP_FLOOR of the
+/// uniform one.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CapTable {
+    /// Ring CDF, RINGS + 1 entries from 0 to 1.
+    rings: Vec<f32>,
+    /// Per ring, its sectors' CDF (SECTORS + 1 entries each).
+    sectors: Vec<f32>,
+    /// Per cell, its density over the square (the uniform cap's is 1).
+    density: Vec<f32>,
+}
+
+const RINGS: usize = 32;
+const SECTORS: usize = 64;
+/// The share of the cap's mean each cell's value is raised by.
+const CAP_FLOOR: f32 = 0.1;
+
+impl CapTable {
+    /// The table of `radiance` (world directions) over `cap`; None where the cap
+    /// holds no light (it is then sampled uniformly).
+    pub fn new(cap: &SunCap, radiance: impl Fn(Vec3) -> Vec3) -> Option<Self> {
+        let lum = |u1: f32, u2: f32| {
+            let l = luminance(radiance(cap.sample(u1.clamp(0.0, 1.0), u2 - u2.floor())));
+            if l.is_finite() {
+                l
+            } else {
+                0.0
+            }
+        };
+        let mut value = vec![0.0f64; RINGS * SECTORS];
+        for i in 0..RINGS {
+            for j in 0..SECTORS {
+                let (a1, b1) = (i as f32 / RINGS as f32, (i + 1) as f32 / RINGS as f32);
+                let (a2, b2) = (j as f32 / SECTORS as f32, (j + 1) as f32 / SECTORS as f32);
+                let v = [
+                    lum(a1, a2),
+                    lum(b1, a2),
+                    lum(a1, b2),
+                    lum(b1, b2),
+                    lum(0.5 * (a1 + b1), 0.5 * (a2 + b2)),
+                ]
+                .into_iter()
+                .fold(0.0f32, f32::max);
+                value[i * SECTORS + j] = v as f64;
+            }
+        }
+        let mean = value.iter().sum::<f64>() / value.len() as f64;
+        if !(mean > 0.0 && mean.is_finite()) {
+            return None;
+        }
+        for v in &mut value {
+            *v += CAP_FLOOR as f64 * mean;
+        }
+        let total: f64 = value.iter().sum();
+        let cells = (RINGS * SECTORS) as f64;
+        let density = value.iter().map(|v| (v / total * cells) as f32).collect();
+        let mut rings = Vec::with_capacity(RINGS + 1);
+        let mut sectors = Vec::with_capacity(RINGS * (SECTORS + 1));
+        let mut acc = 0.0f64;
+        rings.push(0.0);
+        for i in 0..RINGS {
+            let row = &value[i * SECTORS..(i + 1) * SECTORS];
+            let row_total: f64 = row.iter().sum();
+            acc += row_total;
+            rings.push((acc / total) as f32);
+            let mut c = 0.0f64;
+            sectors.push(0.0);
+            for v in row {
+                c += v;
+                sectors.push((c / row_total) as f32);
+            }
+        }
+        // Rounding must not leave the last entry short of 1.
+        if let Some(last) = rings.last_mut() {
+            *last = 1.0;
+        }
+        for i in 0..RINGS {
+            sectors[i * (SECTORS + 1) + SECTORS] = 1.0;
+        }
+        Some(Self {
+            rings,
+            sectors,
+            density,
+        })
+    }
+
+    /// A point of the square from (ξ1, ξ2) ∈ [0, 1)² and its density there: the
+    /// ring by ξ1, the sector by ξ2, each inverted linearly within its cell, so
+    /// strata of ξ stay strata of the square.
+    pub fn sample(&self, xi1: f32, xi2: f32) -> (f32, f32, f32) {
+        let invert = |cdf: &[f32], xi: f32| -> (usize, f32) {
+            let n = cdf.len() - 1;
+            // The last entry ≤ ξ: cdf[k] ≤ ξ < cdf[k + 1].
+            let k = cdf.partition_point(|&c| c <= xi).clamp(1, n) - 1;
+            let width = cdf[k + 1] - cdf[k];
+            let f = if width > 0.0 {
+                ((xi - cdf[k]) / width).clamp(0.0, 1.0 - f32::EPSILON)
+            } else {
+                0.5
+            };
+            (k, (k as f32 + f) / n as f32)
+        };
+        let (i, u1) = invert(&self.rings, xi1);
+        let (j, u2) = invert(
+            &self.sectors[i * (SECTORS + 1)..(i + 1) * (SECTORS + 1)],
+            xi2,
+        );
+        (u1, u2, self.density[i * SECTORS + j])
+    }
+
+    /// The density over the square at (u1, u2).
+    pub fn density(&self, u1: f32, u2: f32) -> f32 {
+        let i = ((u1 * RINGS as f32) as usize).min(RINGS - 1);
+        let j = ((u2 * SECTORS as f32) as usize).min(SECTORS - 1);
+        self.density[i * SECTORS + j]
+    }
 }
 
 pub struct EnvSampler {
     /// The bright region split off, sampled on its own; the table below is zero
     /// inside it.
     sun: Option<SunCap>,
+    /// A map's cap: its light as a density over the cap (`CapTable`), so a sun
+    /// whose core is brighter than its rim is sampled by its radiance; None
+    /// samples the cap uniformly (the sky's disc, uniform already).
+    sun_table: Option<std::sync::Arc<CapTable>>,
     /// The share of the environment's light (luminance over the sphere) inside
     /// the cap.
     sun_share: f32,
@@ -313,16 +454,62 @@ impl EnvSampler {
             return None;
         }
         let radiance = |d| env.radiance(d);
+        // The sky's disc is uniform: its cap is sampled uniformly. A map's cap
+        // holds a core and a halo, so it is sampled by its own radiance.
+        let (sun, from_map) = match env.sun_cap() {
+            Some(cap) => (Some(cap), false),
+            None => (find_sun(WIDTH, HEIGHT, radiance), true),
+        };
         let sun = if split {
-            env.sun_cap()
-                .or_else(|| find_sun(WIDTH, HEIGHT, radiance))
-                .map(|cap| (cap, cap_share(WIDTH, HEIGHT, &radiance, &cap)))
+            sun.map(|cap| (cap, cap_share(WIDTH, HEIGHT, &radiance, &cap)))
                 .filter(|(_, share)| *share >= MIN_SUN_SHARE)
         } else {
             None
         };
         let turn = Turn::new(env.rotation_rad);
-        Self::from_fn_with(Grid::for_env(env), radiance, sun, corners, oriented, turn)
+        let mut sampler =
+            Self::from_fn_with(Grid::for_env(env), radiance, sun, corners, oriented, turn)?;
+        if let Some((cap, _)) = sun.filter(|_| from_map) {
+            sampler.set_sun_table(CapTable::new(&cap, radiance).map(std::sync::Arc::new));
+        }
+        Some(sampler)
+    }
+
+    /// Gives this table and its oriented ones the cap's radiance table.
+    fn set_sun_table(&mut self, table: Option<std::sync::Arc<CapTable>>) {
+        for t in self.oriented.iter_mut().flatten() {
+            t.sun_table = table.clone();
+        }
+        self.sun_table = table;
+    }
+
+    /// A direction in the sun's cap from (ξ1, ξ2) ∈ [0, 1)², and its weight
+    /// 1/p(ω) (solid angle per sample): by the cap's radiance table where it has
+    /// one, else uniform (weight Ω). None without a cap.
+    #[inline]
+    pub fn sample_sun(&self, xi1: f32, xi2: f32) -> Option<(Vec3, f32)> {
+        let cap = self.sun.as_ref()?;
+        Some(match &self.sun_table {
+            Some(t) => {
+                let (u1, u2, p_square) = t.sample(xi1, xi2);
+                (cap.sample(u1, u2), cap.solid_angle() / p_square)
+            }
+            None => (cap.sample(xi1, xi2), cap.solid_angle()),
+        })
+    }
+
+    /// The density over the cap's square (uniform: 1) of `sample_sun`'s point
+    /// for direction `dir` in the cap; 0 outside it. For tests and the plan.
+    pub fn sun_square_density(&self, dir: Vec3) -> f32 {
+        match (&self.sun, &self.sun_table) {
+            (Some(cap), _) if !cap.contains(dir) => 0.0,
+            (Some(cap), Some(t)) => {
+                let (u1, u2) = cap.square_of(dir);
+                t.density(u1, u2)
+            }
+            (Some(_), None) => 1.0,
+            (None, _) => 0.0,
+        }
     }
 
     /// A table of the whole of `radiance`, with no cap split off.
@@ -402,6 +589,7 @@ impl EnvSampler {
             // Everything is in the cap: a table that is never sampled (density 0).
             (None, Some(sun)) => Some(Self {
                 sun: Some(sun),
+                sun_table: None,
                 sun_share,
                 grid: Grid::even(1, 1),
                 rows: vec![0.0, 1.0],
@@ -511,6 +699,7 @@ impl EnvSampler {
         let column_guides = columns.chunks(width + 1).map(Guide::new).collect();
         Some(Self {
             sun: None,
+            sun_table: None,
             sun_share: 0.0,
             grid,
             rows,
@@ -1327,6 +1516,128 @@ mod tests {
             assert!(
                 stat < chi2_quantile(dof, z_upper(1e-4)),
                 "{r_deg}°: χ² {stat} over {dof}"
+            );
+        }
+    }
+
+    /// A sun with a core 400× its rim, off the cap's centre (a photographed
+    /// sun or a softbox: what `find_sun` caps on a map).
+    fn cored(cap: &SunCap) -> impl Fn(Vec3) -> Vec3 + '_ {
+        let core = (cap.direction + 0.4 * cap.radius_rad * cap.direction.any_orthonormal_pair().0)
+            .normalize();
+        move |d: Vec3| {
+            let a = d.dot(core).clamp(-1.0, 1.0).acos() / (0.25 * cap.radius_rad);
+            Vec3::splat(1.0 + 400.0 * (-a * a).exp())
+        }
+    }
+
+    /// χ² of the cap table's samples, binned by their direction (recovered in
+    /// f64 from the chord and the azimuth, as in the uniform cap's test), against
+    /// the density the table reports; and the reported density is the table's
+    /// at the point it returns.
+    #[test]
+    fn cap_table_samples_follow_their_density_chi_squared() {
+        use crate::testing::{chi2, chi2_quantile, z_upper};
+        let cap = SunCap::new(Vec3::new(0.73, 0.68, -0.09), 7f32.to_radians()).unwrap();
+        let t = CapTable::new(&cap, cored(&cap)).unwrap();
+        let (k1, k2) = (16usize, 16usize);
+        // Each bin holds (RINGS / k1) × (SECTORS / k2) whole cells.
+        let mut expected = vec![0.0f64; k1 * k2];
+        let n = 400_000;
+        for i in 0..RINGS {
+            for j in 0..SECTORS {
+                let bin = (i * k1 / RINGS) * k2 + j * k2 / SECTORS;
+                expected[bin] +=
+                    t.density[i * SECTORS + j] as f64 / (RINGS * SECTORS) as f64 * n as f64;
+            }
+        }
+        let (u, v) = (cap.u.as_dvec3(), cap.v.as_dvec3());
+        let one_minus_cos_r = 2.0 * (0.5 * cap.radius_rad as f64).sin().powi(2);
+        let mut counts = vec![0.0f64; k1 * k2];
+        let mut rng = Rng::new(31);
+        for _ in 0..n {
+            let (u1, u2, p) = t.sample(rng.next_f32(), rng.next_f32());
+            // Off a cell's edge (where rounding may take the point across it),
+            // the density reported is the table's there.
+            let edge = |u: f32, n: usize| {
+                let x = u * n as f32;
+                (x - x.round()).abs() < 1e-3
+            };
+            assert!(
+                p == t.density(u1, u2) || edge(u1, RINGS) || edge(u2, SECTORS),
+                "{p} at ({u1}, {u2}) against {}",
+                t.density(u1, u2)
+            );
+            let d = cap.sample(u1, u2).as_dvec3();
+            let a = 0.5 * (d - cap.direction.as_dvec3()).length_squared() / one_minus_cos_r;
+            let b = (d.dot(v).atan2(d.dot(u)) / std::f64::consts::TAU).rem_euclid(1.0);
+            let bin = ((a * k1 as f64) as usize).min(k1 - 1) * k2
+                + ((b * k2 as f64) as usize).min(k2 - 1);
+            counts[bin] += 1.0;
+        }
+        let (stat, dof) = chi2(&counts, &expected);
+        assert!(
+            stat < chi2_quantile(dof, z_upper(1e-4)),
+            "χ² {stat} over {dof}"
+        );
+    }
+
+    /// Sampled by its table, a cored cap's light Σ L·Ω/p / N matches polar
+    /// quadrature (which does not use the table) within 4.5 standard errors, with
+    /// a fraction of the variance of uniform samples over the cap.
+    #[test]
+    fn a_cored_cap_sampled_by_its_table_integrates_it_with_less_variance() {
+        let cap = SunCap::new(Vec3::new(-0.58, 0.18, 0.79), 9f32.to_radians()).unwrap();
+        let radiance = cored(&cap);
+        let t = CapTable::new(&cap, &radiance).unwrap();
+        let exact = crate::testing::polar_quadrature(
+            cap.direction,
+            cap.radius_rad as f64,
+            (2000, 512),
+            |d| luminance(radiance(d)) as f64,
+        );
+        let mut rng = Rng::new(8);
+        let n = 100_000;
+        let (mut s_t, mut s2_t, mut s_u, mut s2_u) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        for _ in 0..n {
+            let (u1, u2, p) = t.sample(rng.next_f32(), rng.next_f32());
+            let x = luminance(radiance(cap.sample(u1, u2))) as f64 * cap.solid_angle() as f64
+                / p as f64;
+            s_t += x;
+            s2_t += x * x;
+            let y = luminance(radiance(cap.sample(rng.next_f32(), rng.next_f32()))) as f64
+                * cap.solid_angle() as f64;
+            s_u += y;
+            s2_u += y * y;
+        }
+        let nf = n as f64;
+        let (mean, var) = (s_t / nf, s2_t / nf - (s_t / nf).powi(2));
+        let var_uniform = s2_u / nf - (s_u / nf).powi(2);
+        assert!(
+            (mean - exact).abs() < 4.5 * (var / nf).sqrt(),
+            "{mean} ± {} vs {exact}",
+            (var / nf).sqrt()
+        );
+        assert!(
+            var < 0.1 * var_uniform,
+            "variance {var} against uniform {var_uniform}"
+        );
+    }
+
+    /// `square_of` inverts `sample` across the cap.
+    #[test]
+    fn square_of_inverts_the_cap_map() {
+        let cap = SunCap::new(Vec3::new(0.2, -0.4, 0.9), 5f32.to_radians()).unwrap();
+        let mut rng = Rng::new(3);
+        for _ in 0..10_000 {
+            let (x1, x2) = (rng.next_f32(), rng.next_f32());
+            let (y1, y2) = cap.square_of(cap.sample(x1, x2));
+            assert!((y1 - x1).abs() < 2e-3, "{x1} → {y1}");
+            // The azimuth is undefined at the centre; elsewhere it comes back.
+            let dx2 = (y2 - x2).abs();
+            assert!(
+                x1 < 1e-3 || dx2.min(1.0 - dx2) < 2e-3,
+                "{x2} → {y2} at {x1}"
             );
         }
     }

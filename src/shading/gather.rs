@@ -416,13 +416,16 @@ pub fn gather_lobe_mis<R: Into<Incident>>(
     };
     if plan.sun > 0 {
         if let Some(cap) = sun {
-            let each = scale.0 * cap.solid_angle() / plan.sun as f32;
+            let each = scale.0 / plan.sun as f32;
             stream.points(DIM_SUN, plan.sun, scratch);
             for &(x1, x2) in scratch.iter() {
-                let dir = cap.sample(x1, x2);
+                let (dir, solid_angle) = match lights.env.and_then(|e| e.sample_sun(x1, x2)) {
+                    Some(s) => s,
+                    None => (cap.sample(x1, x2), cap.solid_angle()),
+                };
                 let w = lobe.weight(dir);
                 if w > 0.0 {
-                    sum.radiance += (w * each) * incident(dir, None).into().radiance;
+                    sum.radiance += (w * each * solid_angle) * incident(dir, None).into().radiance;
                     traced += 1;
                 }
             }

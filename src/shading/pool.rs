@@ -100,12 +100,16 @@ pub fn gather_pool_mis<L: GatherLobe>(
 
     scratch.rays.clear();
     scratch.env.clear();
-    let cap_scale = sun.map_or(0.0, |c| c.solid_angle() / plan.sun as f32);
     for (k, (lobe, stream)) in lobes.iter().zip(streams.iter_mut()).enumerate() {
         if let Some(cap) = sun {
             stream.points(DIM_SUN, plan.sun, &mut scratch.points);
             for &(x1, x2) in &scratch.points {
-                scratch.rays.push((cap.sample(x1, x2), Some(k), cap_scale));
+                let (dir, solid_angle) = env
+                    .sample_sun(x1, x2)
+                    .unwrap_or((cap.sample(x1, x2), cap.solid_angle()));
+                scratch
+                    .rays
+                    .push((dir, Some(k), solid_angle / plan.sun as f32));
                 scratch.env.push((f32::NAN, None));
             }
         }
