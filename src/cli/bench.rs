@@ -148,36 +148,10 @@ pub fn run(args: Args) -> Result<(), Error> {
 /// `bench --noise --matrix`: every cell of the scene matrix (or those matching
 /// `filter`), one markdown table.
 fn bench_matrix(filter: &str, passes: u32, size: &SizeArgs) -> Result<(), Error> {
-    use furgather::report::matrix;
-    let root = std::env::current_dir().map_err(|e| Error::Usage(e.to_string()))?;
-    if !root.join("presets").is_dir() {
-        return Err(Error::Usage(
-            "bench --matrix: run it from the project's folder (it reads presets/ and assets/)"
-                .into(),
-        ));
-    }
-    let inputs = matrix::Inputs::new(&root, &std::env::temp_dir().join("furgather-matrix"))?;
-    let filters: Vec<&str> = filter
-        .split(',')
-        .map(str::trim)
-        .filter(|f| !f.is_empty())
-        .collect();
-    let width = size.width.unwrap_or(640);
-    let runs = matrix::measure(&inputs, &filters, width, passes, |r| {
-        eprintln!(
-            "{}: {:.3} error·√pass, {:.3} s a pass, to 5% {:.1} s",
-            r.cell.name(),
-            r.run.error_sqrt_pass,
-            r.run.secs_per_pass,
-            r.run.secs_to(0.05)
-        );
-    })?;
-    if runs.is_empty() {
-        return Err(Error::Usage(format!(
-            "bench --matrix {filter}: no cell's name contains that"
-        )));
-    }
-    print!("{}", matrix::table(&runs));
+    print!(
+        "{}",
+        super::common::scene_matrix(filter, size.width.unwrap_or(640), passes)?
+    );
     Ok(())
 }
 

@@ -97,3 +97,38 @@ pub fn load_scene(preset: &Preset) -> Result<(furgather::Scene, f64), Error> {
     let scene = preset.scene()?;
     Ok((scene, t.elapsed().as_secs_f64()))
 }
+
+/// The scene matrix's table (`bench --noise --matrix`, `report --matrix`): the
+/// cells whose names contain one of `filter`'s comma-separated words (all, if
+/// none) at `width` px, `passes` passes each, from the project's folder (it reads
+/// presets/ and assets/), each cell reported on stderr as it is done.
+pub fn scene_matrix(filter: &str, width: u32, passes: u32) -> Result<String, Error> {
+    use furgather::report::matrix;
+    let root = std::env::current_dir().map_err(|e| Error::Usage(e.to_string()))?;
+    if !root.join("presets").is_dir() || !root.join("assets").is_dir() {
+        return Err(Error::Usage(
+            "--matrix: run it from the project's folder (it reads presets/ and assets/)".into(),
+        ));
+    }
+    let inputs = matrix::Inputs::new(&root, &std::env::temp_dir().join("furgather-matrix"))?;
+    let filters: Vec<&str> = filter
+        .split(',')
+        .map(str::trim)
+        .filter(|f| !f.is_empty())
+        .collect();
+    let runs = matrix::measure(&inputs, &filters, width, passes, |r| {
+        eprintln!(
+            "{}: {:.3} error·√pass, {:.3} s a pass, to 5% {:.1} s",
+            r.cell.name(),
+            r.run.error_sqrt_pass,
+            r.run.secs_per_pass,
+            r.run.secs_to(0.05)
+        );
+    })?;
+    if runs.is_empty() {
+        return Err(Error::Usage(format!(
+            "--matrix {filter}: no cell's name contains that"
+        )));
+    }
+    Ok(matrix::table(&runs))
+}

@@ -74,6 +74,12 @@ pub struct ReportArgs {
     /// configuration (0 leaves the section out).
     #[arg(long, default_value_t = 16)]
     noise_passes: u32,
+    /// Also measure the scene matrix (grooms × lights in the defaults, as `bench
+    /// --noise --matrix`; optionally only the cells whose names contain one of
+    /// these comma-separated words) into OUTPUT/matrix.md, at the noise section's
+    /// passes (at least 4) and the preset's width.
+    #[arg(long, num_args = 0..=1, default_missing_value = "")]
+    matrix: Option<String>,
 }
 
 fn list<T>(
@@ -267,6 +273,26 @@ fn report(preset: &Preset, args: &ReportArgs, output: &Path) -> Result<(), Error
     );
     for p in written.iter().take(3) {
         println!("wrote {}", p.display());
+    }
+    if let Some(filter) = &args.matrix {
+        let table = super::common::scene_matrix(
+            filter,
+            preset.file.camera.width,
+            args.noise_passes.max(4),
+        )?;
+        let path = output.join("matrix.md");
+        let text = format!(
+            "# Scene matrix\n\nGrooms × lights in the defaults a user gets ({} px wide, {} passes; `furgather bench --noise --matrix`).\n\n{table}",
+            preset.file.camera.width,
+            args.noise_passes.max(4)
+        );
+        furgather::io::write_atomically(&path, text.as_bytes()).map_err(|e| {
+            Error::Output(furgather::render::image::OutputError {
+                path: path.display().to_string(),
+                message: e.to_string(),
+            })
+        })?;
+        println!("wrote {}", path.display());
     }
     println!(
         "wrote {} images in {}",

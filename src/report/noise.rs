@@ -436,11 +436,13 @@ pub fn measure(
         }
     });
     let region_shares = [0u8, 1, 2].map(|k| {
+        // + 0.0: an empty sum is −0.0, which would print as "-0%".
         let v: f64 = covered
             .iter()
             .filter(|&&i| region[i] == Some(k))
             .map(|&i| last[0].variance(i))
-            .sum();
+            .sum::<f64>()
+            + 0.0;
         if all > 0.0 {
             v / all
         } else {
