@@ -498,20 +498,6 @@ impl EnvSampler {
         })
     }
 
-    /// The density over the cap's square (uniform: 1) of `sample_sun`'s point
-    /// for direction `dir` in the cap; 0 outside it. For tests and the plan.
-    pub fn sun_square_density(&self, dir: Vec3) -> f32 {
-        match (&self.sun, &self.sun_table) {
-            (Some(cap), _) if !cap.contains(dir) => 0.0,
-            (Some(cap), Some(t)) => {
-                let (u1, u2) = cap.square_of(dir);
-                t.density(u1, u2)
-            }
-            (Some(_), None) => 1.0,
-            (None, _) => 0.0,
-        }
-    }
-
     /// A table of the whole of `radiance`, with no cap split off.
     pub fn from_fn(width: usize, height: usize, radiance: impl Fn(Vec3) -> Vec3) -> Option<Self> {
         Self::from_fn_split(width, height, radiance, None)
